@@ -27,6 +27,7 @@ import warnings
 import numpy as np
 
 from u6d_bench.errors import U6DError, U6DWarning
+from u6d_bench.geometry.jit import KERNEL_LOCK, use_numba
 from u6d_bench.metrics import axis as _axis
 from u6d_bench.metrics._common import (
     check_poses,
@@ -72,8 +73,31 @@ def axis_problems(R_e, t_e, R_g, t_g, pts, spec: SymmetrySpec):
     return _axis.AxisProblems(U_p, V_p), group
 
 
-def axis_min(R_e, t_e, R_g, t_g, pts, spec, kind: str) -> np.ndarray:
-    """Exact min over the continuous set of mean distance ("mean") or max distance ("max")."""
+def axis_min(R_e, t_e, R_g, t_g, pts, spec, kind: str, compiled=None) -> np.ndarray:
+    """Exact min over the continuous set of mean distance ("mean") or max distance ("max").
+
+    Parameters
+    ----------
+    R_e, t_e, R_g, t_g : (B, 3, 3), (B, 3), (B, 3, 3), (B, 3) float
+        Checked poses, metres.
+    pts : (N, 3) float
+        Evaluation points, model frame, metres.
+    spec : SymmetrySpec
+        A case-3 spec (continuous axis, optional discrete flips).
+    kind : "mean" or "max"
+        IADD's mean distance, or exact MSSD's max distance.
+    compiled : bool, optional
+        Run the compiled kernel ("mean" only). Default: when :func:`use_numba` says so.
+
+    Returns
+    -------
+    (B,) float
+        Metres. Both implementations give the same values to floating-point rounding.
+    """
+    if compiled is None:
+        compiled = kind == "mean" and use_numba()
+    if compiled:
+        return _axis_mean_min_numba(R_e, t_e, R_g, t_g, pts, spec)
     K = len(spec.R)
     tol = REL_TOL * point_scale(pts)
     out = np.empty(len(R_e))
@@ -89,6 +113,46 @@ def axis_min(R_e, t_e, R_g, t_g, pts, spec, kind: str) -> np.ndarray:
         best = np.full(len(problems) // K, np.inf)
         np.minimum.at(best, group, val)
         out[s] = best if kind == "mean" else np.sqrt(best)
+    return out
+
+
+def _axis_mean_min_numba(R_e, t_e, R_g, t_g, pts, spec) -> np.ndarray:
+    """``axis_min(..., "mean")`` by the compiled per-pose search (metres)."""
+    from u6d_bench.metrics import _axis_numba  # numba is optional: import on use only
+
+    scale = point_scale(pts)
+    tol = REL_TOL * scale
+    Q = _axis.axis_basis(spec.axis)
+    p0 = np.asarray(spec.axis_point, dtype=np.float64)
+    # The ground-truth side of every problem does not depend on the pose: (K, N, 3).
+    V = np.ascontiguousarray(
+        (np.einsum("kij,nj->kni", spec.R, pts) + spec.t[:, None] - p0) @ Q.T
+    )
+    A, c = relative_pose(R_g, t_g, R_e, t_e)
+    B = len(A)
+    out = np.empty(B)
+    n_open = np.zeros(B, dtype=np.int64)
+    overflow = np.zeros(B, dtype=np.bool_)
+    cap = _axis_numba.stack_capacity(_axis.MAX_ROUNDS)
+    with KERNEL_LOCK:
+        _axis_numba.axis_mean_min(
+            np.ascontiguousarray(pts), np.ascontiguousarray(A), np.ascontiguousarray(c),
+            Q, p0, V, tol, 1e-6 * scale, _axis.NEWTON_STEPS, _axis.MAX_ROUNDS, cap,
+            out, n_open, overflow,
+        )
+    if overflow.any():
+        # Never expected (see stack_capacity); the numpy search has no stack to overflow.
+        s = np.flatnonzero(overflow)
+        out[s] = axis_min(R_e[s], t_e[s], R_g[s], t_g[s], pts, spec, "mean", compiled=False)
+        n_open[s] = 0
+    if n_open.any():
+        warnings.warn(
+            U6DWarning(
+                f"axis minimisation stopped after {_axis.MAX_ROUNDS} rounds with "
+                f"{int(n_open.sum())} open intervals; the values returned are upper bounds"
+            ),
+            stacklevel=3,
+        )
     return out
 
 
