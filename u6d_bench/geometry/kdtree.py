@@ -18,7 +18,21 @@ Two exact mechanisms answer a query:
    the tree. It pays only when most queries land within about a point spacing of the
    surface (sub-millimetre pose errors): at realistic noise it settles 5-15 % of them.
 
-Both give the exact Euclidean nearest distance (ties give the same distance); nothing is
+3. A *Delaunay walk* (:meth:`mean_nearest_distance`, ADD-S's default when numba is
+   installed, see :mod:`u6d_bench.geometry.jit`). The distinct model points are
+   tetrahedralised once (qhull). A point ``p`` is the nearest point to a query ``q``
+   exactly when no Delaunay neighbour of ``p`` is closer to ``q``: if ``q`` lies outside
+   ``p``'s Voronoi cell, the segment from ``p`` to ``q`` leaves the cell through a facet
+   shared with a neighbour ``p'``, and beyond that facet every point is closer to ``p'``.
+   So a walk that moves to a closer neighbour until none is closer ends at the exact
+   nearest point. ADD-S's queries (a rigidly moved copy of the model, in a spatially
+   coherent order) start each walk at the previous query's answer and need ~1.3 moves and
+   ~30 distance evaluations each: ~5x faster than the tree. Points that qhull sets aside
+   as near-duplicates get edges to their nearest neighbours (extra edges never change
+   the result); flat or collinear point sets, where no tetrahedralisation exists, use
+   the tree.
+
+All give the exact Euclidean nearest distance (ties give the same distance); nothing is
 approximated. Distances are computed in float64.
 """
 
@@ -39,6 +53,10 @@ CACHE_SIZE = 128
 GRID_CORNERS = 400_000
 #: The grid covers the bounding box grown by this fraction of its diagonal on each side.
 GRID_MARGIN = 0.15
+#: Extra Delaunay-walk edges of a point qhull left out (to its nearest neighbours).
+WALK_EXTRA_NEIGHBOURS = 4
+#: Tree queries are issued in batches of about this many points (bounded memory).
+QUERY_CHUNK = 2_000_000
 
 _CACHE: OrderedDict[str, ModelIndex] = OrderedDict()
 
@@ -73,6 +91,7 @@ class ModelIndex:
     backend: str = "pykdtree"
     _grid: tuple | None = field(default=None, repr=False)
     _order: np.ndarray | None = field(default=None, repr=False)
+    _walk: tuple | None = field(default=None, repr=False)
     #: Queries answered by the certified grid and by the tree so far (diagnostics).
     stats: dict = field(default_factory=lambda: {"grid": 0, "tree": 0})
 
@@ -102,6 +121,66 @@ class ModelIndex:
         idx = np.asarray(idx, dtype=np.intp)
         diff = q - self.points[idx]
         return np.sqrt(np.einsum("ij,ij->i", diff, diff)), idx
+
+    # -------------------------------------------------------------- Delaunay walk
+    @property
+    def walk_graph(self) -> tuple | None:
+        """(sites (S,3), ptr (S+1,), nb (E,), nbxyz (E,3), site of each point (N,)), or None.
+
+        None when the points span no volume (flat or collinear), where walks cannot run.
+        """
+        if self._walk is None:
+            self._walk = _walk_graph(self.points) or ()
+        return self._walk or None
+
+    def mean_nearest_distance(self, points: np.ndarray, A: np.ndarray, c: np.ndarray,
+                              ) -> np.ndarray:
+        """Mean over ``points`` of the distance from ``A_b x + c_b`` to the nearest model point.
+
+        This is ADD-S's inner quantity. With numba (see :mod:`u6d_bench.geometry.jit`) it
+        runs the compiled Delaunay walk, one pose per task on all cores; otherwise (or for
+        flat point sets) chunked tree queries. Both are exact.
+
+        Parameters
+        ----------
+        points : (N, 3) float
+            Points to move (model frame, metres). A spatially coherent order (e.g.
+            ``self.points[self.order]``) makes the walks short; any order is exact.
+        A : (B, 3, 3) float
+        c : (B, 3) float
+            Rigid maps into this model's frame (``A`` a rotation, ``c`` metres).
+
+        Returns
+        -------
+        (B,) float
+            Metres.
+        """
+        from u6d_bench.geometry.jit import KERNEL_LOCK, use_numba
+
+        pts = np.ascontiguousarray(points, dtype=np.float64)
+        A = np.ascontiguousarray(A, dtype=np.float64)
+        c = np.ascontiguousarray(c, dtype=np.float64)
+        out = np.empty(len(A))
+        if len(A) == 0:
+            return out
+        graph = self.walk_graph if use_numba() else None
+        if graph is not None:
+            from u6d_bench.geometry._walk_numba import mean_nearest_distance
+
+            sites, ptr, nb, nbxyz, site_of = graph
+            start = int(site_of[int(np.argmin(np.linalg.norm(self.points - pts[0], axis=1)))])
+            with KERNEL_LOCK:
+                mean_nearest_distance(sites, ptr, nb, nbxyz, start, pts, A, c, out)
+            return out
+        step = max(1, QUERY_CHUNK // len(pts))
+        for s in range(0, len(A), step):
+            # (N, b, 3): each point's queries adjacent, which keeps the tree's caches warm.
+            a = A[s : s + step]
+            M = np.ascontiguousarray(np.swapaxes(a, 1, 2)).transpose(1, 0, 2).reshape(3, -1)
+            Q = (pts @ M).reshape(len(pts), len(a), 3) + c[None, s : s + step]
+            d = self.query(Q.reshape(-1, 3))[0]
+            out[s : s + step] = d.reshape(len(pts), -1).mean(axis=0)
+        return out
 
     # -------------------------------------------------------------- certified grid
     @property
@@ -202,6 +281,49 @@ class ModelIndex:
         origin, cell = self.grid[0], self.grid[1]
         g = (np.asarray(queries, dtype=np.float64) - origin) / cell
         return self.nearest_distance_grid(g)
+
+
+def _walk_graph(points: np.ndarray) -> tuple | None:
+    """The Delaunay walk's graph of a point set (see :attr:`ModelIndex.walk_graph`)."""
+    from scipy.spatial import Delaunay, QhullError
+
+    sites, site_of = np.unique(points, axis=0, return_inverse=True)
+    site_of = site_of.reshape(-1)
+    n = len(sites)
+    if n < 5:
+        return None
+    centred = sites - sites.mean(axis=0)
+    sv = np.linalg.svd(centred, compute_uv=False)
+    if sv[-1] <= 1e-9 * sv[0]:
+        return None
+    try:
+        tri = Delaunay(sites)
+    except (QhullError, ValueError):
+        return None
+    indptr, nbrs = tri.vertex_neighbor_vertices
+    src = [np.repeat(np.arange(n), np.diff(indptr)), nbrs]
+    dst = [nbrs, np.repeat(np.arange(n), np.diff(indptr))]
+    # qhull leaves out points within its precision of another ("coplanar"); link them to
+    # their nearest neighbours so that walks can reach them.
+    left_out = np.unique(np.asarray(tri.coplanar, dtype=np.int64).reshape(-1, 3)[:, 0])
+    k = min(WALK_EXTRA_NEIGHBOURS, n - 1)
+    if len(left_out) and k:
+        from scipy.spatial import cKDTree
+
+        _, knn = cKDTree(sites).query(sites[left_out], k=k + 1)
+        knn = np.asarray(knn).reshape(-1)
+        own = np.repeat(left_out, k + 1)
+        src += [own, knn]
+        dst += [knn, own]
+    src, dst = np.concatenate(src).astype(np.int64), np.concatenate(dst).astype(np.int64)
+    keep = src != dst
+    edge = np.unique(src[keep] * n + dst[keep])
+    src, dst = edge // n, edge % n
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(src, minlength=n), out=ptr[1:])
+    nb = dst.astype(np.int32)
+    nbxyz = np.ascontiguousarray(sites[nb])
+    return sites, ptr, nb, nbxyz, site_of
 
 
 def model_index(points: np.ndarray) -> ModelIndex:

@@ -54,7 +54,8 @@ def add_s(R_e, t_e, R_g, t_g, points, *, use_grid: bool = False) -> np.ndarray:
     ``ADD-S = mean_x min_y || P_g x - P_e y ||``, computed exactly in the estimate's model
     frame: ``min_y || P_e^-1 P_g x - y ||`` is a nearest-neighbour query against the fixed
     model points, answered by the cached :class:`~u6d_bench.geometry.kdtree.ModelIndex`
-    (built once per points array, never per call). The authors' code measures the reverse
+    (built once per points array, never per call): a compiled Delaunay walk when numba is
+    installed, else KD-tree queries (both exact). The authors' code measures the reverse
     direction (each estimated point to its nearest GT point); the two differ in general.
 
     Parameters and returns as :func:`add` (metres). Lower is better; 0 at the ground truth.
@@ -67,19 +68,17 @@ def add_s(R_e, t_e, R_g, t_g, points, *, use_grid: bool = False) -> np.ndarray:
     # Query order: model points in the index's spatial order, all poses of one point
     # adjacent (the mean does not depend on the order; the caches do).
     q_pts = pts[index.order]
-    out = np.empty(len(R_e))
-    for s in chunks(len(R_e), len(pts)):
-        A, c = relative_pose(R_e[s], t_e[s], R_g[s], t_g[s])
-        Q = stacked_transform(q_pts, A, c)
-        if use_grid:
-            g = Q.reshape(-1, 3)
+    if use_grid:
+        out = np.empty(len(R_e))
+        for s in chunks(len(R_e), len(pts)):
+            A, c = relative_pose(R_e[s], t_e[s], R_g[s], t_g[s])
+            g = stacked_transform(q_pts, A, c).reshape(-1, 3)
             g -= index.grid[0]
             g /= index.grid[1]
-            d = index.nearest_distance_grid(g)
-        else:
-            d = index.query(Q.reshape(-1, 3))[0]
-        out[s] = d.reshape(len(pts), -1).mean(axis=0)
-    return out
+            out[s] = index.nearest_distance_grid(g).reshape(len(pts), -1).mean(axis=0)
+        return out
+    A, c = relative_pose(R_e, t_e, R_g, t_g)
+    return index.mean_nearest_distance(q_pts, A, c)
 
 
 def _elements(spec: SymmetrySpec, continuous_steps, metric: str):

@@ -1,0 +1,56 @@
+"""Optional compiled kernels: whether to use them, and a lock to run them under.
+
+The metric kernels (ADD-S's Delaunay walk, ADD/ACPD, IADD's exact axis search) have a
+numba implementation, installed by the ``fast`` extra, and a pure-numpy one that is
+always there. Both compute the same exact values (to floating-point rounding); the
+compiled one is ~5-20x faster on the test-set sizes of the benchmark.
+
+``U6D_KERNELS`` chooses: ``auto`` (default: numba when it imports), ``numba`` (required:
+an error when it is missing) or ``numpy`` (never compile; e.g. to cross-check).
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+
+from u6d_bench.errors import U6DError
+
+#: Environment variable that picks the kernel implementation.
+ENV_VAR = "U6D_KERNELS"
+#: Parallel numba kernels are launched one at a time: numba's default threading layer
+#: does not allow concurrent launches from several Python threads.
+KERNEL_LOCK = threading.Lock()
+
+_numba_ok: bool | None = None
+
+
+def _numba_importable() -> bool:
+    global _numba_ok
+    if _numba_ok is None:
+        try:
+            import numba  # noqa: F401
+        except ImportError:
+            _numba_ok = False
+        else:
+            _numba_ok = True
+    return _numba_ok
+
+
+def use_numba() -> bool:
+    """True when the compiled kernels should run (see the module docstring)."""
+    mode = os.environ.get(ENV_VAR, "auto").strip().lower()
+    if mode == "numpy":
+        return False
+    if mode not in ("auto", "numba"):
+        raise U6DError(
+            f"{ENV_VAR}={mode!r} is not a kernel choice",
+            hint=f"set {ENV_VAR} to auto, numba or numpy (or unset it).",
+        )
+    ok = _numba_importable()
+    if mode == "numba" and not ok:
+        raise U6DError(
+            f"{ENV_VAR}=numba but numba is not installed",
+            hint='pip install "u6d-bench[fast]" (or unset U6D_KERNELS to use numpy).',
+        )
+    return ok
