@@ -90,14 +90,16 @@ def _eval_precise(Ux, Vk, theta):  # pragma: no cover
 
 
 @njit(cache=True, error_model="numpy")
-def _interval_bounds(al, be, C, rho, lip, a, b):  # pragma: no cover
-    """Lower bounds on [a, b] of f'' and of f (``AxisProblems.interval_bounds``, "mean")."""
+def _interval_bounds(al, be, C, rho, lip, a, b, work_m, work_d):  # pragma: no cover
+    """Lower bounds on [a, b] of f'' and of f (``AxisProblems.interval_bounds``, "mean").
+
+    ``work_m``, ``work_d`` (N,) are scratch: the per-point terms go there first, in a
+    branch-free loop that compiles to SIMD (2 square roots and a division per point),
+    and are then summed in order.
+    """
     n = al.shape[0]
     ca, sa = math.cos(a), math.sin(a)
     cb, sb = math.cos(b), math.sin(b)
-    sm = 0.0
-    sd = 0.0
-    # Branch-free on purpose (selects, not jumps): the signs below are data dependent.
     for i in range(n):
         ali, bei, rhoi, Ci = al[i], be[i], rho[i], C[i]
         Pa = ali * ca + bei * sa
@@ -107,11 +109,16 @@ def _interval_bounds(al, be, C, rho, lip, a, b):  # pragma: no cover
         Sb = ali * sb - bei * cb
         P_hi = rhoi if (Sa >= 0.0) & (Sb >= 0.0) else max(Pa, Pb)
         P_lo = -rhoi if (Sa <= 0.0) & (Sb <= 0.0) else min(Pa, Pb)
-        sd += math.sqrt(max(Ci - 2.0 * P_hi, 0.0))
+        work_d[i] = math.sqrt(max(Ci - 2.0 * P_hi, 0.0))  # the point's own minimum
         qmax = max(P_lo * (P_lo - Ci), P_hi * (P_hi - Ci)) + rhoi * rhoi
         s_div = Ci - 2.0 * (P_hi if qmax > 0.0 else P_lo)
         q = -qmax / (s_div * math.sqrt(s_div))  # nan/inf where s_div <= 0: not selected
-        sm += max(q, -lip[i]) if s_div > 0.0 else -lip[i]
+        work_m[i] = max(q, -lip[i]) if s_div > 0.0 else -lip[i]
+    sm = 0.0
+    sd = 0.0
+    for i in range(n):
+        sm += work_m[i]
+        sd += work_d[i]
     return sm / n, sd / n
 
 
@@ -189,6 +196,10 @@ def axis_mean_min(
     B = A.shape[0]
     N = pts.shape[0]
     K = V.shape[0]
+    rv = np.empty((K, N))  # |v_perp|: pose independent
+    for k in range(K):
+        for i in range(N):
+            rv[k, i] = math.sqrt(V[k, i, 0] * V[k, i, 0] + V[k, i, 1] * V[k, i, 1])
     for bi in prange(B):
         # u_i = Q (A x_i + c - p0) = (Q A) x_i + Q (c - p0).
         M = np.zeros((3, 3))
@@ -200,8 +211,10 @@ def axis_mean_min(
                     M[r, j] += Q[r, q] * A[bi, q, j]
         Ux = np.empty((N, 3))
         for i in range(N):
-            for r in range(3):
-                Ux[i, r] = M[r, 0] * pts[i, 0] + M[r, 1] * pts[i, 1] + M[r, 2] * pts[i, 2] + w[r]
+            x0, x1, x2 = pts[i, 0], pts[i, 1], pts[i, 2]
+            Ux[i, 0] = M[0, 0] * x0 + M[0, 1] * x1 + M[0, 2] * x2 + w[0]
+            Ux[i, 1] = M[1, 0] * x0 + M[1, 1] * x1 + M[1, 2] * x2 + w[1]
+            Ux[i, 2] = M[2, 0] * x0 + M[2, 1] * x1 + M[2, 2] * x2 + w[2]
         al = np.empty((K, N))
         be = np.empty((K, N))
         Cc = np.empty((K, N))
@@ -214,34 +227,34 @@ def axis_mean_min(
         cb = np.empty(K)
         lipm = np.empty(K)
         m0 = np.empty(K)
+        wm = np.empty(N)  # per-point scratch
+        wd = np.empty(N)
         U = math.inf
+        for i in range(N):
+            wm[i] = math.sqrt(Ux[i, 0] * Ux[i, 0] + Ux[i, 1] * Ux[i, 1])  # |u_perp|
         for k in range(K):
+            # Element-wise first (compiles to SIMD), sums after.
+            for i in range(N):
+                u1, u2, u3 = Ux[i, 0], Ux[i, 1], Ux[i, 2]
+                v1, v2, v3 = V[k, i, 0], V[k, i, 1], V[k, i, 2]
+                dz = u3 - v3
+                al[k, i] = u1 * v1 + u2 * v2
+                be[k, i] = u2 * v1 - u1 * v2
+                C_ = dz * dz + (u1 * u1 + u2 * u2) + (v1 * v1 + v2 * v2)
+                r_ = wm[i] * rv[k, i]  # |u_perp| |v_perp|
+                Cc[k, i] = C_
+                rho[k, i] = r_
+                lip[k, i] = min(wm[i], rv[k, i])  # per-point Lipschitz / concavity modulus
+                wd[i] = math.sqrt(max(C_ - 2.0 * r_, 0.0))  # the point's minimum on the circle
             s_al = 0.0
             s_be = 0.0
             s_cb = 0.0
             s_lip = 0.0
             for i in range(N):
-                u1, u2, u3 = Ux[i, 0], Ux[i, 1], Ux[i, 2]
-                v1, v2, v3 = V[k, i, 0], V[k, i, 1], V[k, i, 2]
-                a_ = u1 * v1 + u2 * v2
-                b_ = u2 * v1 - u1 * v2
-                ru2 = u1 * u1 + u2 * u2
-                rv2 = v1 * v1 + v2 * v2
-                dz = u3 - v3
-                C_ = dz * dz + ru2 + rv2
-                r_ = math.sqrt(ru2 * rv2)
-                l_ = math.sqrt(min(ru2, rv2))  # per-point Lipschitz / concavity modulus
-                al[k, i] = a_
-                be[k, i] = b_
-                Cc[k, i] = C_
-                rho[k, i] = r_
-                lip[k, i] = l_
-                s_al += a_
-                s_be += b_
-                s_lip += l_
-                dmin = C_ - 2.0 * r_
-                if dmin > 0.0:
-                    s_cb += math.sqrt(dmin)
+                s_al += al[k, i]
+                s_be += be[k, i]
+                s_lip += lip[k, i]
+                s_cb += wd[i]
             cb[k] = s_cb / N  # per-point minima over the whole circle
             lipm[k] = s_lip / N
             m0[k] = -lipm[k]
@@ -311,7 +324,7 @@ def axis_mean_min(
                 lb, tc = _envelope(h, fa, fb, da, db, m)
                 if not lb < thr:
                     continue
-                m_t, lb_pp = _interval_bounds(alk, bek, Ck, rhok, lipk, a, b)
+                m_t, lb_pp = _interval_bounds(alk, bek, Ck, rhok, lipk, a, b, wm, wd)
                 m = max(m, m_t)
                 lb, tc = _envelope(h, fa, fb, da, db, m)
                 lb = max(lb, lb_pp)
