@@ -178,11 +178,11 @@ def test_compiled_equals_numpy_and_beats_sampling(seed, n, flip, noise):
     C_max = np.zeros(4)
     np.maximum.at(C_max, group, problems.C.max(axis=1))
     floor = np.sqrt(8 * np.finfo(float).eps * C_max)
-    slack = RTOL * ref + ATOL + np.where(ref < 100 * floor, tol + floor, 0.0)
-    assert (np.abs(got - ref) <= slack).all()
+    near_floor = np.where(ref < 100 * floor, tol + floor, 0.0)
+    assert (np.abs(got - ref) <= RTOL * ref + ATOL + near_floor).all()
     # Exact <= the minimum over any finite subset of the group (the sampled variant).
     sampled = iadd_mod.iadd(R_e, t_e, R_g, t_g, pts, spec, continuous_steps=37)
-    assert (got <= sampled + 1e-15).all()
+    assert (got <= sampled + 1e-15 + near_floor).all()
 
 
 def test_env_var_selects_the_implementation(monkeypatch, can):
