@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from u6d_bench.errors import U6DError
+from u6d_bench.geometry.jit import KERNEL_LOCK, use_numba
 from u6d_bench.geometry.kdtree import model_index
 from u6d_bench.metrics._common import check_poses, chunks, relative_pose, stacked_transform
 from u6d_bench.symmetry.spec import SymmetrySpec
@@ -40,6 +41,9 @@ def add(R_e, t_e, R_g, t_g, points) -> np.ndarray:
         Metres.
     """
     R_e, t_e, R_g, t_g, pts = check_poses(R_e, t_e, R_g, t_g, points)
+    if use_numba():
+        zero = (np.zeros((1, 3, 3)), np.zeros((1, 3)))
+        return _compiled(R_e - R_g, t_e - t_g, *zero, pts, False)
     out = np.empty(len(R_e))
     for s in chunks(len(R_e), len(pts)):
         # Direct difference (no expansion of the square): exact to rounding.
@@ -81,6 +85,17 @@ def add_s(R_e, t_e, R_g, t_g, points, *, use_grid: bool = False) -> np.ndarray:
     return index.mean_nearest_distance(q_pts, A, c)
 
 
+def _compiled(A, c, Rs, ts, pts, use_max: bool) -> np.ndarray:
+    """The numba kernel of ``min_k reduce_x || (A - R_k) x + (c - t_k) ||``."""
+    from u6d_bench.metrics._numba_kernels import min_reduced_distance
+
+    out = np.empty(len(A))
+    args = [np.ascontiguousarray(a, dtype=np.float64) for a in (A, c, Rs, ts, pts)]
+    with KERNEL_LOCK:
+        min_reduced_distance(*args, bool(use_max), out)
+    return out
+
+
 def _elements(spec: SymmetrySpec, continuous_steps, metric: str):
     if spec.case >= 3 and continuous_steps is None:
         raise U6DError(
@@ -96,6 +111,10 @@ def _elements(spec: SymmetrySpec, continuous_steps, metric: str):
 
 def _sym_point_distances(R_e, t_e, R_g, t_g, pts, Rs, ts, reduce: str) -> np.ndarray:
     """min over elements k of reduce_x || P_e x - P_g S_k x ||, for stacks of elements."""
+    if use_numba():
+        # In the ground truth's model frame: || (A - R_k) x + (c - t_k) ||.
+        A, c = relative_pose(R_g, t_g, R_e, t_e)
+        return _compiled(A, c, Rs, ts, pts, reduce != "mean")
     K = len(Rs)
     out = np.empty(len(R_e))
     for s in chunks(len(R_e), len(pts), per_pair=K):
