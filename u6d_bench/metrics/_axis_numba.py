@@ -157,6 +157,191 @@ def _envelope(h, fa, fb, da, db, m):  # pragma: no cover
     return best, arg
 
 
+@njit(cache=True, error_model="numpy")
+def _one_pose(
+    bi, pts, A, c, Q, p0, V, rv, tol, near_abs, newton_steps, max_rounds, cap
+):  # pragma: no cover
+    """The search for pose ``bi`` (see :func:`axis_mean_min`; ``rv`` (K, N) is
+    ``|v_perp|``): returns (minimum in metres, intervals left open, stack overflowed).
+
+    A plain function called by the ``prange`` loop: the parallel compiler then has a tiny
+    body to transform, which keeps the first (uncached) compile short.
+    """
+    N = pts.shape[0]
+    K = V.shape[0]
+    # u_i = Q (A x_i + c - p0) = (Q A) x_i + Q (c - p0).
+    M = np.zeros((3, 3))
+    w = np.zeros(3)
+    for r in range(3):
+        for j in range(3):
+            w[r] += Q[r, j] * (c[bi, j] - p0[j])
+            for q in range(3):
+                M[r, j] += Q[r, q] * A[bi, q, j]
+    Ux = np.empty((N, 3))
+    for i in range(N):
+        x0, x1, x2 = pts[i, 0], pts[i, 1], pts[i, 2]
+        Ux[i, 0] = M[0, 0] * x0 + M[0, 1] * x1 + M[0, 2] * x2 + w[0]
+        Ux[i, 1] = M[1, 0] * x0 + M[1, 1] * x1 + M[1, 2] * x2 + w[1]
+        Ux[i, 2] = M[2, 0] * x0 + M[2, 1] * x1 + M[2, 2] * x2 + w[2]
+    al = np.empty((K, N))
+    be = np.empty((K, N))
+    Cc = np.empty((K, N))
+    rho = np.empty((K, N))
+    lip = np.empty((K, N))
+    val = np.empty(K)
+    theta = np.empty(K)
+    d1 = np.empty(K)
+    d2 = np.empty(K)
+    cb = np.empty(K)
+    lipm = np.empty(K)
+    m0 = np.empty(K)
+    wm = np.empty(N)  # per-point scratch
+    wd = np.empty(N)
+    U = math.inf
+    for i in range(N):
+        wm[i] = math.sqrt(Ux[i, 0] * Ux[i, 0] + Ux[i, 1] * Ux[i, 1])  # |u_perp|
+    for k in range(K):
+        # Element-wise first (compiles to SIMD), sums after.
+        for i in range(N):
+            u1, u2, u3 = Ux[i, 0], Ux[i, 1], Ux[i, 2]
+            v1, v2, v3 = V[k, i, 0], V[k, i, 1], V[k, i, 2]
+            dz = u3 - v3
+            al[k, i] = u1 * v1 + u2 * v2
+            be[k, i] = u2 * v1 - u1 * v2
+            C_ = dz * dz + (u1 * u1 + u2 * u2) + (v1 * v1 + v2 * v2)
+            r_ = wm[i] * rv[k, i]  # |u_perp| |v_perp|
+            Cc[k, i] = C_
+            rho[k, i] = r_
+            lip[k, i] = min(wm[i], rv[k, i])  # per-point Lipschitz / concavity modulus
+            wd[i] = math.sqrt(max(C_ - 2.0 * r_, 0.0))  # the point's minimum on the circle
+        s_al = 0.0
+        s_be = 0.0
+        s_cb = 0.0
+        s_lip = 0.0
+        for i in range(N):
+            s_al += al[k, i]
+            s_be += be[k, i]
+            s_lip += lip[k, i]
+            s_cb += wd[i]
+        cb[k] = s_cb / N  # per-point minima over the whole circle
+        lipm[k] = s_lip / N
+        m0[k] = -lipm[k]
+        # Seed: the minimiser of the mean squared distance (closed form).
+        theta[k] = math.atan2(s_be, s_al) % _TWO_PI
+        val[k], d1[k], d2[k] = _eval_fast(al[k], be[k], Cc[k], theta[k], True)
+        U = min(U, val[k])
+    # Safeguarded Newton from the seed, for elements the circle bound cannot drop.
+    for k in range(K):
+        if not cb[k] < U - tol:
+            continue
+        for _ in range(newton_steps):
+            if d2[k] > 0.0:
+                step = -d1[k] / d2[k]
+            else:
+                step = -0.1 * np.sign(d1[k])
+            cand = theta[k] + min(max(step, -0.5), 0.5)
+            fc, d1c, d2c = _eval_fast(al[k], be[k], Cc[k], cand, True)
+            if not fc < val[k]:
+                break  # the same step would be tried again
+            theta[k], val[k], d1[k], d2[k] = cand, fc, d1c, d2c
+    for k in range(K):
+        theta[k] = theta[k] % _TWO_PI
+        U = min(U, val[k])
+    # Interval stack: ends, values and derivatives there, curvature bound, depth.
+    sa = np.empty(cap)
+    sb = np.empty(cap)
+    sfa = np.empty(cap)
+    sfb = np.empty(cap)
+    sda = np.empty(cap)
+    sdb = np.empty(cap)
+    sm = np.empty(cap)
+    sdep = np.empty(cap, dtype=np.int64)
+    opened = 0
+    over = False
+    for k in np.argsort(val):  # best seed first: a low shared U prunes the others
+        if not cb[k] < U - tol:
+            continue
+        alk, bek, Ck, rhok, lipk = al[k], be[k], Cc[k], rho[k], lip[k]
+        # The Newton point and three more a quarter turn apart start the intervals.
+        th0 = theta[k]
+        f4 = np.empty(5)
+        d4 = np.empty(5)
+        f4[0], d4[0] = val[k], d1[k]
+        for j in range(1, 4):
+            f4[j], d4[j], _ = _eval_fast(alk, bek, Ck, th0 + 0.5 * math.pi * j, False)
+        f4[4], d4[4] = f4[0], d4[0]
+        sp = 0
+        for j in range(3, -1, -1):  # interval 0 on top
+            sa[sp] = th0 + 0.5 * math.pi * j
+            sb[sp] = th0 + 0.5 * math.pi * (j + 1) if j < 3 else th0 + _TWO_PI
+            sfa[sp], sfb[sp] = f4[j], f4[j + 1]
+            sda[sp], sdb[sp] = d4[j], d4[j + 1]
+            sm[sp] = m0[k]
+            sdep[sp] = 0
+            sp += 1
+        while sp > 0:
+            sp -= 1
+            a, b = sa[sp], sb[sp]
+            fa, fb, da, db = sfa[sp], sfb[sp], sda[sp], sdb[sp]
+            m, dep = sm[sp], sdep[sp]
+            h = b - a
+            # Lipschitz safety net: an interval this narrow cannot hide a lower value.
+            if not 0.5 * lipm[k] * h > tol:
+                continue
+            thr = U - tol
+            lb, tc = _envelope(h, fa, fb, da, db, m)
+            if not lb < thr:
+                continue
+            m_t, lb_pp = _interval_bounds(alk, bek, Ck, rhok, lipk, a, b, wm, wd)
+            m = max(m, m_t)
+            lb, tc = _envelope(h, fa, fb, da, db, m)
+            lb = max(lb, lb_pp)
+            if not lb < thr:
+                continue
+            if dep >= max_rounds:
+                opened += 1
+                continue
+            if dep % 3 == 2:
+                tc = 0.5 * h
+            tc = min(max(tc, 0.01 * h), 0.99 * h)
+            s = a + tc
+            fs, ds, _ = _eval_fast(alk, bek, Ck, s, False)
+            if fs < val[k]:
+                val[k] = fs
+                theta[k] = s % _TWO_PI
+                U = min(U, fs)
+            if sp + 2 > cap:
+                over = True
+                break
+            # Children inherit the parent's curvature bound; the side with the lower
+            # end value goes on top (found sooner, it prunes more).
+            for side in range(2):
+                left = (side == 1) == (fa <= fb)
+                if left:
+                    sa[sp], sb[sp], sfa[sp], sfb[sp] = a, s, fa, fs
+                    sda[sp], sdb[sp] = da, ds
+                else:
+                    sa[sp], sb[sp], sfa[sp], sfb[sp] = s, b, fs, fb
+                    sda[sp], sdb[sp] = ds, db
+                sm[sp] = m
+                sdep[sp] = dep + 1
+                sp += 1
+        if over:
+            break
+    # Cancellation-free polish of the elements that may hold the minimum.
+    best = math.inf
+    for k in range(K):
+        v = val[k]
+        if v <= U * (1.0 + 1e-6) + near_abs:
+            f0, g1, g2 = _eval_precise(Ux, V[k], theta[k])
+            step = -g1 / g2 if g2 > 0.0 else 0.0
+            step = min(max(step, -1e-3), 1e-3)
+            f1, _, _ = _eval_precise(Ux, V[k], theta[k] + step)
+            v = f1 if f1 < f0 else f0
+        best = min(best, v)
+    return best, opened, over
+
+
 @njit(parallel=True, cache=True, error_model="numpy")
 def axis_mean_min(
     pts, A, c, Q, p0, V, tol, near_abs, newton_steps, max_rounds, cap, out, n_open, overflow
@@ -201,176 +386,6 @@ def axis_mean_min(
         for i in range(N):
             rv[k, i] = math.sqrt(V[k, i, 0] * V[k, i, 0] + V[k, i, 1] * V[k, i, 1])
     for bi in prange(B):
-        # u_i = Q (A x_i + c - p0) = (Q A) x_i + Q (c - p0).
-        M = np.zeros((3, 3))
-        w = np.zeros(3)
-        for r in range(3):
-            for j in range(3):
-                w[r] += Q[r, j] * (c[bi, j] - p0[j])
-                for q in range(3):
-                    M[r, j] += Q[r, q] * A[bi, q, j]
-        Ux = np.empty((N, 3))
-        for i in range(N):
-            x0, x1, x2 = pts[i, 0], pts[i, 1], pts[i, 2]
-            Ux[i, 0] = M[0, 0] * x0 + M[0, 1] * x1 + M[0, 2] * x2 + w[0]
-            Ux[i, 1] = M[1, 0] * x0 + M[1, 1] * x1 + M[1, 2] * x2 + w[1]
-            Ux[i, 2] = M[2, 0] * x0 + M[2, 1] * x1 + M[2, 2] * x2 + w[2]
-        al = np.empty((K, N))
-        be = np.empty((K, N))
-        Cc = np.empty((K, N))
-        rho = np.empty((K, N))
-        lip = np.empty((K, N))
-        val = np.empty(K)
-        theta = np.empty(K)
-        d1 = np.empty(K)
-        d2 = np.empty(K)
-        cb = np.empty(K)
-        lipm = np.empty(K)
-        m0 = np.empty(K)
-        wm = np.empty(N)  # per-point scratch
-        wd = np.empty(N)
-        U = math.inf
-        for i in range(N):
-            wm[i] = math.sqrt(Ux[i, 0] * Ux[i, 0] + Ux[i, 1] * Ux[i, 1])  # |u_perp|
-        for k in range(K):
-            # Element-wise first (compiles to SIMD), sums after.
-            for i in range(N):
-                u1, u2, u3 = Ux[i, 0], Ux[i, 1], Ux[i, 2]
-                v1, v2, v3 = V[k, i, 0], V[k, i, 1], V[k, i, 2]
-                dz = u3 - v3
-                al[k, i] = u1 * v1 + u2 * v2
-                be[k, i] = u2 * v1 - u1 * v2
-                C_ = dz * dz + (u1 * u1 + u2 * u2) + (v1 * v1 + v2 * v2)
-                r_ = wm[i] * rv[k, i]  # |u_perp| |v_perp|
-                Cc[k, i] = C_
-                rho[k, i] = r_
-                lip[k, i] = min(wm[i], rv[k, i])  # per-point Lipschitz / concavity modulus
-                wd[i] = math.sqrt(max(C_ - 2.0 * r_, 0.0))  # the point's minimum on the circle
-            s_al = 0.0
-            s_be = 0.0
-            s_cb = 0.0
-            s_lip = 0.0
-            for i in range(N):
-                s_al += al[k, i]
-                s_be += be[k, i]
-                s_lip += lip[k, i]
-                s_cb += wd[i]
-            cb[k] = s_cb / N  # per-point minima over the whole circle
-            lipm[k] = s_lip / N
-            m0[k] = -lipm[k]
-            # Seed: the minimiser of the mean squared distance (closed form).
-            theta[k] = math.atan2(s_be, s_al) % _TWO_PI
-            val[k], d1[k], d2[k] = _eval_fast(al[k], be[k], Cc[k], theta[k], True)
-            U = min(U, val[k])
-        # Safeguarded Newton from the seed, for elements the circle bound cannot drop.
-        for k in range(K):
-            if not cb[k] < U - tol:
-                continue
-            for _ in range(newton_steps):
-                if d2[k] > 0.0:
-                    step = -d1[k] / d2[k]
-                else:
-                    step = -0.1 * np.sign(d1[k])
-                cand = theta[k] + min(max(step, -0.5), 0.5)
-                fc, d1c, d2c = _eval_fast(al[k], be[k], Cc[k], cand, True)
-                if not fc < val[k]:
-                    break  # the same step would be tried again
-                theta[k], val[k], d1[k], d2[k] = cand, fc, d1c, d2c
-        for k in range(K):
-            theta[k] = theta[k] % _TWO_PI
-            U = min(U, val[k])
-        # Interval stack: ends, values and derivatives there, curvature bound, depth.
-        sa = np.empty(cap)
-        sb = np.empty(cap)
-        sfa = np.empty(cap)
-        sfb = np.empty(cap)
-        sda = np.empty(cap)
-        sdb = np.empty(cap)
-        sm = np.empty(cap)
-        sdep = np.empty(cap, dtype=np.int64)
-        opened = 0
-        over = False
-        for k in np.argsort(val):  # best seed first: a low shared U prunes the others
-            if not cb[k] < U - tol:
-                continue
-            alk, bek, Ck, rhok, lipk = al[k], be[k], Cc[k], rho[k], lip[k]
-            # The Newton point and three more a quarter turn apart start the intervals.
-            th0 = theta[k]
-            f4 = np.empty(5)
-            d4 = np.empty(5)
-            f4[0], d4[0] = val[k], d1[k]
-            for j in range(1, 4):
-                f4[j], d4[j], _ = _eval_fast(alk, bek, Ck, th0 + 0.5 * math.pi * j, False)
-            f4[4], d4[4] = f4[0], d4[0]
-            sp = 0
-            for j in range(3, -1, -1):  # interval 0 on top
-                sa[sp] = th0 + 0.5 * math.pi * j
-                sb[sp] = th0 + 0.5 * math.pi * (j + 1) if j < 3 else th0 + _TWO_PI
-                sfa[sp], sfb[sp] = f4[j], f4[j + 1]
-                sda[sp], sdb[sp] = d4[j], d4[j + 1]
-                sm[sp] = m0[k]
-                sdep[sp] = 0
-                sp += 1
-            while sp > 0:
-                sp -= 1
-                a, b = sa[sp], sb[sp]
-                fa, fb, da, db = sfa[sp], sfb[sp], sda[sp], sdb[sp]
-                m, dep = sm[sp], sdep[sp]
-                h = b - a
-                # Lipschitz safety net: an interval this narrow cannot hide a lower value.
-                if not 0.5 * lipm[k] * h > tol:
-                    continue
-                thr = U - tol
-                lb, tc = _envelope(h, fa, fb, da, db, m)
-                if not lb < thr:
-                    continue
-                m_t, lb_pp = _interval_bounds(alk, bek, Ck, rhok, lipk, a, b, wm, wd)
-                m = max(m, m_t)
-                lb, tc = _envelope(h, fa, fb, da, db, m)
-                lb = max(lb, lb_pp)
-                if not lb < thr:
-                    continue
-                if dep >= max_rounds:
-                    opened += 1
-                    continue
-                if dep % 3 == 2:
-                    tc = 0.5 * h
-                tc = min(max(tc, 0.01 * h), 0.99 * h)
-                s = a + tc
-                fs, ds, _ = _eval_fast(alk, bek, Ck, s, False)
-                if fs < val[k]:
-                    val[k] = fs
-                    theta[k] = s % _TWO_PI
-                    U = min(U, fs)
-                if sp + 2 > cap:
-                    over = True
-                    break
-                # Children inherit the parent's curvature bound; the side with the lower
-                # end value goes on top (found sooner, it prunes more).
-                for side in range(2):
-                    left = (side == 1) == (fa <= fb)
-                    if left:
-                        sa[sp], sb[sp], sfa[sp], sfb[sp] = a, s, fa, fs
-                        sda[sp], sdb[sp] = da, ds
-                    else:
-                        sa[sp], sb[sp], sfa[sp], sfb[sp] = s, b, fs, fb
-                        sda[sp], sdb[sp] = ds, db
-                    sm[sp] = m
-                    sdep[sp] = dep + 1
-                    sp += 1
-            if over:
-                break
-        # Cancellation-free polish of the elements that may hold the minimum.
-        best = math.inf
-        for k in range(K):
-            v = val[k]
-            if v <= U * (1.0 + 1e-6) + near_abs:
-                f0, g1, g2 = _eval_precise(Ux, V[k], theta[k])
-                step = -g1 / g2 if g2 > 0.0 else 0.0
-                step = min(max(step, -1e-3), 1e-3)
-                f1, _, _ = _eval_precise(Ux, V[k], theta[k] + step)
-                v = f1 if f1 < f0 else f0
-            best = min(best, v)
-        out[bi] = best
-        n_open[bi] = opened
-        overflow[bi] = over
+        out[bi], n_open[bi], overflow[bi] = _one_pose(
+            bi, pts, A, c, Q, p0, V, rv, tol, near_abs, newton_steps, max_rounds, cap
+        )
