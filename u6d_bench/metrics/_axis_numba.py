@@ -17,7 +17,10 @@ for one pose at a time in a ``prange`` task instead of for all problems at once 
 * the same cancellation-free polish (:func:`u6d_bench.metrics.axis.polish`) at the end.
 
 The result is the global minimum to within the same tolerance; after the polish both
-implementations agree to floating-point rounding. Float64 throughout, no fastmath.
+implementations agree to floating-point rounding (measured: ~1e-15 relative), except for
+sub-micrometre values, where the fast form's own rounding (``~sqrt(8 eps C)``, ~1e-8 m)
+lets either stop at a slightly different angle (differences seen: < 1e-10 m). Float64
+throughout, no fastmath; the sums run in point order (numpy's are pairwise).
 """
 
 from __future__ import annotations

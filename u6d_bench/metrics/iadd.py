@@ -8,7 +8,9 @@ which would be ADD-S-like). By the paper's four cases of the symmetry group ``G`
 2. a finite group: the minimum over the group (``= ACPD``);
 3. a continuous axis, with or without discrete flips: for each discrete element the
    objective is a 1-D function of the turn angle, minimised *exactly* (to within
-   ``1e-9`` x the object's size) by :mod:`u6d_bench.metrics.axis`;
+   ``1e-9`` x the object's size) by :mod:`u6d_bench.metrics.axis`'s branch and bound
+   (compiled per pose by :mod:`u6d_bench.metrics._axis_numba` when numba is installed,
+   see :func:`u6d_bench.geometry.jit.use_numba`; same values to rounding);
 4. a sphere: the distance between the estimated and true centres, ``|| P_e c - P_g c ||``.
    It is the infimum over all rotations about ``c`` exactly when the evaluation points'
    centroid is ``c`` (Jensen: ``mean ||Q y + w|| >= ||Q mean(y) + w|| = ||w||``); with the
