@@ -111,3 +111,18 @@ def test_split_name_finds_the_registered_bundle(files, lmo_bundle, tmp_path, mon
     assert s["bundle"]["split"] == "lmo-test" and s["bundle"]["sha256"] == lmo_bundle.sha256
     r = CliRunner().invoke(validate_main, [str(files / "bad.csv"), "--split", "lmo-test"])
     assert r.exit_code == 1 and "bad.csv:6:" in r.output
+
+
+def test_large_jobs_without_numba_get_a_note(files, lmo_bundle, monkeypatch, tmp_path):
+    from u6d_bench.cli import eval as eval_cli
+    from u6d_bench.geometry import jit
+
+    monkeypatch.setattr(eval_cli, "LARGE_JOB_ROWS", 1)
+    monkeypatch.setattr(jit, "_numba_ok", False)
+    monkeypatch.delenv(jit.ENV_VAR, raising=False)
+    args = (files / "good.csv", "--bundle", lmo_bundle.path, "--no-plots", "--metrics", "ADD",
+            "--out", tmp_path)
+    r = run(*args)
+    assert r.exit_code == 0 and 'u6d-bench[fast]' in r.output
+    monkeypatch.setenv(jit.ENV_VAR, "numpy")  # chosen on purpose: no note
+    assert "u6d-bench[fast]" not in run(*args).output

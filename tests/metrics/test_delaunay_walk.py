@@ -5,6 +5,9 @@ Every case is checked against brute force (all pairs) and against the KD-tree pa
 
 from __future__ import annotations
 
+import os
+from unittest import mock
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -123,14 +126,19 @@ def test_walk_is_exact_on_random_small_sets(seed, n, scale):
     pts[: n // 3] = np.round(pts[: n // 3] / scale * 2) * scale / 2
     poses = mixed_poses(20, rng)
     brute = brute_add_s(*poses, pts)
-    np.testing.assert_allclose(add_s(*poses, pts), brute, rtol=1e-12, atol=1e-15)
+    with mock.patch.dict(os.environ, {jit.ENV_VAR: "numba"}):
+        walked = add_s(*poses, pts)
+    np.testing.assert_allclose(walked, brute, rtol=1e-12, atol=1e-15)
 
 
 def test_kernel_switch(monkeypatch):
     monkeypatch.setenv(jit.ENV_VAR, "numpy")
     assert not jit.use_numba()
     monkeypatch.setenv(jit.ENV_VAR, "auto")
-    assert jit.use_numba()
+    assert jit.use_numba() and jit.use_numba(jit.AUTO_MIN_WORK)
+    assert not jit.use_numba(jit.AUTO_MIN_WORK - 1)  # small jobs: not worth loading
+    monkeypatch.setenv(jit.ENV_VAR, "numba")
+    assert jit.use_numba(1)
     monkeypatch.setenv(jit.ENV_VAR, "fortran")
     with pytest.raises(U6DError, match="U6D_KERNELS"):
         jit.use_numba()

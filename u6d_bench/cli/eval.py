@@ -8,6 +8,10 @@ from pathlib import Path
 import click
 
 from u6d_bench.cli._common import friendly_errors
+from u6d_bench.geometry.jit import missing_numba_hint
+
+#: From this many rows on, `u6d-eval` suggests the compiled kernels when numba is missing.
+LARGE_JOB_ROWS = 10_000
 
 
 def _stem(path: Path) -> str:
@@ -114,6 +118,9 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
         info = {"path": str(path), "sha256": sha256_of(path), "rows": report.n_rows,
                 "valid_rows": len(table), "dropped_invalid_rows": dropped,
                 "skip_invalid_rows": bool(skip_invalid_rows), "warnings": len(report.warnings)}
+        hint = missing_numba_hint() if talk and len(table) >= LARGE_JOB_ROWS else None
+        if hint:
+            click.echo(f"note: {hint}", err=True)
         if talk:
             with click.progressbar(length=1, label=f"scoring {label}", file=sys.stderr,
                                    show_pos=True) as bar:

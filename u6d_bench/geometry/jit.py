@@ -5,8 +5,13 @@ numba implementation, installed by the ``fast`` extra, and a pure-numpy one that
 always there. Both compute the same exact values (to floating-point rounding); the
 compiled one is ~5-20x faster on the test-set sizes of the benchmark.
 
-``U6D_KERNELS`` chooses: ``auto`` (default: numba when it imports), ``numba`` (required:
-an error when it is missing) or ``numpy`` (never compile; e.g. to cross-check).
+``U6D_KERNELS`` chooses: ``auto`` (default: numba when it imports and the call is large
+enough, see :data:`AUTO_MIN_WORK`), ``numba`` (always; an error when it is missing) or
+``numpy`` (never compile; e.g. to cross-check).
+
+The compiled code is cached on disk (numba's ``cache=True``: beside the package, or in
+the user's cache folder when that is read-only), so only an installation's first large
+evaluation pays the compilation (~20 s for all kernels; ~1 s to load them afterwards).
 """
 
 from __future__ import annotations
@@ -21,6 +26,10 @@ ENV_VAR = "U6D_KERNELS"
 #: Parallel numba kernels are launched one at a time: numba's default threading layer
 #: does not allow concurrent launches from several Python threads.
 KERNEL_LOCK = threading.Lock()
+
+#: In ``auto`` mode, calls with less work than this many (pose, point) pairs stay on
+#: numpy: a small job would spend longer loading (or first compiling) the kernels.
+AUTO_MIN_WORK = 1_000_000
 
 _numba_ok: bool | None = None
 
@@ -37,8 +46,15 @@ def _numba_importable() -> bool:
     return _numba_ok
 
 
-def use_numba() -> bool:
-    """True when the compiled kernels should run (see the module docstring)."""
+def use_numba(work: int | None = None) -> bool:
+    """True when the compiled kernels should run (see the module docstring).
+
+    Parameters
+    ----------
+    work : int, optional
+        The call's size in (pose, point) pairs; in ``auto`` mode a call below
+        :data:`AUTO_MIN_WORK` runs on numpy. None: size not considered.
+    """
     mode = os.environ.get(ENV_VAR, "auto").strip().lower()
     if mode == "numpy":
         return False
@@ -53,4 +69,15 @@ def use_numba() -> bool:
             f"{ENV_VAR}=numba but numba is not installed",
             hint='pip install "u6d-bench[fast]" (or unset U6D_KERNELS to use numpy).',
         )
+    if mode == "auto" and work is not None and work < AUTO_MIN_WORK:
+        return False
     return ok
+
+
+def missing_numba_hint() -> str | None:
+    """A one-line note for large jobs when numba would help but is not installed."""
+    mode = os.environ.get(ENV_VAR, "auto").strip().lower()
+    if mode == "auto" and not _numba_importable():
+        return ('scoring with the numpy kernels; `pip install "u6d-bench[fast]"` (numba) '
+                "scores large result files 5-20x faster, with the same values.")
+    return None

@@ -163,7 +163,7 @@ class ModelIndex:
         out = np.empty(len(A))
         if len(A) == 0:
             return out
-        graph = self.walk_graph if use_numba() else None
+        graph = self.walk_graph if use_numba(len(A) * len(pts)) else None
         if graph is not None:
             from u6d_bench.geometry._walk_numba import mean_nearest_distance
 

@@ -41,7 +41,7 @@ def add(R_e, t_e, R_g, t_g, points) -> np.ndarray:
         Metres.
     """
     R_e, t_e, R_g, t_g, pts = check_poses(R_e, t_e, R_g, t_g, points)
-    if use_numba():
+    if use_numba(len(R_e) * len(pts)):
         zero = (np.zeros((1, 3, 3)), np.zeros((1, 3)))
         return _compiled(R_e - R_g, t_e - t_g, *zero, pts, False)
     out = np.empty(len(R_e))
@@ -111,7 +111,7 @@ def _elements(spec: SymmetrySpec, continuous_steps, metric: str):
 
 def _sym_point_distances(R_e, t_e, R_g, t_g, pts, Rs, ts, reduce: str) -> np.ndarray:
     """min over elements k of reduce_x || P_e x - P_g S_k x ||, for stacks of elements."""
-    if use_numba():
+    if use_numba(len(R_e) * len(pts) * len(Rs)):
         # In the ground truth's model frame: || (A - R_k) x + (c - t_k) ||.
         A, c = relative_pose(R_g, t_g, R_e, t_e)
         return _compiled(A, c, Rs, ts, pts, reduce != "mean")

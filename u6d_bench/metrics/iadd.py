@@ -97,7 +97,8 @@ def axis_min(R_e, t_e, R_g, t_g, pts, spec, kind: str, compiled=None) -> np.ndar
         Metres. Both implementations give the same values to floating-point rounding.
     """
     if compiled is None:
-        compiled = kind == "mean" and use_numba()
+        # A pose's axis search costs a few ADDs: weigh its work accordingly.
+        compiled = kind == "mean" and use_numba(3 * len(R_e) * len(pts) * len(spec.R))
     if compiled:
         return _axis_mean_min_numba(R_e, t_e, R_g, t_g, pts, spec)
     K = len(spec.R)
