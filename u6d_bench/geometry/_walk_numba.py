@@ -68,37 +68,3 @@ def mean_nearest_distance(sites, ptr, nb, nbxyz, start, pts, A, c, out):  # prag
             total += np.sqrt(best)
         out[b] = total / N
 
-
-@njit(parallel=True, cache=True)
-def nearest_sites(sites, ptr, nb, nbxyz, queries, start, dist, index):  # pragma: no cover
-    """Nearest site of each query (walks in chunks, each from the previous answer).
-
-    ``dist`` (M,) and ``index`` (M,) are written with the Euclidean distance (metres) and
-    the site index. ``start`` is the first walk's site.
-    """
-    M = queries.shape[0]
-    n_chunks = 64
-    step = (M + n_chunks - 1) // n_chunks
-    for k in prange(n_chunks):
-        cur = start
-        for i in range(k * step, min(M, (k + 1) * step)):
-            q0, q1, q2 = queries[i, 0], queries[i, 1], queries[i, 2]
-            e0 = q0 - sites[cur, 0]
-            e1 = q1 - sites[cur, 1]
-            e2 = q2 - sites[cur, 2]
-            best = e0 * e0 + e1 * e1 + e2 * e2
-            while True:
-                jbest = -1
-                for j in range(ptr[cur], ptr[cur + 1]):
-                    e0 = q0 - nbxyz[j, 0]
-                    e1 = q1 - nbxyz[j, 1]
-                    e2 = q2 - nbxyz[j, 2]
-                    dd = e0 * e0 + e1 * e1 + e2 * e2
-                    if dd < best:
-                        best = dd
-                        jbest = j
-                if jbest < 0:
-                    break
-                cur = nb[jbest]
-            dist[i] = np.sqrt(best)
-            index[i] = cur
