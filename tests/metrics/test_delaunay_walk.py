@@ -148,3 +148,22 @@ def test_kernel_switch(monkeypatch):
         jit.use_numba()
     monkeypatch.setenv(jit.ENV_VAR, "auto")
     assert not jit.use_numba()
+
+
+def test_kernels_compile_without_a_writable_cache(monkeypatch):
+    import numba
+
+    real = numba.njit
+
+    def no_cache_location(*args, cache=False, **kw):
+        if cache:
+            raise RuntimeError("cannot cache function 'f': no locator available for file 'x'")
+        return real(*args, **kw)
+
+    monkeypatch.setattr(numba, "njit", no_cache_location)
+
+    @jit.njit_cached()
+    def twice(x):
+        return 2 * x
+
+    assert twice(21) == 42

@@ -7,10 +7,12 @@ Imported only when :func:`u6d_bench.geometry.jit.use_numba` is true. See
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
+
+from u6d_bench.geometry.jit import njit_cached
 
 
-@njit(parallel=True, cache=True)
+@njit_cached(parallel=True)
 def mean_nearest_distance(sites, ptr, nb, nbxyz, start, pts, A, c, out):  # pragma: no cover
     """``out[b] = mean_i min_j || A_b pts_i + c_b - sites_j ||`` by greedy Delaunay walks.
 

@@ -81,3 +81,20 @@ def missing_numba_hint() -> str | None:
         return ('scoring with the numpy kernels; `pip install "u6d-bench[fast]"` (numba) '
                 "scores large result files 5-20x faster, with the same values.")
     return None
+
+
+def njit_cached(**options):
+    """``numba.njit(cache=True, **options)``, or without the disk cache where none can be
+    written (read-only install and home): numba refuses ``cache=True`` there at import.
+
+    Only the kernel modules call this (they are imported when numba is installed).
+    """
+    import numba
+
+    def decorate(fn):
+        try:
+            return numba.njit(cache=True, **options)(fn)
+        except RuntimeError:  # "cannot cache function ...: no locator available"
+            return numba.njit(cache=False, **options)(fn)
+
+    return decorate

@@ -28,7 +28,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
+
+from u6d_bench.geometry.jit import njit_cached
 
 _TWO_PI = 2.0 * math.pi
 
@@ -39,7 +41,7 @@ def stack_capacity(max_rounds: int) -> int:
     return 4 + int(max_rounds) + 8
 
 
-@njit(cache=True, error_model="numpy")
+@njit_cached(error_model="numpy")
 def _eval_fast(al, be, C, theta, second):  # pragma: no cover
     """Mean distance, its derivative and (if ``second``) its 2nd derivative at ``theta``.
 
@@ -67,7 +69,7 @@ def _eval_fast(al, be, C, theta, second):  # pragma: no cover
     return sg / n, sgp / n, sgpp / n
 
 
-@njit(cache=True, error_model="numpy")
+@njit_cached(error_model="numpy")
 def _eval_precise(Ux, Vk, theta):  # pragma: no cover
     """Value, derivative and 2nd derivative from ``|u - Rot(theta) v|`` (no cancellation)."""
     n = Ux.shape[0]
@@ -92,7 +94,7 @@ def _eval_precise(Ux, Vk, theta):  # pragma: no cover
     return sg / n, sgp / n, sgpp / n
 
 
-@njit(cache=True, error_model="numpy")
+@njit_cached(error_model="numpy")
 def _interval_bounds(al, be, C, rho, lip, a, b, work_m, work_d):  # pragma: no cover
     """Lower bounds on [a, b] of f'' and of f (``AxisProblems.interval_bounds``, "mean").
 
@@ -125,7 +127,7 @@ def _interval_bounds(al, be, C, rho, lip, a, b, work_m, work_d):  # pragma: no c
     return sm / n, sd / n
 
 
-@njit(cache=True, error_model="numpy")
+@njit_cached(error_model="numpy")
 def _envelope(h, fa, fb, da, db, m):  # pragma: no cover
     """Min over tau in [0, h] of the max of the two minorants, and its argmin (from a).
 
@@ -160,7 +162,7 @@ def _envelope(h, fa, fb, da, db, m):  # pragma: no cover
     return best, arg
 
 
-@njit(cache=True, error_model="numpy")
+@njit_cached(error_model="numpy")
 def _one_pose(
     bi, pts, A, c, Q, p0, V, rv, tol, near_abs, newton_steps, max_rounds, cap
 ):  # pragma: no cover
@@ -345,7 +347,7 @@ def _one_pose(
     return best, opened, over
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
+@njit_cached(parallel=True, error_model="numpy")
 def axis_mean_min(
     pts, A, c, Q, p0, V, tol, near_abs, newton_steps, max_rounds, cap, out, n_open, overflow
 ):  # pragma: no cover

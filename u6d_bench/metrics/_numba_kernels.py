@@ -7,10 +7,12 @@ implementation in :mod:`u6d_bench.metrics.distances` computes the same values.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
+
+from u6d_bench.geometry.jit import njit_cached
 
 
-@njit(parallel=True, cache=True)
+@njit_cached(parallel=True)
 def min_reduced_distance(A, c, Rs, ts, pts, use_max, out):  # pragma: no cover
     """``out[b] = min_k reduce_i || (A_b - Rs_k) x_i + (c_b - ts_k) ||`` (metres).
 
