@@ -111,7 +111,7 @@ def test_flat_point_sets_have_no_walk_graph():
     rng = np.random.default_rng(0)
     assert model_index(_flat(rng)).walk_graph is None
     graph = model_index(_sphere(rng)).walk_graph
-    sites, ptr, nb, nbxyz, site_of = graph
+    sites, ptr, nb, nbxyz = graph
     assert len(ptr) == len(sites) + 1 and ptr[-1] == len(nb)
     np.testing.assert_array_equal(nbxyz, sites[nb])
 

@@ -46,6 +46,17 @@ def _numba_importable() -> bool:
     return _numba_ok
 
 
+def _mode() -> str:
+    """The ``U6D_KERNELS`` choice, checked."""
+    mode = os.environ.get(ENV_VAR, "auto").strip().lower()
+    if mode not in ("auto", "numba", "numpy"):
+        raise U6DError(
+            f"{ENV_VAR}={mode!r} is not a kernel choice",
+            hint=f"set {ENV_VAR} to auto, numba or numpy (or unset it).",
+        )
+    return mode
+
+
 def use_numba(work: int | None = None) -> bool:
     """True when the compiled kernels should run (see the module docstring).
 
@@ -55,14 +66,9 @@ def use_numba(work: int | None = None) -> bool:
         The call's size in (pose, point) pairs; in ``auto`` mode a call below
         :data:`AUTO_MIN_WORK` runs on numpy. None: size not considered.
     """
-    mode = os.environ.get(ENV_VAR, "auto").strip().lower()
+    mode = _mode()
     if mode == "numpy":
         return False
-    if mode not in ("auto", "numba"):
-        raise U6DError(
-            f"{ENV_VAR}={mode!r} is not a kernel choice",
-            hint=f"set {ENV_VAR} to auto, numba or numpy (or unset it).",
-        )
     ok = _numba_importable()
     if mode == "numba" and not ok:
         raise U6DError(
@@ -76,8 +82,7 @@ def use_numba(work: int | None = None) -> bool:
 
 def missing_numba_hint() -> str | None:
     """A one-line note for large jobs when numba would help but is not installed."""
-    mode = os.environ.get(ENV_VAR, "auto").strip().lower()
-    if mode == "auto" and not _numba_importable():
+    if _mode() == "auto" and not _numba_importable():
         return ('scoring with the numpy kernels; `pip install "u6d-bench[fast]"` (numba) '
                 "scores large result files 5-20x faster, with the same values.")
     return None

@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from u6d_bench.errors import U6DError
+from u6d_bench.geometry.transforms import stacked_transform
 
 #: Number of model indices kept (LRU); a test set has at most a few dozen objects.
 CACHE_SIZE = 128
@@ -125,7 +126,10 @@ class ModelIndex:
     # -------------------------------------------------------------- Delaunay walk
     @property
     def walk_graph(self) -> tuple | None:
-        """(sites (S,3), ptr (S+1,), nb (E,), nbxyz (E,3), site of each point (N,)), or None.
+        """(sites (S,3), ptr (S+1,), nb (E,), nbxyz (E,3)), or None.
+
+        ``sites`` are the distinct points, ``ptr``/``nb`` their CSR adjacency and ``nbxyz``
+        ``sites[nb]``.
 
         None when the points span no volume (flat or collinear), where walks cannot run.
         """
@@ -167,17 +171,15 @@ class ModelIndex:
         if graph is not None:
             from u6d_bench.geometry._walk_numba import mean_nearest_distance
 
-            sites, ptr, nb, nbxyz, site_of = graph
-            start = int(site_of[int(np.argmin(np.linalg.norm(self.points - pts[0], axis=1)))])
+            sites, ptr, nb, nbxyz = graph
+            start = int(np.argmin(np.linalg.norm(sites - pts[0], axis=1)))  # any site is exact
             with KERNEL_LOCK:
                 mean_nearest_distance(sites, ptr, nb, nbxyz, start, pts, A, c, out)
             return out
         step = max(1, QUERY_CHUNK // len(pts))
         for s in range(0, len(A), step):
             # (N, b, 3): each point's queries adjacent, which keeps the tree's caches warm.
-            a = A[s : s + step]
-            M = np.ascontiguousarray(np.swapaxes(a, 1, 2)).transpose(1, 0, 2).reshape(3, -1)
-            Q = (pts @ M).reshape(len(pts), len(a), 3) + c[None, s : s + step]
+            Q = stacked_transform(pts, A[s : s + step], c[s : s + step])
             d = self.query(Q.reshape(-1, 3))[0]
             out[s : s + step] = d.reshape(len(pts), -1).mean(axis=0)
         return out
@@ -287,8 +289,7 @@ def _walk_graph(points: np.ndarray) -> tuple | None:
     """The Delaunay walk's graph of a point set (see :attr:`ModelIndex.walk_graph`)."""
     from scipy.spatial import Delaunay, QhullError
 
-    sites, site_of = np.unique(points, axis=0, return_inverse=True)
-    site_of = site_of.reshape(-1)
+    sites = np.unique(points, axis=0)
     n = len(sites)
     if n < 5:
         return None
@@ -301,8 +302,8 @@ def _walk_graph(points: np.ndarray) -> tuple | None:
     except (QhullError, ValueError):
         return None
     indptr, nbrs = tri.vertex_neighbor_vertices
-    src = [np.repeat(np.arange(n), np.diff(indptr)), nbrs]
-    dst = [nbrs, np.repeat(np.arange(n), np.diff(indptr))]
+    own = np.repeat(np.arange(n), np.diff(indptr))
+    src, dst = [own, nbrs], [nbrs, own]
     # qhull leaves out points within its precision of another ("coplanar"); link them to
     # their nearest neighbours so that walks can reach them.
     left_out = np.unique(np.asarray(tri.coplanar, dtype=np.int64).reshape(-1, 3)[:, 0])
@@ -312,9 +313,9 @@ def _walk_graph(points: np.ndarray) -> tuple | None:
 
         _, knn = cKDTree(sites).query(sites[left_out], k=k + 1)
         knn = np.asarray(knn).reshape(-1)
-        own = np.repeat(left_out, k + 1)
-        src += [own, knn]
-        dst += [knn, own]
+        lo = np.repeat(left_out, k + 1)
+        src += [lo, knn]
+        dst += [knn, lo]
     src, dst = np.concatenate(src).astype(np.int64), np.concatenate(dst).astype(np.int64)
     keep = src != dst
     edge = np.unique(src[keep] * n + dst[keep])
@@ -323,7 +324,7 @@ def _walk_graph(points: np.ndarray) -> tuple | None:
     np.cumsum(np.bincount(src, minlength=n), out=ptr[1:])
     nb = dst.astype(np.int32)
     nbxyz = np.ascontiguousarray(sites[nb])
-    return sites, ptr, nb, nbxyz, site_of
+    return sites, ptr, nb, nbxyz
 
 
 def model_index(points: np.ndarray) -> ModelIndex:

@@ -59,6 +59,18 @@ def from_matrix(T: np.ndarray):
     return T[..., :3, :3].copy(), T[..., :3, 3].copy()
 
 
+def stacked_transform(points: np.ndarray, A: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """``A_b x_n + c_b`` for every pose b and point n, as one GEMM.
+
+    Returns an (N, b, 3) array (point-major, which keeps each point's queries adjacent).
+    """
+    b = len(A)
+    M = np.ascontiguousarray(np.swapaxes(A, 1, 2)).transpose(1, 0, 2).reshape(3, 3 * b)
+    out = (points @ M).reshape(len(points), b, 3)
+    out += c[None]
+    return out
+
+
 def rotation_about_axis(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """Rodrigues rotation matrices.
 

@@ -1,11 +1,17 @@
-"""Input checks and batching shared by the pose-error functions."""
+"""Input checks and batching shared by the pose-error functions.
+
+``stacked_transform`` (from :mod:`u6d_bench.geometry.transforms`) is re-exported here.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
 from u6d_bench.errors import U6DError
-from u6d_bench.geometry.transforms import orthonormality_error
+from u6d_bench.geometry.transforms import orthonormality_error, stacked_transform
+
+__all__ = ["CHUNK_PAIRS", "ROT_TOL", "check_points", "check_poses", "check_rotations",
+           "check_translations", "chunks", "point_scale", "relative_pose", "stacked_transform"]
 
 #: Work arrays hold about this many (pose, point) pairs; peak memory is a small multiple
 #: of 8 x 3 x this many bytes (~100 MB), whatever the batch size.
@@ -100,18 +106,6 @@ def relative_pose(R_a, t_a, R_b, t_b):
     """``A^-1 ∘ B`` for stacks: maps B's model frame into A's (``R_a^T R_b``, ...)."""
     Rt = np.swapaxes(R_a, -1, -2)
     return Rt @ R_b, np.einsum("bij,bj->bi", Rt, t_b - t_a)
-
-
-def stacked_transform(points: np.ndarray, A: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """``A_b x_n + c_b`` for every pose b and point n, as one GEMM.
-
-    Returns an (N, b, 3) array (point-major, which keeps each point's queries adjacent).
-    """
-    b = len(A)
-    M = np.ascontiguousarray(np.swapaxes(A, 1, 2)).transpose(1, 0, 2).reshape(3, 3 * b)
-    out = (points @ M).reshape(len(points), b, 3)
-    out += c[None]
-    return out
 
 
 def point_scale(points: np.ndarray) -> float:

@@ -56,6 +56,14 @@ def _check_spec(spec) -> SymmetrySpec:
     return spec
 
 
+def _ground_truth_side(pts, spec: SymmetrySpec, Q, p0) -> np.ndarray:
+    """``v_i^k = Q (R_k x_i + t_k - p0)`` for every discrete element k: (K, N, 3).
+
+    The ground-truth side of the axis problems, the same for every pose.
+    """
+    return np.einsum("ij,knj->kni", Q, np.einsum("kij,nj->kni", spec.R, pts) + spec.t[:, None] - p0)
+
+
 def axis_problems(R_e, t_e, R_g, t_g, pts, spec: SymmetrySpec):
     """The 1-D problems of a case-3 spec for a chunk of poses.
 
@@ -67,7 +75,7 @@ def axis_problems(R_e, t_e, R_g, t_g, pts, spec: SymmetrySpec):
     b = len(A)
     Uq = stacked_transform(pts, Q[None] @ A, (c - p0) @ Q.T)  # (N, b, 3)
     Uq = np.ascontiguousarray(Uq.transpose(1, 0, 2))  # (b, N, 3)
-    V = np.einsum("ij,knj->kni", Q, np.einsum("kij,nj->kni", spec.R, pts) + spec.t[:, None] - p0)
+    V = _ground_truth_side(pts, spec, Q, p0)
     K = len(V)
     U_p = np.repeat(Uq, K, axis=0)
     V_p = np.tile(V, (b, 1, 1))
@@ -127,10 +135,7 @@ def _axis_mean_min_numba(R_e, t_e, R_g, t_g, pts, spec) -> np.ndarray:
     tol = REL_TOL * scale
     Q = _axis.axis_basis(spec.axis)
     p0 = np.asarray(spec.axis_point, dtype=np.float64)
-    # The ground-truth side of every problem does not depend on the pose: (K, N, 3).
-    V = np.ascontiguousarray(
-        (np.einsum("kij,nj->kni", spec.R, pts) + spec.t[:, None] - p0) @ Q.T
-    )
+    V = np.ascontiguousarray(_ground_truth_side(pts, spec, Q, p0))
     A, c = relative_pose(R_g, t_g, R_e, t_e)
     B = len(A)
     out = np.empty(B)
