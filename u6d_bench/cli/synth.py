@@ -15,7 +15,8 @@ from u6d_bench.cli._common import friendly_errors
     default="tiny",
     show_default=True,
     help="tiny (3 scenes x 4 frames, 640x480, the default benchmark), small (10 x 10, "
-    "640x480) or medium (30 x 20, 1280x720).",
+    "640x480), medium (30 x 20, 1280x720), clutter (20 x 10, 640x480: GraspNet-like piles "
+    "of textured objects, settled by MuJoCo) or clutter-tiny (3 x 4).",
 )
 @click.option("--seed", default=0, show_default=True, type=int, help="Same seed, same bytes.")
 @click.option(
@@ -49,9 +50,19 @@ from u6d_bench.cli._common import friendly_errors
     type=click.Path(file_okay=False),
     help="New or empty folder (an earlier synthetic tree there is replaced).",
 )
+@click.option(
+    "--layout",
+    type=click.Choice(["auto", "pile", "packed", "rules"]),
+    default="auto",
+    show_default=True,
+    help="auto: the preset's (clutter presets: a MuJoCo-settled pile, or 'packed' without "
+    "MuJoCo); pile: require MuJoCo; packed: stable poses, footprints touching; rules: "
+    "stable poses, footprints apart.",
+)
 @click.option("-q", "--quiet", is_flag=True, help="No progress lines.")
 @friendly_errors
-def synth(preset, seed, object_set, camera, no_noise, scenes, frames, workers, out_dir, quiet):
+def synth(preset, seed, object_set, camera, no_noise, scenes, frames, workers, layout, out_dir,
+          quiet):
     """Render RGB-D frames of objects resting on a table and write a BOP tree.
 
     The tree (models/ with models_info.json, <split>/<scene>/scene_gt.json,
@@ -78,5 +89,6 @@ def synth(preset, seed, object_set, camera, no_noise, scenes, frames, workers, o
         frames=frames,
         workers=workers,
         progress=say,
+        layout=layout,
     )
     click.echo(f"wrote {path} ({time.perf_counter() - t0:.1f} s)")

@@ -21,6 +21,7 @@ from u6d_bench.datasets.synth.objects import OBJECT_SETS, get_object, load_objec
 from u6d_bench.datasets.synth.presets import Preset, camera_for, get_preset
 from u6d_bench.datasets.synth.render import Camera, render
 from u6d_bench.datasets.synth.shading import shade
+from u6d_bench.datasets.synth.textures import albedo_at, texture_for
 from u6d_bench.errors import U6DError
 
 FORMAT = "u6d-synth/1"
@@ -100,6 +101,7 @@ def make_synthetic(
     frames: int | None = None,
     workers: int = 1,
     progress: Callable[[str], None] | None = None,
+    layout: str = "auto",
 ) -> Path:
     """Generate the synthetic benchmark (RGB-D frames with exact GT) as a BOP tree.
 
@@ -125,6 +127,9 @@ def make_synthetic(
         Scenes rendered in parallel processes (the bytes do not depend on it).
     progress : callable, optional
         Called with a short line after each scene.
+    layout : str
+        "auto" (the preset's layout; a "pile" preset falls back to "packed" without
+        MuJoCo, with a warning), "pile", "packed" or "rules" (see :func:`layout_engine`).
 
     Returns
     -------
@@ -149,6 +154,14 @@ def make_synthetic(
     # Absolute, so that "." or "sub/.." still puts the temporary folder beside the tree.
     out_dir = Path(out_dir).resolve()
     _prepare_out_dir(out_dir)
+    engine = layout_engine(pre, layout)
+    if layout == "auto" and engine != pre.layout:
+        import warnings
+
+        warnings.warn(
+            f"preset {pre.name} settles its piles with MuJoCo, which is not installed: "
+            f"using the rule-based '{engine}' layout instead (objects touch but do not "
+            'lean or stack; pip install "u6d-bench[physics]" for real piles)', stacklevel=2)
 
     try:
         tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
@@ -172,6 +185,7 @@ def make_synthetic(
             n_frames,
             int(workers),
             progress,
+            engine,
         )
         if out_dir.exists():
             shutil.rmtree(out_dir)
@@ -196,6 +210,56 @@ def _table_xy(r, rays: np.ndarray, R_w2c: np.ndarray, t_w2c: np.ndarray) -> np.n
     return (pts_c - t_w2c) @ R_w2c[:, :2]  # x_w = R^T (x_c - t)
 
 
+def layout_engine(pre: Preset, layout: str = "auto") -> str:
+    """How scenes of ``pre`` are laid out: "rules", "pile" (MuJoCo) or "packed".
+
+    ``layout`` "auto" takes the preset's choice, falling back from "pile" to "packed"
+    where MuJoCo is not installed; "pile" requires MuJoCo; "rules"/"packed" force those.
+    """
+    from u6d_bench.datasets.synth.physics import engine_version
+
+    if layout not in ("auto", "pile", "packed", "rules"):
+        raise U6DError(f"unknown layout {layout!r}", hint="use auto, pile, packed or rules.")
+    if layout == "auto":
+        layout = pre.layout
+        if layout == "pile" and engine_version() is None:
+            return "packed"
+    return layout
+
+
+def _place(pre: Preset, chosen: list[int], rng, layout: str):
+    if layout == "pile":
+        from u6d_bench.datasets.synth.physics import settle_pile
+
+        return settle_pile(chosen, rng)
+    if layout == "packed":
+        return _layout.place_objects(chosen, rng, gap_m=0.0, fill=0.65)
+    return _layout.place_objects(chosen, rng)
+
+
+def _layout_label(engine: str) -> str:
+    from u6d_bench.datasets.synth.physics import engine_version
+
+    return f"pile ({engine_version()})" if engine == "pile" else engine
+
+
+@cache
+def _texture(obj):
+    return texture_for(obj.obj_id, obj.color, obj.spec)
+
+
+def _object_albedo(r, rays, poses, textures, objs) -> np.ndarray:
+    """Per-pixel albedo (H, W, 3) of the textured objects (0 elsewhere)."""
+    out = np.zeros(r.label.shape + (3,), dtype=np.float32)
+    for k, ((R, t), tex, obj) in enumerate(zip(poses, textures, objs)):
+        pix = r.label == k
+        if not pix.any():
+            continue
+        pts_c = rays[pix] * r.depth[pix][:, None]
+        out[pix] = albedo_at(tex, obj.spec, (pts_c - t) @ R, seed=obj.obj_id)
+    return out
+
+
 def _write_scene(root: Path, scene_id: int, job: dict) -> tuple[list, dict, str]:
     """Render and write one scene; returns its test targets, summary and a progress line.
 
@@ -214,7 +278,7 @@ def _write_scene(root: Path, scene_id: int, job: dict) -> tuple[list, dict, str]
     lo, hi = pre.objects
     n_obj = min(int(rng.integers(lo, hi + 1)), len(ids))
     chosen = sorted(int(i) for i in rng.choice(ids, size=n_obj, replace=False))
-    placements, region = _layout.place_objects(chosen, rng)
+    placements, region = _place(pre, chosen, rng, job["layout"])
     el = np.radians(rng.uniform(35.0, 75.0))
     az = rng.uniform(0.0, 2.0 * np.pi)
     light_w = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
@@ -229,13 +293,15 @@ def _write_scene(root: Path, scene_id: int, job: dict) -> tuple[list, dict, str]
         (sdir / sub).mkdir(parents=True, exist_ok=True)
     scene_gt, scene_cam, scene_info = {}, {}, {}
     albedos = np.array([objects[p.obj_id].color for p in placements])
+    textures = [_texture(objects[p.obj_id]) for p in placements] if pre.textured else None
     for im_id in range(n_frames):
         Rc, tc = R_w2c[im_id], t_w2c[im_id]
         frame_rng = np.random.default_rng([seed, scene_id, im_id, 1])
-        gts, draw = [], []
+        gts, draw, poses = [], [], []
         for p in placements:
             R, t = _w.round_pose(Rc @ p.R, Rc @ p.t + tc)
             gts.append(_w.gt_entry(p.obj_id, R, t))
+            poses.append((R, t))
             m = meshes[p.obj_id]
             draw.append((m.vertices @ R.T + t, m.faces, m.normals @ R.T))
         n_c = Rc[:, 2]  # world z (the table normal) in the camera frame
@@ -243,8 +309,13 @@ def _write_scene(root: Path, scene_id: int, job: dict) -> tuple[list, dict, str]
         depth = r.depth
         if sensor is not None:
             depth = apply_depth_noise(depth, r.normal, K, sensor, frame_rng)
+        albedo_img = None
+        if textures is not None:
+            albedo_img = _object_albedo(r, rays, poses, textures, [objects[p.obj_id] for p in
+                                                                   placements])
         rgb = shade(
-            r.label, r.normal, albedos, _table_xy(r, rays, Rc, tc), table_base, Rc @ light_w
+            r.label, r.normal, albedos, _table_xy(r, rays, Rc, tc), table_base, Rc @ light_w,
+            albedo_img,
         )
         if sensor is not None:
             rgb8 = apply_rgb_noise(rgb, sensor, frame_rng)
@@ -295,11 +366,18 @@ def _generate(
     n_frames,
     workers,
     progress,
+    engine,
 ) -> None:
     objects = load_objects(object_set)
     ids = sorted(objects)
     split = SPLIT_OF_SET[object_set]
-    models_info = _w.write_models(root / "models", objects)
+    colours = None
+    if pre.textured:
+        colours = {
+            oid: albedo_at(_texture(o), o.spec, _w.model_vertices_mm(o) / 1000.0, seed=oid)
+            for oid, o in objects.items()
+        }
+    models_info = _w.write_models(root / "models", objects, vertex_colors=colours)
     K = cam.K
     _w.write_json(
         root / "camera.json",
@@ -322,6 +400,7 @@ def _generate(
         "sensor": sensor,
         "frames": n_frames,
         "ids": ids,
+        "layout": engine,
     }
     results = []
     if workers <= 1 or n_scenes == 1:
@@ -349,6 +428,7 @@ def _generate(
         "generator": f"u6d-bench {__version__}",
         "preset": pre.name,
         "preset_params": pre.to_dict(),
+        "layout": _layout_label(engine),
         "scenes": n_scenes,
         "frames_per_scene": n_frames,
         "seed": seed,
@@ -369,6 +449,7 @@ def _generate(
                 "kind": objects[oid].kind,
                 "source": objects[oid].source,
                 "symmetry": objects[oid].spec.group_name,
+                "texture": _texture(objects[oid]).kind if pre.textured else "uniform",
                 "diameter_mm": models_info[str(oid)]["diameter"],
             }
             for oid in ids

@@ -93,8 +93,12 @@ def place_objects(
     *,
     gap_m: float = 0.03,
     max_tries: int = 400,
+    fill: float = FILL,
 ) -> tuple[list[Placement], float]:
     """Drop objects on the table in random stable poses, footprints ``gap_m`` apart.
+
+    ``fill`` is the fraction of the placement disc that footprint circles may cover
+    (``gap_m=0`` with a high ``fill`` packs them tightly: the cluttered presets' fallback).
 
     Returns
     -------
@@ -113,7 +117,7 @@ def place_objects(
         poses.append((oid, T, c, r))
     radii = np.array([r for *_, r in poses])
     region = max(
-        float(np.sqrt(np.sum((radii + gap_m / 2) ** 2) / FILL)), float(radii.max()) + gap_m
+        float(np.sqrt(np.sum((radii + gap_m / 2) ** 2) / fill)), float(radii.max()) + gap_m
     )
     for _attempt in range(60):
         centers: list[np.ndarray] = []

@@ -31,6 +31,14 @@ class Preset:
     size : (int, int)
         Image width and height: (1280, 720) is the native camera; (640, 480) is its
         centre 960x720 crop scaled by 2/3 (intrinsics scaled to match).
+    layout : str
+        "rules": stable poses, footprints apart (no two objects touch); "pile": a pile
+        settled by MuJoCo (:mod:`~u6d_bench.datasets.synth.physics`), objects touching,
+        leaning on and occluding each other, with "packed" (stable poses, footprints
+        touching) as the fallback where MuJoCo is not installed.
+    textured : bool
+        Procedural textures (stripes, prints, labels, noise; a fifth stay uniform)
+        instead of one uniform colour per object.
     """
 
     name: str
@@ -38,6 +46,8 @@ class Preset:
     frames: int
     objects: tuple[int, int]
     size: tuple[int, int]
+    layout: str = "rules"
+    textured: bool = False
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -47,6 +57,11 @@ PRESETS: dict[str, Preset] = {
     "tiny": Preset("tiny", scenes=3, frames=4, objects=(4, 6), size=(640, 480)),
     "small": Preset("small", scenes=10, frames=10, objects=(4, 8), size=(640, 480)),
     "medium": Preset("medium", scenes=30, frames=20, objects=(5, 8), size=(1280, 720)),
+    # GraspNet-like tabletop piles (8-12 objects requested; capped at the object set's size).
+    "clutter": Preset("clutter", scenes=20, frames=10, objects=(8, 12), size=(640, 480),
+                      layout="pile", textured=True),
+    "clutter-tiny": Preset("clutter-tiny", scenes=3, frames=4, objects=(8, 12),
+                           size=(640, 480), layout="pile", textured=True),
 }
 
 

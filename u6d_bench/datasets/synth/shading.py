@@ -24,6 +24,7 @@ def shade(
     table_xy: np.ndarray | None,
     table_base: np.ndarray,
     light_c: np.ndarray,
+    object_albedo: np.ndarray | None = None,
 ) -> np.ndarray:
     """Shade a rendering.
 
@@ -39,6 +40,9 @@ def shade(
     table_base : (3,) float
     light_c : (3,) float
         Unit direction towards the light, camera frame.
+    object_albedo : (H, W, 3) float, optional
+        Per-pixel albedo of the object pixels (textured objects), replacing ``albedos``
+        there.
 
     Returns
     -------
@@ -54,4 +58,8 @@ def shade(
     tab = label == M
     if table_xy is not None and tab.any():
         light[tab] *= _table_factor(np.asarray(table_xy))
-    return 255.0 * lut[idx] * light[..., None]
+    colour = lut[idx]
+    if object_albedo is not None:
+        obj = (label >= 0) & (label < M)
+        colour[obj] = object_albedo[obj]
+    return 255.0 * colour * light[..., None]

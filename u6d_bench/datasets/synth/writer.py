@@ -121,8 +121,12 @@ def _diameter_mm(obj_id: int) -> float:
     return diameter(model_vertices_mm(get_object(obj_id)).astype(np.float64))
 
 
-def write_models(models_dir: Path, objects: dict[int, SynthObject]) -> dict:
+def write_models(models_dir: Path, objects: dict[int, SynthObject],
+                 vertex_colors: dict[int, np.ndarray] | None = None) -> dict:
     """Write ``obj_XXXXXX.ply`` (mm, binary, normals and colour) and ``models_info.json``.
+
+    ``vertex_colors`` (obj_id -> (V, 3) albedo in [0, 1]) colours textured objects'
+    vertices; the others get their uniform colour.
 
     Returns the models_info content.
     """
@@ -133,8 +137,12 @@ def write_models(models_dir: Path, objects: dict[int, SynthObject]) -> dict:
     for oid, obj in sorted(objects.items()):
         v = model_vertices_mm(obj)
         mesh = trimesh.Trimesh(v.astype(np.float64), obj.mesh.faces, process=False)
-        rgb = np.rint(obj.color * 255).astype(np.uint8)
-        mesh.visual.vertex_colors = np.tile(np.append(rgb, 255), (len(v), 1))
+        if vertex_colors is not None and oid in vertex_colors:
+            rgb = np.rint(np.clip(vertex_colors[oid], 0, 1) * 255).astype(np.uint8)
+            mesh.visual.vertex_colors = np.column_stack([rgb, np.full(len(v), 255, np.uint8)])
+        else:
+            rgb = np.rint(obj.color * 255).astype(np.uint8)
+            mesh.visual.vertex_colors = np.tile(np.append(rgb, 255), (len(v), 1))
         data = trimesh.exchange.ply.export_ply(mesh, encoding="binary", vertex_normal=True)
         (models_dir / f"obj_{oid:06d}.ply").write_bytes(data)
         lo, hi = v.min(axis=0).astype(np.float64), v.max(axis=0).astype(np.float64)
