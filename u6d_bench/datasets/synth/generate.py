@@ -243,6 +243,25 @@ def _layout_label(engine: str) -> str:
     return f"pile ({engine_version()})" if engine == "pile" else engine
 
 
+def _textured_model(obj) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The written model of a textured object: vertices (mm, float32), faces, colours.
+
+    Vertex colours can only hold a texture as fine as the mesh, so the model is
+    subdivided (edge midpoints: the surface, its extremes and so the diameter and the box
+    are unchanged) until its edges are a fifth of the texture's scale.
+    """
+    import trimesh
+
+    tex = _texture(obj)
+    v = _w.model_vertices_mm(obj).astype(np.float64)
+    f = np.asarray(obj.mesh.faces)
+    if tex.kind != "uniform":
+        v, f = trimesh.remesh.subdivide_to_size(v, f, max_edge=1000.0 * tex.scale_m / 5.0,
+                                                 max_iter=6)
+    v = v.astype(np.float32)
+    return v, f, albedo_at(tex, obj.spec, v.astype(np.float64) / 1000.0, seed=obj.obj_id)
+
+
 @cache
 def _texture(obj):
     return texture_for(obj.obj_id, obj.color, obj.spec)
@@ -371,13 +390,8 @@ def _generate(
     objects = load_objects(object_set)
     ids = sorted(objects)
     split = SPLIT_OF_SET[object_set]
-    colours = None
-    if pre.textured:
-        colours = {
-            oid: albedo_at(_texture(o), o.spec, _w.model_vertices_mm(o) / 1000.0, seed=oid)
-            for oid, o in objects.items()
-        }
-    models_info = _w.write_models(root / "models", objects, vertex_colors=colours)
+    textured = {oid: _textured_model(o) for oid, o in objects.items()} if pre.textured else None
+    models_info = _w.write_models(root / "models", objects, textured=textured)
     K = cam.K
     _w.write_json(
         root / "camera.json",

@@ -58,7 +58,7 @@ PRESETS: dict[str, Preset] = {
     "small": Preset("small", scenes=10, frames=10, objects=(4, 8), size=(640, 480)),
     "medium": Preset("medium", scenes=30, frames=20, objects=(5, 8), size=(1280, 720)),
     # GraspNet-like tabletop piles (8-12 objects requested; capped at the object set's size).
-    "clutter": Preset("clutter", scenes=20, frames=10, objects=(8, 12), size=(640, 480),
+    "clutter": Preset("clutter", scenes=20, frames=10, objects=(8, 12), size=(1280, 720),
                       layout="pile", textured=True),
     "clutter-tiny": Preset("clutter-tiny", scenes=3, frames=4, objects=(8, 12),
                            size=(640, 480), layout="pile", textured=True),

@@ -76,12 +76,16 @@ class Rendering:
         nothing was hit.
     silhouettes : (M, H, W) bool
         Each mesh's full mask ignoring the other meshes (BOP's ``mask/``).
+    color : (H, W, 3) float32 or None
+        Vertex colours interpolated perspective-correctly (where ``vertex_colors`` was
+        given; 0 elsewhere).
     """
 
     depth: np.ndarray
     label: np.ndarray
     normal: np.ndarray
     silhouettes: np.ndarray
+    color: np.ndarray | None = None
 
 
 def _triangle_setup(V: np.ndarray, F: np.ndarray, K: np.ndarray, width: int, height: int):
@@ -165,6 +169,7 @@ def render(
     camera: Camera,
     *,
     plane: tuple[np.ndarray, float] | None = None,
+    vertex_colors: Sequence[np.ndarray | None] | None = None,
 ) -> Rendering:
     """Render triangle meshes (and optionally a plane) already in the camera frame.
 
@@ -176,6 +181,8 @@ def render(
     plane : (normal (3,), offset float), optional
         The plane ``{X : normal . X = offset}`` in camera coordinates (metres), drawn
         behind the meshes wherever a pixel ray meets it in front of the camera.
+    vertex_colors : sequence of ((V, 3) float or None), optional
+        Per mesh, colours to interpolate into ``Rendering.color`` (None: black).
 
     Returns
     -------
@@ -193,7 +200,13 @@ def render(
         N = np.concatenate([np.asarray(m[2], dtype=np.float64) for m in meshes])
         F = np.concatenate([np.asarray(m[1], dtype=np.int64) + o for m, o in zip(meshes, offsets)])
         mesh_of_face = np.repeat(np.arange(n_mesh), [len(m[1]) for m in meshes])
+        C = None
+        if vertex_colors is not None:
+            C = np.concatenate([
+                np.zeros((n, 3)) if c is None else np.asarray(c, dtype=np.float64).reshape(n, 3)
+                for c, n in zip(vertex_colors, sizes)])
     else:
+        C = None
         V, N = np.zeros((0, 3)), np.zeros((0, 3))
         F, mesh_of_face = np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)
     if len(F) >= 2**31:
@@ -205,6 +218,7 @@ def render(
     depth = np.zeros(W * H)
     label = np.full(W * H, -1, dtype=np.int32)
     normal = np.zeros((W * H, 3), dtype=np.float32)
+    color = None if C is None else np.zeros((W * H, 3), dtype=np.float32)
 
     hit = np.flatnonzero(keys != _NO_HIT)
     if len(hit):
@@ -227,6 +241,8 @@ def render(
         depth[hit] = z
         label[hit] = mesh_of_face[idx[t]]
         normal[hit] = n
+        if color is not None:
+            color[hit] = np.einsum("pi,pij->pj", wz, C[face])
 
     if plane is not None:
         pn = np.asarray(plane[0], dtype=np.float64)
@@ -249,4 +265,5 @@ def render(
         label=label.reshape(H, W),
         normal=normal.reshape(H, W, 3),
         silhouettes=sil.reshape(n_mesh, H, W),
+        color=None if color is None else color.reshape(H, W, 3),
     )

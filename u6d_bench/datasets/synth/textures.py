@@ -162,8 +162,9 @@ def albedo_at(texture: Texture, spec: SymmetrySpec, p: np.ndarray, *, seed: int 
         c = np.floor(q / s).astype(np.int64).sum(axis=1) & 1
         mix = c.astype(np.float64)
     elif texture.kind == "noise":
-        n = 0.65 * _value_noise(q, s, seed) + 0.35 * _value_noise(q, s / 3.0, seed + 1)
-        mix = np.clip((n - 0.35) * 2.5, 0.0, 1.0)
+        n = (0.5 * _value_noise(q, s, seed) + 0.3 * _value_noise(q, s / 3.0, seed + 1)
+             + 0.2 * _value_noise(q, s / 9.0, seed + 2))
+        mix = np.clip((n - 0.4) * 4.0, 0.0, 1.0)
     elif texture.kind == "label":
         # A band around the object with dark "print" blocks inside it.
         # The band is centred on the model origin (the bounding-box centre).
@@ -172,7 +173,15 @@ def albedo_at(texture: Texture, spec: SymmetrySpec, p: np.ndarray, *, seed: int 
         out = np.array(base)
         out[band] = texture.accent
         out[band & glyph] *= 0.25
-        return out
+        return _wear(out, q, s, seed)
     else:  # pragma: no cover - kinds are fixed
         raise ValueError(texture.kind)
-    return base * (1.0 - mix[:, None]) + texture.accent * mix[:, None]
+    out = base * (1.0 - mix[:, None]) + texture.accent * mix[:, None]
+    return _wear(out, q, s, seed)
+
+
+def _wear(albedo: np.ndarray, q: np.ndarray, s: float, seed: int) -> np.ndarray:
+    """Low-frequency brightness variation (fading, dirt, print density), so that a
+    repeating pattern still has distinctive local patches, as real prints do."""
+    w = _value_noise(q, 2.5 * s, seed + 11)
+    return np.clip(albedo * (0.65 + 0.7 * w)[:, None], 0.0, 1.0)

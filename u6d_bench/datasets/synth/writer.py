@@ -122,11 +122,12 @@ def _diameter_mm(obj_id: int) -> float:
 
 
 def write_models(models_dir: Path, objects: dict[int, SynthObject],
-                 vertex_colors: dict[int, np.ndarray] | None = None) -> dict:
+                 textured: dict[int, tuple] | None = None) -> dict:
     """Write ``obj_XXXXXX.ply`` (mm, binary, normals and colour) and ``models_info.json``.
 
-    ``vertex_colors`` (obj_id -> (V, 3) albedo in [0, 1]) colours textured objects'
-    vertices; the others get their uniform colour.
+    ``textured`` (obj_id -> (vertices (V, 3) mm float32, faces, albedo (V, 3) in [0, 1]))
+    replaces an object's mesh by a finer one of the same surface with a textured
+    appearance in its vertex colours; the others get their uniform colour.
 
     Returns the models_info content.
     """
@@ -135,10 +136,12 @@ def write_models(models_dir: Path, objects: dict[int, SynthObject],
     models_dir.mkdir(parents=True, exist_ok=True)
     info = {}
     for oid, obj in sorted(objects.items()):
-        v = model_vertices_mm(obj)
-        mesh = trimesh.Trimesh(v.astype(np.float64), obj.mesh.faces, process=False)
-        if vertex_colors is not None and oid in vertex_colors:
-            rgb = np.rint(np.clip(vertex_colors[oid], 0, 1) * 255).astype(np.uint8)
+        v, faces = model_vertices_mm(obj), obj.mesh.faces
+        if textured is not None and oid in textured:
+            v, faces, albedo = textured[oid]
+        mesh = trimesh.Trimesh(v.astype(np.float64), faces, process=False)
+        if textured is not None and oid in textured:
+            rgb = np.rint(np.clip(albedo, 0, 1) * 255).astype(np.uint8)
             mesh.visual.vertex_colors = np.column_stack([rgb, np.full(len(v), 255, np.uint8)])
         else:
             rgb = np.rint(obj.color * 255).astype(np.uint8)
