@@ -457,6 +457,9 @@ def evaluate(
         "per_object": per_object,
         "metrics": metric_scores,
     }
+    from u6d_bench.evaluation.analysis import error_analysis  # noqa: I001 (merge-friendly)
+
+    scores["analysis"] = error_analysis(errors, bundle, results, scores)
     if bop19:
         t0 = time.perf_counter()
         scores["bop19"] = _bop19(bundle, results, cand_kwargs, continuous_steps, None)

@@ -75,7 +75,8 @@ def errors_csv(evaluation) -> str:
 
 
 def write_report(evaluation, out_dir, plots: bool = True) -> dict[str, Path]:
-    """Write scores.json, errors.csv and (``plots``) curves.png, per_object.png.
+    """Write scores.json, errors.csv and (``plots``) curves.png, per_object.png and
+    accuracy_vs_visibility.png.
 
     Returns
     -------
@@ -88,6 +89,11 @@ def write_report(evaluation, out_dir, plots: bool = True) -> dict[str, Path]:
     if plots and evaluation.aucs:
         paths["curves"] = plot_curves({"": evaluation}, out / "curves.png")
         paths["per_object"] = plot_per_object(evaluation, out / "per_object.png")
+    if plots and "analysis" in evaluation.scores:
+        from u6d_bench.evaluation.analysis import plot_accuracy_vs_visibility
+
+        paths["accuracy_vs_visibility"] = plot_accuracy_vs_visibility(
+            evaluation.scores, out / "accuracy_vs_visibility.png")
     return paths
 
 
