@@ -362,11 +362,12 @@ def make_gallery(
 
 
 _CSS = """body{font-family:sans-serif;margin:1em;background:#fafafa;color:#222}
-.panel{display:flex;gap:1em;align-items:flex-start;margin:0 0 1.5em;padding:.5em;
+.panel{display:flex;flex-wrap:wrap;gap:1em;align-items:flex-start;margin:0 0 1.5em;padding:.5em;
 background:#fff;border:1px solid #ddd}
-.panel img{max-width:640px;height:auto}
+.panel figure{margin:0}
+.panel img{max-width:min(640px,62vw);height:auto}
 table{border-collapse:collapse;font-size:13px}
-td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}
+td,th{border:1px solid #ccc;padding:2px 6px;text-align:right;white-space:nowrap}
 td:first-child,th:first-child{text-align:left}
 .key span{display:inline-block;width:1em;height:1em;vertical-align:middle;margin:0 .3em}"""
 
