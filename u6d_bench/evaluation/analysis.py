@@ -223,9 +223,16 @@ def plot_accuracy_vs_visibility(scores: dict, path):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    an = scores["analysis"]
     fig = Figure(figsize=(10, 3.8))
     FigureCanvasAgg(fig)
+    draw_accuracy_vs_visibility(fig, scores["analysis"])
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    return Path(path)
+
+
+def draw_accuracy_vs_visibility(fig, an: dict) -> None:
+    """Draw the two panels of an ``analysis`` dict onto a matplotlib Figure."""
     panels = (("visibility", "visible fraction"), ("distance", "distance to camera (m)"))
     for k, (part, xlabel) in enumerate(panels):
         ax = fig.add_subplot(1, 2, k + 1)
@@ -254,6 +261,3 @@ def plot_accuracy_vs_visibility(scores: dict, path):
                          fontsize="small")
         if k == 0:
             ax.legend(fontsize="x-small", loc="lower right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    return Path(path)

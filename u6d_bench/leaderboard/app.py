@@ -755,6 +755,17 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
         return chart(("per_object", s.id, s.scored_at, s.method, metric, fmt), fmt,
                      lambda: charts.per_object_chart([(s.method, scores)], metric, fmt=fmt))
 
+    @app.get("/submissions/{sub_id}/visibility.{fmt}", tags=["charts"],
+             response_class=Response, responses={200: {"content": {"image/svg+xml": {}}}})
+    def visibility(sub_id: IdParam, fmt: Annotated[str, PathParam(pattern="^(svg|png)$")],
+                   session: DB, viewer: WebViewer, api: Viewer):
+        """Accuracy against visible fraction and distance to the camera."""
+        team = (viewer or api).team_id if (viewer or api) else None
+        s = visible_or_404(session, sub_id, team)
+        scores = scores_of(s)
+        return chart(("visibility", s.id, s.scored_at, fmt), fmt,
+                     lambda: charts.visibility_chart(scores, fmt=fmt))
+
     @app.get("/compare/curves.{fmt}", tags=["charts"], response_class=Response,
              responses={200: {"content": {"image/svg+xml": {}}}})
     def compare_curves(fmt: Annotated[str, PathParam(pattern="^(svg|png)$")], session: DB,

@@ -112,3 +112,18 @@ def per_object_chart(series: list[tuple[str, dict]], key: str = "iadd",
     if len(series) > 1:
         ax.legend(fontsize=7)
     return _render(fig, fmt)
+
+
+def visibility_chart(scores: dict, fmt: str = "svg") -> bytes:
+    """Accuracy against visible fraction and against distance (the evaluator's error
+    analysis, ``scores["analysis"]``); a note where the scores predate it."""
+    from u6d_bench.evaluation.analysis import draw_accuracy_vs_visibility
+
+    an = scores.get("analysis") if isinstance(scores, dict) else None
+    fig = _figure(9.0, 3.4)
+    if an:
+        draw_accuracy_vs_visibility(fig, an)
+    else:
+        fig.text(0.5, 0.5, "no error analysis in these scores (scored by an older version)",
+                 ha="center", va="center")
+    return _render(fig, fmt)
