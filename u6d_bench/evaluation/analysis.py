@@ -38,8 +38,8 @@ def _bin_auc(kind: str, e, obj, thresholds, max_threshold_m) -> float | None:
 
 def _add_or_adds(errors, bundle, results, matched) -> np.ndarray | None:
     """ADD for objects without symmetry, ADD-S for symmetric ones (metres, inf = missing)."""
-    obj = errors["obj_id"].to_numpy()
-    sym = np.array([bundle.objects[int(o)].spec.case > 1 for o in obj], dtype=bool)
+    sym = _per_object(errors["obj_id"].to_numpy(), bundle,
+                      lambda o: o.spec.case > 1).astype(bool)
     cols = {}
     for key in ("add", "add_s"):
         if f"{key}_m" in errors:
@@ -47,6 +47,13 @@ def _add_or_adds(errors, bundle, results, matched) -> np.ndarray | None:
         else:  # not among the chosen metrics: compute it for the matched pairs
             cols[key] = _pair_metric(key, bundle, results, matched)
     return np.where(sym, cols["add_s"], cols["add"])
+
+
+def _per_object(obj_ids: np.ndarray, bundle, value) -> np.ndarray:
+    """``value(ObjectModel)`` for each GT row, evaluated once per object."""
+    ids, inv = np.unique(np.asarray(obj_ids, dtype=np.int64), return_inverse=True)
+    per = np.array([float(value(bundle.objects[int(i)])) for i in ids], dtype=np.float64)
+    return per[inv] if len(ids) else np.zeros(0)
 
 
 def _pair_metric(key, bundle, results, matched) -> np.ndarray:
@@ -152,7 +159,7 @@ def error_analysis(errors, bundle, results, scores: dict) -> dict:
     G = len(errors)
     matched = matched_estimates(errors, results)
     adds = _add_or_adds(errors, bundle, results, matched)
-    diam = np.array([bundle.objects[int(o)].diameter_m for o in obj], dtype=np.float64)
+    diam = _per_object(obj, bundle, lambda o: o.diameter_m)
     recalled = adds < RECALL_FRACTION * diam
 
     vis = errors["visib_fract"].to_numpy(dtype=np.float64)
