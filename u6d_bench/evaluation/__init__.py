@@ -2,7 +2,8 @@
 
 ``evaluate(bundle, results)`` -> :class:`Evaluation` (errors table + scores);
 ``score_results(path, bundle)`` -> the ``scores.json`` dict; ``write_report`` writes
-scores.json, errors.csv, curves.png and per_object.png.
+scores.json, errors.csv, curves.png and per_object.png; :class:`Scores` is the
+``scores.json`` dict typed (``Scores.from_json(ev.scores)``).
 """
 
 from u6d_bench.evaluation.evaluate import (
@@ -13,10 +14,26 @@ from u6d_bench.evaluation.evaluate import (
     score_results,
 )
 from u6d_bench.evaluation.report import write_comparison, write_report
+from u6d_bench.evaluation.scores import (
+    BopScores,
+    Counts,
+    MetricScore,
+    ObjectAUC,
+    ObjectSummary,
+    Provenance,
+    Scores,
+)
 
 __all__ = [
+    "BopScores",
+    "Counts",
     "DEFAULT_METRICS",
     "Evaluation",
+    "MetricScore",
+    "ObjectAUC",
+    "ObjectSummary",
+    "Provenance",
+    "Scores",
     "evaluate",
     "evaluate_file",
     "score_results",

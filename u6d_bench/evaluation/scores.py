@@ -1,0 +1,461 @@
+"""Typed ``scores.json``: frozen dataclasses over the dict that :func:`evaluate` builds.
+
+:class:`Scores` is what the Python API returns (``u6d_bench.evaluate``): the same content
+as ``scores.json``, with attribute access, ``auc(metric)``, ``per_object(metric)`` and
+``to_frame()`` for pandas. ``Scores.from_json(d).to_json() == d`` for every dict that
+:func:`~u6d_bench.evaluation.evaluate` writes, key order included, so a ``scores.json``
+written from a :class:`Scores` is byte-identical to one written from the dict. A key this
+module does not know (from a newer writer) is kept in the ``other`` field of its level and
+written back after the known keys.
+
+Values are stored as they come (no conversion), so numbers round-trip exactly.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from u6d_bench.errors import U6DError
+
+
+def _split(d: Mapping, known: tuple[str, ...], where: str) -> tuple[dict, dict]:
+    """The known keys of ``d`` (missing ones refused) and the rest, both in order."""
+    if not isinstance(d, Mapping):
+        raise U6DError(f"scores: {where} should be a JSON object, got {type(d).__name__}")
+    missing = [k for k in known if k not in d]
+    if missing:
+        raise U6DError(f"scores: {where} lacks {', '.join(missing)}",
+                       hint="is this a scores.json written by u6d-eval?")
+    return {k: d[k] for k in known}, {k: v for k, v in d.items() if k not in known}
+
+
+@dataclass(frozen=True)
+class Counts:
+    """How many GT instances, estimates, matches and extras an evaluation saw.
+
+    Attributes
+    ----------
+    gt, estimates, matched, missing : int
+        GT instances in the split; rows of the result file kept; GT instances with an
+        estimate; GT instances without one (scored as ``inf``).
+    extra, extra_beyond_top_n, extra_without_gt : int
+        Estimates not matched: all of them; those beyond the top-n of a group that has
+        GT; those for a (scene, image, object) without GT.
+    images_in_split, images_with_estimates : int
+        Images of the split; images with at least one estimate.
+    other : dict
+        Keys this version does not know, kept for the round trip.
+    """
+
+    gt: int
+    estimates: int
+    matched: int
+    missing: int
+    extra: int
+    extra_beyond_top_n: int
+    extra_without_gt: int
+    images_in_split: int
+    images_with_estimates: int
+    other: dict = field(default_factory=dict)
+
+    _KEYS = ("gt", "estimates", "matched", "missing", "extra", "extra_beyond_top_n",
+             "extra_without_gt", "images_in_split", "images_with_estimates")
+
+    @classmethod
+    def from_json(cls, d: Mapping) -> Counts:
+        known, other = _split(d, cls._KEYS, "counts")
+        return cls(**known, other=other)
+
+    def to_json(self) -> dict:
+        return {**{k: getattr(self, k) for k in self._KEYS}, **self.other}
+
+
+@dataclass(frozen=True)
+class ObjectSummary:
+    """One object of the split: its counts, symmetry and sizes (``scores.json`` ``per_object``).
+
+    Attributes
+    ----------
+    obj_id : int
+    name : str
+    gt, matched, missing, extra : int
+        As in :class:`Counts`, for this object.
+    symmetry : str
+        The symmetry group's name (``C1``, ``C2``, ``Cinf``, ``Dinf``, ...).
+    diameter_m, box_diagonal_m : float
+        Model diameter and bounding-box diagonal, metres.
+    auc_threshold_m : float or None
+        The relative AUC's threshold for this object (None in absolute mode).
+    other : dict
+    """
+
+    obj_id: int
+    name: str
+    gt: int
+    matched: int
+    missing: int
+    extra: int
+    symmetry: str
+    diameter_m: float
+    box_diagonal_m: float
+    auc_threshold_m: float | None = None
+    other: dict = field(default_factory=dict)
+
+    _KEYS = ("name", "gt", "matched", "missing", "extra", "symmetry", "diameter_m",
+             "box_diagonal_m")
+
+    @classmethod
+    def from_json(cls, obj_id: str, d: Mapping) -> ObjectSummary:
+        known, other = _split(d, cls._KEYS, f"per_object[{obj_id}]")
+        thr = other.pop("auc_threshold_m", None)
+        return cls(obj_id=int(obj_id), **known, auc_threshold_m=thr, other=other)
+
+    def to_json(self) -> dict:
+        out = {k: getattr(self, k) for k in self._KEYS}
+        if self.auc_threshold_m is not None:
+            out["auc_threshold_m"] = self.auc_threshold_m
+        return {**out, **self.other}
+
+
+@dataclass(frozen=True)
+class ObjectAUC:
+    """One object's AUC under one metric (percent) and its GT instance count."""
+
+    obj_id: int
+    name: str
+    auc: float
+    gt: int
+    other: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_json(cls, obj_id: str, d: Mapping) -> ObjectAUC:
+        known, other = _split(d, ("name", "auc", "gt"), f"per-object AUC of {obj_id}")
+        return cls(obj_id=int(obj_id), **known, other=other)
+
+    def to_json(self) -> dict:
+        return {"name": self.name, "auc": self.auc, "gt": self.gt, **self.other}
+
+
+@dataclass(frozen=True)
+class MetricScore:
+    """One metric's scores (``scores.json`` ``metrics[<name>]``).
+
+    Attributes
+    ----------
+    name : str
+        Display name (``ADD-S``); ``key`` is the registry key (``add_s``).
+    unit : str
+        ``m``, ``px`` or ``deg``; only metrics in metres have an AUC.
+    objects_excluded : dict[int, str]
+        Objects the metric is not defined for, with the reason.
+    gt_evaluated : int
+        GT instances scored (those of excluded objects are not).
+    median_error, mean_error_matched : float or None
+        Over matched instances, in ``unit``.
+    auc_kind : str or None
+        ``relative`` or ``absolute``; None for a metric without AUC.
+    auc_pooled, auc_mean_per_object : float or None
+        Percent.
+    objects : dict[int, ObjectAUC]
+        Per-object AUC (``per_object`` in the JSON).
+    note : str or None
+        Why there is no AUC, for metrics not in metres.
+    """
+
+    name: str
+    key: str
+    unit: str
+    objects_excluded: dict[int, str]
+    gt_evaluated: int
+    median_error: float | None
+    mean_error_matched: float | None
+    auc_kind: str | None
+    auc_pooled: float | None
+    auc_mean_per_object: float | None
+    objects: dict[int, ObjectAUC]
+    note: str | None = None
+    other: dict = field(default_factory=dict)
+
+    _KEYS = ("key", "unit", "objects_excluded", "gt_evaluated", "median_error",
+             "mean_error_matched", "auc_kind", "auc_pooled", "auc_mean_per_object",
+             "per_object")
+
+    @classmethod
+    def from_json(cls, name: str, d: Mapping) -> MetricScore:
+        known, other = _split(d, cls._KEYS, f"metrics[{name}]")
+        note = other.pop("note", None)
+        return cls(
+            name=name, key=known["key"], unit=known["unit"],
+            objects_excluded={int(o): r for o, r in known["objects_excluded"].items()},
+            gt_evaluated=known["gt_evaluated"], median_error=known["median_error"],
+            mean_error_matched=known["mean_error_matched"], auc_kind=known["auc_kind"],
+            auc_pooled=known["auc_pooled"], auc_mean_per_object=known["auc_mean_per_object"],
+            objects={int(o): ObjectAUC.from_json(o, v) for o, v in known["per_object"].items()},
+            note=note, other=other,
+        )
+
+    def to_json(self) -> dict:
+        out = {
+            "key": self.key, "unit": self.unit,
+            "objects_excluded": {str(o): r for o, r in self.objects_excluded.items()},
+            "gt_evaluated": self.gt_evaluated, "median_error": self.median_error,
+            "mean_error_matched": self.mean_error_matched, "auc_kind": self.auc_kind,
+            "auc_pooled": self.auc_pooled, "auc_mean_per_object": self.auc_mean_per_object,
+            "per_object": {str(o): v.to_json() for o, v in self.objects.items()},
+        }
+        if self.note is not None:
+            out["note"] = self.note
+        return {**out, **self.other}
+
+
+@dataclass(frozen=True)
+class BopScores:
+    """BOP19's average recalls (percent) and the settings behind them (``scores.json`` ``bop19``).
+
+    Attributes
+    ----------
+    ar_mssd, ar_mspd, ar_mean : float
+        AR_MSSD, AR_MSPD and their mean (BOP19 also averages AR_VSD, not computed here).
+    recalls_mssd, recalls_mspd : dict[str, float]
+        Recall at each threshold (keys as written: ``"0.05"``, ``"5"``...).
+    mssd_thresholds, mspd_thresholds : list
+        MSSD thresholds x diameter; MSPD thresholds in px x image width / 640.
+    visib_gt_min : float
+    visibility_filter_applied : bool
+    visibility_known_for, valid_gt : int
+    note : str
+    """
+
+    ar_mssd: float
+    ar_mspd: float
+    ar_mean: float
+    recalls_mssd: dict[str, float]
+    recalls_mspd: dict[str, float]
+    mssd_thresholds: list
+    mspd_thresholds: list
+    visib_gt_min: float
+    visibility_filter_applied: bool
+    visibility_known_for: int
+    valid_gt: int
+    note: str
+    other: dict = field(default_factory=dict)
+
+    #: JSON key -> field name, in the order written.
+    _FIELDS = (("AR_MSSD", "ar_mssd"), ("AR_MSPD", "ar_mspd"),
+               ("AR_mean_MSSD_MSPD", "ar_mean"), ("recalls_MSSD", "recalls_mssd"),
+               ("recalls_MSPD", "recalls_mspd"),
+               ("mssd_thresholds_x_diameter", "mssd_thresholds"),
+               ("mspd_thresholds_px_x_width_over_640", "mspd_thresholds"),
+               ("visib_gt_min", "visib_gt_min"),
+               ("visibility_filter_applied", "visibility_filter_applied"),
+               ("visibility_known_for", "visibility_known_for"), ("valid_gt", "valid_gt"),
+               ("note", "note"))
+
+    @classmethod
+    def from_json(cls, d: Mapping) -> BopScores:
+        known, other = _split(d, tuple(k for k, _ in cls._FIELDS), "bop19")
+        return cls(**{f: known[k] for k, f in cls._FIELDS}, other=other)
+
+    def to_json(self) -> dict:
+        return {**{k: getattr(self, f) for k, f in self._FIELDS}, **self.other}
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """What was scored against what, how, by which version.
+
+    Attributes
+    ----------
+    format, format_version : str, int
+        ``u6d-scores``, 1.
+    package_version : str
+        The u6d-bench that scored.
+    results : dict
+        The result file: ``path``, ``sha256``, ``rows``, ``valid_rows``,
+        ``dropped_invalid_rows``, ``skip_invalid_rows``, ``warnings``.
+    bundle : dict
+        The split: ``split``, ``source``, ``source_split``, ``camera``, ``sha256``,
+        ``path``, ``format_version``, ``built_with``.
+    options : dict
+        ``metrics``, ``auc``, ``auc_threshold``, ``auc_factor``, ``max_threshold_m``,
+        ``bop19``, ``continuous_steps``, ``matching``.
+    """
+
+    format: str
+    format_version: int
+    package_version: str
+    results: dict
+    bundle: dict
+    options: dict
+
+    _KEYS = ("format", "format_version", "package_version", "results", "bundle", "options")
+
+    @property
+    def split(self) -> str:
+        """The split's name."""
+        return self.bundle.get("split")
+
+    @property
+    def bundle_sha256(self) -> str:
+        """The sha256 of the bundle scored against (the benchmark's identity)."""
+        return self.bundle.get("sha256")
+
+    def to_json(self) -> dict:
+        return {k: getattr(self, k) for k in self._KEYS}
+
+
+@dataclass(frozen=True)
+class Scores:
+    """An evaluation's scores: what ``u6d-eval`` writes to ``scores.json``, typed.
+
+    Attributes
+    ----------
+    provenance : Provenance
+    counts : Counts
+    mean_time_per_image_s : float or None
+        Mean of the result file's per-image times (None if any is unknown).
+    objects : dict[int, ObjectSummary]
+        Per object of the split (``per_object`` in the JSON).
+    metrics : dict[str, MetricScore]
+        Per metric, by display name, in the order evaluated.
+    bop19 : BopScores or None
+        Present when BOP19's recalls were asked for.
+    other : dict
+        Top-level keys this version does not know.
+
+    Examples
+    --------
+    >>> s = Scores.from_json(doc)                     # doctest: +SKIP
+    >>> s.auc("ADD-S"), s.per_object("ADD-S"), s.to_frame()  # doctest: +SKIP
+    """
+
+    provenance: Provenance
+    counts: Counts
+    mean_time_per_image_s: float | None
+    objects: dict[int, ObjectSummary]
+    metrics: dict[str, MetricScore]
+    bop19: BopScores | None = None
+    other: dict = field(default_factory=dict)
+
+    _KEYS = Provenance._KEYS + ("counts", "mean_time_per_image_s", "per_object", "metrics")
+
+    # -- JSON ---------------------------------------------------------------------------
+
+    @classmethod
+    def from_json(cls, data: Mapping | str | bytes) -> Scores:
+        """From the ``scores.json`` dict (``Evaluation.scores``) or its JSON text."""
+        if isinstance(data, (str, bytes)):
+            try:
+                data = json.loads(data)
+            except ValueError as e:
+                raise U6DError(f"scores: not JSON ({e})") from None
+        known, other = _split(data, cls._KEYS, "scores")
+        bop = other.pop("bop19", None)
+        return cls(
+            provenance=Provenance(**{k: known[k] for k in Provenance._KEYS}),
+            counts=Counts.from_json(known["counts"]),
+            mean_time_per_image_s=known["mean_time_per_image_s"],
+            objects={int(o): ObjectSummary.from_json(o, v)
+                     for o, v in known["per_object"].items()},
+            metrics={m: MetricScore.from_json(m, v) for m, v in known["metrics"].items()},
+            bop19=None if bop is None else BopScores.from_json(bop),
+            other=other,
+        )
+
+    def to_json(self) -> dict:
+        """The ``scores.json`` dict (equal to the one this was read from)."""
+        out = {
+            **self.provenance.to_json(),
+            "counts": self.counts.to_json(),
+            "mean_time_per_image_s": self.mean_time_per_image_s,
+            "per_object": {str(o): v.to_json() for o, v in self.objects.items()},
+            "metrics": {m: v.to_json() for m, v in self.metrics.items()},
+        }
+        if self.bop19 is not None:
+            out["bop19"] = self.bop19.to_json()
+        return {**out, **self.other}
+
+    @classmethod
+    def read(cls, path: str | Path) -> Scores:
+        """Read a ``scores.json`` file."""
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as e:
+            raise U6DError(f"cannot read scores ({e.strerror})", path=path) from None
+        return cls.from_json(text)
+
+    # -- queries --------------------------------------------------------------------------
+
+    def metric(self, name: str) -> MetricScore:
+        """The scores of one metric, by display, command-line or registry name.
+
+        Raises
+        ------
+        U6DError
+            The metric was not evaluated (the message lists those that were).
+        """
+        if name in self.metrics:
+            return self.metrics[name]
+        want = name.strip().upper().replace("_", "-")
+        for m in self.metrics.values():
+            if want in (m.name.upper(), m.key.upper().replace("_", "-")) or (
+                    want in ("ADDS", "ADI") and m.key == "add_s"):
+                return m
+        raise U6DError(f"metric {name!r} was not evaluated",
+                       hint=f"evaluated: {', '.join(self.metrics) or 'none'}; pass "
+                            f"metrics=[...] to evaluate() for others.")
+
+    def auc(self, metric: str, *, mean_per_object: bool = False) -> float:
+        """A metric's AUC in percent: pooled over all instances, or the mean per object.
+
+        Raises
+        ------
+        U6DError
+            The metric was not evaluated or has no AUC (RE, TE and MSPD are not in metres).
+        """
+        m = self.metric(metric)
+        value = m.auc_mean_per_object if mean_per_object else m.auc_pooled
+        if value is None:
+            raise U6DError(f"{m.name} has no AUC (its unit is {m.unit})",
+                           hint="use its median_error, or an AUC metric (ADD, ADD-S, IADD).")
+        return value
+
+    def per_object(self, metric: str):
+        """One metric's AUC per object: a pandas DataFrame indexed by ``obj_id``.
+
+        Columns ``name``, ``gt`` (instances) and ``auc`` (percent).
+        """
+        import pandas as pd
+
+        m = self.metric(metric)
+        rows = [{"obj_id": o, "name": v.name, "gt": v.gt, "auc": v.auc}
+                for o, v in m.objects.items()]
+        return pd.DataFrame(rows, columns=["obj_id", "name", "gt", "auc"]).set_index("obj_id")
+
+    def to_frame(self):
+        """One row per object: counts, symmetry and each metric's AUC (percent).
+
+        A pandas DataFrame indexed by ``obj_id`` with columns ``name``, ``gt``,
+        ``matched``, ``missing``, ``extra``, ``symmetry``, then one ``<metric> AUC``
+        column per metric with an AUC (NaN for an object the metric excludes).
+        """
+        import pandas as pd
+
+        rows = []
+        for o, s in self.objects.items():
+            row = {"obj_id": o, "name": s.name, "gt": s.gt, "matched": s.matched,
+                   "missing": s.missing, "extra": s.extra, "symmetry": s.symmetry}
+            for name, m in self.metrics.items():
+                if m.auc_kind is not None:
+                    a = m.objects.get(o)
+                    row[f"{name} AUC"] = float("nan") if a is None else a.auc
+            rows.append(row)
+        return pd.DataFrame(rows).set_index("obj_id")
+
+    def summary(self) -> dict[str, float]:
+        """Pooled AUC (percent) of every metric that has one, by display name."""
+        return {n: m.auc_pooled for n, m in self.metrics.items() if m.auc_pooled is not None}
