@@ -87,6 +87,35 @@ def evaluate(results, bundle, *, metrics: Sequence[str] | None = None,
     ------
     U6DError
         Invalid estimates (the first problem, with its line or row), an unknown split.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.datasets.bundle import Bundle
+    >>> from u6d_bench.records import GTTable, ImageTable, ObjectModel, ResultTable
+    >>> corners = np.array([[0.05, 0.05, 0.05], [-0.05, -0.05, -0.05]])  # metres
+    >>> cube = ObjectModel(obj_id=1, name="cube", points=corners, diameter_m=0.1732,
+    ...                    box_diagonal_m=0.1732)
+    >>> ids, one = np.array([0, 1]), np.ones(2, dtype=int)
+    >>> gt = GTTable(scene_id=0 * one, im_id=ids, obj_id=one, R=np.stack([np.eye(3)] * 2),
+    ...              t_m=np.array([[0.0, 0.0, 0.5], [0.0, 0.0, 0.6]]), visib_fract=np.ones(2))
+    >>> images = ImageTable(scene_id=0 * one, im_id=ids, K=np.stack([np.eye(3)] * 2),
+    ...                     width=640 * one, height=480 * one)
+    >>> bundle = Bundle(manifest={"split": "toy"}, objects={1: cube}, gt=gt, images=images)
+    >>> estimates = ResultTable(  # image 0 only, 1 cm off
+    ...     scene_id=np.array([0]), im_id=np.array([0]), obj_id=np.array([1]),
+    ...     score=np.array([1.0]), R=np.eye(3)[None], t_m=np.array([[0.01, 0.0, 0.5]]),
+    ...     time_s=np.array([0.1]), line=np.array([2]))
+    >>> from u6d_bench import evaluate
+    >>> arrays = {"scene_id": [0], "im_id": [0], "obj_id": [1], "R": np.eye(3)[None],
+    ...           "t_mm": [[10.0, 0.0, 500.0]]}  # the estimates of image 0, 1 cm off
+    >>> scores = evaluate(arrays, bundle, metrics=["ADD", "ADD-S"])
+    >>> round(scores.auc("ADD"), 3), scores.counts.missing
+    (44.226, 1)
+    >>> scores.to_frame()[["name", "matched", "ADD AUC"]].round(2)  # doctest: +NORMALIZE_WHITESPACE
+            name  matched    ADD AUC
+    obj_id
+    1       cube        1    44.23
     """
     from u6d_bench.evaluation.evaluate import evaluate_file
     from u6d_bench.evaluation.scores import Scores

@@ -49,7 +49,14 @@ FORMAT_VERSION = 1
 
 
 def metric_key(name: str) -> str:
-    """Registry key of a metric given by its command-line or registry name."""
+    """Registry key of a metric given by its command-line or registry name.
+
+    Examples
+    --------
+    >>> from u6d_bench.evaluation.evaluate import metric_key
+    >>> metric_key("ADD-S"), metric_key("adi"), metric_key("iadd")
+    ('add_s', 'add_s', 'iadd')
+    """
     from u6d_bench.metrics.registry import METRICS
 
     key = ALIASES.get(name.strip().upper().replace("_", "-"), name.strip().lower())
@@ -268,6 +275,31 @@ def evaluate(
     Returns
     -------
     Evaluation
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.datasets.bundle import Bundle
+    >>> from u6d_bench.records import GTTable, ImageTable, ObjectModel, ResultTable
+    >>> corners = np.array([[0.05, 0.05, 0.05], [-0.05, -0.05, -0.05]])  # metres
+    >>> cube = ObjectModel(obj_id=1, name="cube", points=corners, diameter_m=0.1732,
+    ...                    box_diagonal_m=0.1732)
+    >>> ids, one = np.array([0, 1]), np.ones(2, dtype=int)
+    >>> gt = GTTable(scene_id=0 * one, im_id=ids, obj_id=one, R=np.stack([np.eye(3)] * 2),
+    ...              t_m=np.array([[0.0, 0.0, 0.5], [0.0, 0.0, 0.6]]), visib_fract=np.ones(2))
+    >>> images = ImageTable(scene_id=0 * one, im_id=ids, K=np.stack([np.eye(3)] * 2),
+    ...                     width=640 * one, height=480 * one)
+    >>> bundle = Bundle(manifest={"split": "toy"}, objects={1: cube}, gt=gt, images=images)
+    >>> estimates = ResultTable(  # image 0 only, 1 cm off
+    ...     scene_id=np.array([0]), im_id=np.array([0]), obj_id=np.array([1]),
+    ...     score=np.array([1.0]), R=np.eye(3)[None], t_m=np.array([[0.01, 0.0, 0.5]]),
+    ...     time_s=np.array([0.1]), line=np.array([2]))
+    >>> from u6d_bench.evaluation import evaluate
+    >>> ev = evaluate(bundle, estimates, metrics=["ADD", "ADD-S"])
+    >>> ev.errors["add_mm"].round(3).tolist()  # per GT instance; inf = no estimate
+    [10.0, inf]
+    >>> ev.scores["counts"]["missing"], round(ev.scores["metrics"]["ADD"]["auc_pooled"], 3)
+    (1, 44.226)
     """
     import pandas as pd
 
@@ -498,6 +530,34 @@ def score_results(
     -------
     dict
         Exactly what ``u6d-eval`` writes to ``scores.json``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.datasets.bundle import Bundle
+    >>> from u6d_bench.records import GTTable, ImageTable, ObjectModel, ResultTable
+    >>> corners = np.array([[0.05, 0.05, 0.05], [-0.05, -0.05, -0.05]])  # metres
+    >>> cube = ObjectModel(obj_id=1, name="cube", points=corners, diameter_m=0.1732,
+    ...                    box_diagonal_m=0.1732)
+    >>> ids, one = np.array([0, 1]), np.ones(2, dtype=int)
+    >>> gt = GTTable(scene_id=0 * one, im_id=ids, obj_id=one, R=np.stack([np.eye(3)] * 2),
+    ...              t_m=np.array([[0.0, 0.0, 0.5], [0.0, 0.0, 0.6]]), visib_fract=np.ones(2))
+    >>> images = ImageTable(scene_id=0 * one, im_id=ids, K=np.stack([np.eye(3)] * 2),
+    ...                     width=640 * one, height=480 * one)
+    >>> bundle = Bundle(manifest={"split": "toy"}, objects={1: cube}, gt=gt, images=images)
+    >>> estimates = ResultTable(  # image 0 only, 1 cm off
+    ...     scene_id=np.array([0]), im_id=np.array([0]), obj_id=np.array([1]),
+    ...     score=np.array([1.0]), R=np.eye(3)[None], t_m=np.array([[0.01, 0.0, 0.5]]),
+    ...     time_s=np.array([0.1]), line=np.array([2]))
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from u6d_bench.evaluation import score_results
+    >>> from u6d_bench.results import write_results
+    >>> folder = Path(tempfile.mkdtemp())
+    >>> path = write_results(folder / "results.csv", estimates)
+    >>> scores = score_results(path, bundle, metrics=["ADD"])
+    >>> scores["results"]["rows"], round(scores["metrics"]["ADD"]["auc_pooled"], 3)
+    (1, 44.226)
     """
     return evaluate_file(results_path, bundle, skip_invalid_rows=skip_invalid_rows,
                          **options).scores

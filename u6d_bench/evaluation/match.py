@@ -54,7 +54,17 @@ class Candidates:
 
 
 def group_codes(gt_keys: np.ndarray, est_keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Compact codes of (scene, image, object) keys, shared by GT (G, 3) and estimates (E, 3)."""
+    """Compact codes of (scene, image, object) keys, shared by GT (G, 3) and estimates (E, 3).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.evaluation.match import group_codes
+    >>> gt = np.array([[0, 1, 5], [0, 2, 5]])  # (scene_id, im_id, obj_id)
+    >>> est = np.array([[0, 2, 5], [0, 2, 5], [3, 0, 1]])
+    >>> [c.tolist() for c in group_codes(gt, est)]
+    [[0, 1], [1, 1, 2]]
+    """
     both = np.concatenate([np.asarray(gt_keys, np.int64).reshape(-1, 3),
                            np.asarray(est_keys, np.int64).reshape(-1, 3)])
     if len(both) == 0:
@@ -100,6 +110,16 @@ def candidates(
     Returns
     -------
     Candidates
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.evaluation.match import candidates
+    >>> gt = np.array([[0, 0, 5]])                 # one instance of object 5
+    >>> est = np.array([[0, 0, 5], [0, 0, 5]])     # two estimates for it
+    >>> c = candidates(gt, est, score=np.array([0.2, 0.9]), tiebreak=np.zeros((2, 1)))
+    >>> c.kept.tolist(), c.extra.tolist()          # the top-1 by score is kept
+    ([1], [True, False])
     """
     gt_group, est_group = group_codes(gt_keys, est_keys)
     E = len(est_group)
@@ -154,6 +174,19 @@ def assign(
         Error of each GT row's match, ``inf`` where unmatched.
     gt_est : (G,) int
         The matched estimate row, -1 where unmatched.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.evaluation.match import assign, candidates
+    >>> gt = np.array([[0, 0, 5], [0, 0, 5]])     # two instances in one image
+    >>> est = np.array([[0, 0, 5], [0, 0, 5]])
+    >>> c = candidates(gt, est, score=np.array([0.9, 0.8]), tiebreak=np.zeros((2, 1)))
+    >>> err = np.array([1.0 if (e, g) in ((0, 0), (1, 1)) else 0.1
+    ...                 for e, g in zip(c.pair_est.tolist(), c.pair_gt.tolist())])
+    >>> gt_err, gt_est = assign(c, err, 2)         # the best-scored estimate picks first
+    >>> gt_err.tolist(), gt_est.tolist()
+    ([0.1, 0.1], [1, 0])
     """
     err = np.asarray(pair_err, dtype=np.float64)
     ok = ~np.isnan(err)
@@ -193,6 +226,16 @@ def match_at_threshold(
     cand: Candidates, pair_err: np.ndarray, n_gt: int, threshold: np.ndarray,
     gt_valid: np.ndarray | None = None,
 ) -> np.ndarray:
-    """BOP's matching at one threshold: (G,) bool, which GT rows are correctly matched."""
+    """BOP's matching at one threshold: (G,) bool, which GT rows are correctly matched.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.evaluation.match import candidates, match_at_threshold
+    >>> gt = np.array([[0, 0, 5], [0, 1, 5]])
+    >>> c = candidates(gt, gt.copy(), score=np.ones(2), tiebreak=np.zeros((2, 1)))
+    >>> match_at_threshold(c, np.array([0.01, 0.05]), 2, np.full(2, 0.02)).tolist()
+    [True, False]
+    """
     gt_error, _ = assign(cand, pair_err, n_gt, threshold=threshold, gt_valid=gt_valid)
     return np.isfinite(gt_error)

@@ -164,7 +164,34 @@ def _median(entry: dict) -> str:
 
 
 def format_table(scores: dict) -> str:
-    """A compact terminal table of one scores dict."""
+    """A compact terminal table of one scores dict.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.datasets.bundle import Bundle
+    >>> from u6d_bench.records import GTTable, ImageTable, ObjectModel, ResultTable
+    >>> corners = np.array([[0.05, 0.05, 0.05], [-0.05, -0.05, -0.05]])  # metres
+    >>> cube = ObjectModel(obj_id=1, name="cube", points=corners, diameter_m=0.1732,
+    ...                    box_diagonal_m=0.1732)
+    >>> ids, one = np.array([0, 1]), np.ones(2, dtype=int)
+    >>> gt = GTTable(scene_id=0 * one, im_id=ids, obj_id=one, R=np.stack([np.eye(3)] * 2),
+    ...              t_m=np.array([[0.0, 0.0, 0.5], [0.0, 0.0, 0.6]]), visib_fract=np.ones(2))
+    >>> images = ImageTable(scene_id=0 * one, im_id=ids, K=np.stack([np.eye(3)] * 2),
+    ...                     width=640 * one, height=480 * one)
+    >>> bundle = Bundle(manifest={"split": "toy"}, objects={1: cube}, gt=gt, images=images)
+    >>> estimates = ResultTable(  # image 0 only, 1 cm off
+    ...     scene_id=np.array([0]), im_id=np.array([0]), obj_id=np.array([1]),
+    ...     score=np.array([1.0]), R=np.eye(3)[None], t_m=np.array([[0.01, 0.0, 0.5]]),
+    ...     time_s=np.array([0.1]), line=np.array([2]))
+    >>> from u6d_bench.evaluation import evaluate
+    >>> from u6d_bench.evaluation.report import format_table
+    >>> print(format_table(evaluate(bundle, estimates, metrics=["ADD"]).scores))
+    metric  AUC pooled  AUC mean/obj  median (matched)
+    --------------------------------------------------
+    ADD          44.23         44.23           10.0 mm
+    GT 2 | matched 1 | missing 1 | extra 0 | AUC relative (0.5 x box_diagonal) | split toy
+    """
     rows = [("metric", "AUC pooled", "AUC mean/obj", "median (matched)")]
     for name, e in scores["metrics"].items():
         rows.append((name, _fmt(e.get("auc_pooled")), _fmt(e.get("auc_mean_per_object")),

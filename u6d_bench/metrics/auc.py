@@ -76,7 +76,16 @@ def _check(errors, obj_ids) -> tuple[np.ndarray, np.ndarray]:
 
 
 def step_curve(x_values: np.ndarray, max_x: float) -> tuple[np.ndarray, np.ndarray]:
-    """Accuracy (percent) of ``x_values <= x`` as step points on ``[0, max_x]``."""
+    """Accuracy (percent) of ``x_values <= x`` as step points on ``[0, max_x]``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.metrics.auc import step_curve
+    >>> x, y = step_curve(np.array([0.02, 0.01, np.inf]), 0.1)
+    >>> x.tolist(), y.round(2).tolist()
+    ([0.0, 0.01, 0.02, 0.1], [0.0, 33.33, 66.67, 66.67])
+    """
     v = np.sort(np.asarray(x_values, dtype=np.float64))
     n = len(v)
     if n == 0:
@@ -98,6 +107,15 @@ def relative_auc(
         Object id of each instance.
     thresholds_m : mapping obj_id -> float
         The object's threshold in metres (see :func:`auc_thresholds`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.metrics.auc import relative_auc
+    >>> errors = np.array([0.0, 0.025, np.inf])  # metres; inf = no estimate
+    >>> res = relative_auc(errors, np.array([1, 1, 1]), {1: 0.05})
+    >>> float(res.pooled)  # mean of max(0, 1 - e / 0.05), percent
+    50.0
     """
     e, o = _check(errors_m, obj_ids)
     ids = np.unique(o)
@@ -138,6 +156,13 @@ def vocap(errors_m, max_threshold_m: float = 0.1) -> float:
     (``inf``) stay in the denominator. The area is the toolbox's right-endpoint sum over
     the sorted finite errors, closed at ``max_threshold_m``, divided by ``max_threshold_m``
     (the toolbox's ``* 10`` for 0.1 m).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.metrics.auc import vocap
+    >>> round(vocap(np.array([0.0, 0.05, np.inf]), 0.1), 6)  # right-endpoint sum, as the toolbox
+    0.666667
     """
     d = np.asarray(errors_m, dtype=np.float64).reshape(-1).copy()
     n = len(d)
@@ -157,7 +182,16 @@ def vocap(errors_m, max_threshold_m: float = 0.1) -> float:
 
 
 def absolute_auc(errors_m, obj_ids, max_threshold_m: float = 0.1, *, curves: bool = True):
-    """Absolute AUC (percent) with a fixed threshold in metres: the YCB-V toolbox's VOCap."""
+    """Absolute AUC (percent) with a fixed threshold in metres: the YCB-V toolbox's VOCap.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.metrics.auc import absolute_auc
+    >>> res = absolute_auc(np.array([0.0, 0.05, np.inf]), np.array([1, 1, 2]), 0.1)
+    >>> round(res.pooled, 6), {k: round(v, 6) for k, v in res.per_object.items()}
+    (66.666667, {1: 100.0, 2: 0.0})
+    """
     if not (np.isfinite(max_threshold_m) and max_threshold_m > 0):
         raise U6DError(f"max threshold must be positive, got {max_threshold_m}")
     e, o = _check(errors_m, obj_ids)
@@ -195,6 +229,16 @@ def auc_thresholds(objects: Mapping, kind: str = "box_diagonal", factor: float =
         model in its own frame) or "diameter".
     factor : float
         Multiplier (the paper: 0.5).
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> from u6d_bench.metrics.auc import auc_thresholds
+    >>> objects = {1: SimpleNamespace(box_diagonal_m=0.3, diameter_m=0.25)}
+    >>> auc_thresholds(objects)  # 0.5 x box diagonal, metres
+    {1: 0.15}
+    >>> auc_thresholds(objects, "diameter", 0.1)
+    {1: 0.025}
     """
     if kind not in ("box_diagonal", "diameter"):
         raise U6DError(f"unknown threshold kind {kind!r}", hint="use box_diagonal or diameter.")

@@ -39,6 +39,19 @@ def add(R_e, t_e, R_g, t_g, points) -> np.ndarray:
     -------
     (B,) float
         Metres.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.geometry.transforms import rotation_about_axis
+    >>> points = np.array([[0.1, 0.05, 0.05], [-0.1, -0.05, 0.05]])  # model frame, metres
+    >>> R_g, t_g = np.eye(3)[None], np.array([[0.0, 0.0, 0.5]])       # ground truth
+    >>> half_turn = rotation_about_axis(np.array([0.0, 0.0, 1.0]), np.pi)[None]
+    >>> from u6d_bench.metrics import add
+    >>> add(R_g, t_g + [0.01, 0.0, 0.0], R_g, t_g, points).round(6)  # 1 cm off
+    array([0.01])
+    >>> add(half_turn, t_g, R_g, t_g, points).round(4)  # a half turn about z
+    array([0.2236])
     """
     R_e, t_e, R_g, t_g, pts = check_poses(R_e, t_e, R_g, t_g, points)
     if use_numba(len(R_e) * len(pts)):
@@ -66,6 +79,19 @@ def add_s(R_e, t_e, R_g, t_g, points, *, use_grid: bool = False) -> np.ndarray:
     ``use_grid=True`` answers queries that fall in a Voronoi-certified grid cell without a
     tree search (exact too, see :mod:`u6d_bench.geometry.kdtree`); it pays only when most
     estimates are within about a point spacing of the truth, so it is off by default.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.geometry.transforms import rotation_about_axis
+    >>> points = np.array([[0.1, 0.05, 0.05], [-0.1, -0.05, 0.05]])  # model frame, metres
+    >>> R_g, t_g = np.eye(3)[None], np.array([[0.0, 0.0, 0.5]])       # ground truth
+    >>> half_turn = rotation_about_axis(np.array([0.0, 0.0, 1.0]), np.pi)[None]
+    >>> from u6d_bench.metrics import add_s
+    >>> add_s(half_turn, t_g, R_g, t_g, points).round(6)  # the turn swaps the two points
+    array([0.])
+    >>> add_s(R_g, t_g + [0.0, 0.0, 0.01], R_g, t_g, points).round(6)
+    array([0.01])
     """
     R_e, t_e, R_g, t_g, pts = check_poses(R_e, t_e, R_g, t_g, points)
     index = model_index(pts)
@@ -149,6 +175,23 @@ def acpd(R_e, t_e, R_g, t_g, points, spec: SymmetrySpec, continuous_steps=None) 
     -------
     (B,) float
         Metres.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.geometry.transforms import rotation_about_axis
+    >>> points = np.array([[0.1, 0.05, 0.05], [-0.1, -0.05, 0.05]])  # model frame, metres
+    >>> R_g, t_g = np.eye(3)[None], np.array([[0.0, 0.0, 0.5]])       # ground truth
+    >>> half_turn = rotation_about_axis(np.array([0.0, 0.0, 1.0]), np.pi)[None]
+    >>> from u6d_bench.metrics import acpd
+    >>> from u6d_bench.symmetry import SymmetrySpec
+    >>> T = np.eye(4)
+    >>> T[:3, :3] = half_turn[0]
+    >>> c2 = SymmetrySpec.finite([T])  # the half turn about z is a symmetry
+    >>> acpd(half_turn, t_g, R_g, t_g, points, c2).round(6)
+    array([0.])
+    >>> acpd(R_g, t_g + [0.01, 0.0, 0.0], R_g, t_g, points, c2).round(6)
+    array([0.01])
     """
     R_e, t_e, R_g, t_g, pts = check_poses(R_e, t_e, R_g, t_g, points)
     Rs, ts = _elements(spec, continuous_steps, "acpd")
@@ -159,6 +202,24 @@ def mcpd(R_e, t_e, R_g, t_g, points, spec: SymmetrySpec, continuous_steps=None) 
     """Maximum closest-pose distance: ``min_{S in G} max_x || P_e x - P_g S x ||`` (metres).
 
     Same arguments and rules as :func:`acpd`; this is BOP's MSSD over the same set.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.geometry.transforms import rotation_about_axis
+    >>> points = np.array([[0.1, 0.05, 0.05], [-0.1, -0.05, 0.05]])  # model frame, metres
+    >>> R_g, t_g = np.eye(3)[None], np.array([[0.0, 0.0, 0.5]])       # ground truth
+    >>> half_turn = rotation_about_axis(np.array([0.0, 0.0, 1.0]), np.pi)[None]
+    >>> from u6d_bench.metrics import mcpd
+    >>> from u6d_bench.symmetry import SymmetrySpec
+    >>> T = np.eye(4)
+    >>> T[:3, :3] = half_turn[0]
+    >>> c2 = SymmetrySpec.finite([T])
+    >>> mcpd(half_turn, t_g, R_g, t_g, points, c2).round(6)
+    array([0.])
+    >>> tilt = rotation_about_axis(np.array([1.0, 0.0, 0.0]), 0.1)[None]
+    >>> mcpd(tilt, t_g, R_g, t_g, points, c2).round(4)  # the worst point, metres
+    array([0.0071])
     """
     R_e, t_e, R_g, t_g, pts = check_poses(R_e, t_e, R_g, t_g, points)
     Rs, ts = _elements(spec, continuous_steps, "mcpd")

@@ -209,6 +209,22 @@ def iadd(R_e, t_e, R_g, t_g, points, spec: SymmetrySpec, continuous_steps=None) 
     (B,) float
         Metres; lower is better, 0 at any symmetry-equivalent ground truth. Properties:
         ``ADD-S <= IADD <= ACPD(any finite subset of G) <= ADD``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.geometry.transforms import rotation_about_axis
+    >>> points = np.array([[0.1, 0.05, 0.05], [-0.1, -0.05, 0.05]])  # model frame, metres
+    >>> R_g, t_g = np.eye(3)[None], np.array([[0.0, 0.0, 0.5]])       # ground truth
+    >>> half_turn = rotation_about_axis(np.array([0.0, 0.0, 1.0]), np.pi)[None]
+    >>> from u6d_bench.metrics import add, iadd
+    >>> from u6d_bench.symmetry import SymmetrySpec
+    >>> can = SymmetrySpec.continuous([0, 0, 1])  # any turn about z
+    >>> R_e = rotation_about_axis(np.array([0.0, 0.0, 1.0]), 0.7)[None]
+    >>> add(R_e, t_g, R_g, t_g, points).round(4), iadd(R_e, t_g, R_g, t_g, points, can).round(6)
+    (array([0.0767]), array([0.]))
+    >>> iadd(R_e, t_g + [0.0, 0.0, 0.01], R_g, t_g, points, can).round(6)
+    array([0.01])
     """
     R_e, t_e, R_g, t_g, pts = check_poses(R_e, t_e, R_g, t_g, points)
     spec = _check_spec(spec)

@@ -60,6 +60,19 @@ def mssd(
     -------
     (B,) float
         Metres.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.geometry.transforms import rotation_about_axis
+    >>> points = np.array([[0.1, 0.05, 0.05], [-0.1, -0.05, 0.05]])  # model frame, metres
+    >>> R_g, t_g = np.eye(3)[None], np.array([[0.0, 0.0, 0.5]])       # ground truth
+    >>> half_turn = rotation_about_axis(np.array([0.0, 0.0, 1.0]), np.pi)[None]
+    >>> from u6d_bench.metrics import mssd
+    >>> from u6d_bench.symmetry import SymmetrySpec
+    >>> tilt = rotation_about_axis(np.array([1.0, 0.0, 0.0]), 0.1)[None]
+    >>> mssd(tilt, t_g, R_g, t_g, points, SymmetrySpec.none()).round(4)  # the worst point
+    array([0.0071])
     """
     R_e, t_e, R_g, t_g, pts = check_poses(R_e, t_e, R_g, t_g, points)
     spec = _check_spec(spec)
@@ -202,6 +215,19 @@ def mspd(
     -------
     (B,) float
         Pixels.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.geometry.transforms import rotation_about_axis
+    >>> points = np.array([[0.1, 0.05, 0.05], [-0.1, -0.05, 0.05]])  # model frame, metres
+    >>> R_g, t_g = np.eye(3)[None], np.array([[0.0, 0.0, 0.5]])       # ground truth
+    >>> half_turn = rotation_about_axis(np.array([0.0, 0.0, 1.0]), np.pi)[None]
+    >>> from u6d_bench.metrics import mspd
+    >>> from u6d_bench.symmetry import SymmetrySpec
+    >>> K = np.array([[600.0, 0.0, 320.0], [0.0, 600.0, 240.0], [0.0, 0.0, 1.0]])
+    >>> mspd(R_g, t_g + [0.001, 0.0, 0.0], R_g, t_g, points, SymmetrySpec.none(), K).round(3)
+    array([1.091])
     """
     R_e, t_e, R_g, t_g, pts = check_poses(R_e, t_e, R_g, t_g, points)
     spec = _check_spec(spec)

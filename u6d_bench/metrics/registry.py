@@ -84,7 +84,18 @@ OPTIONS: dict[str, dict] = {
 
 
 def get_metric(name: str):
-    """(MetricInfo, callable with the registry's options bound) for a metric name."""
+    """(MetricInfo, callable with the registry's options bound) for a metric name.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.metrics import get_metric
+    >>> info, fn = get_metric("add_s")
+    >>> info.unit
+    'm'
+    >>> fn(np.eye(3)[None], np.zeros((1, 3)), np.eye(3)[None], np.zeros((1, 3)), np.ones((4, 3)))
+    array([0.])
+    """
     import functools
     import importlib
 

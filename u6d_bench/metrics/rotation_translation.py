@@ -35,6 +35,21 @@ def re(R_e, R_g, spec: SymmetrySpec | None = None, continuous_steps=None) -> np.
     -------
     (B,) float
         Degrees in [0, 180].
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.geometry.transforms import rotation_about_axis
+    >>> points = np.array([[0.1, 0.05, 0.05], [-0.1, -0.05, 0.05]])  # model frame, metres
+    >>> R_g, t_g = np.eye(3)[None], np.array([[0.0, 0.0, 0.5]])       # ground truth
+    >>> half_turn = rotation_about_axis(np.array([0.0, 0.0, 1.0]), np.pi)[None]
+    >>> from u6d_bench.metrics import re
+    >>> from u6d_bench.symmetry import SymmetrySpec
+    >>> tilt = rotation_about_axis(np.array([1.0, 0.0, 0.0]), np.radians(5.0))[None]
+    >>> re(tilt, R_g).round(6)  # degrees
+    array([5.])
+    >>> re(half_turn, R_g, SymmetrySpec.continuous([0, 0, 1])).round(6)
+    array([0.])
     """
     R_e = check_rotations(R_e, "R_e")
     R_g = check_rotations(R_g, "R_g")
@@ -79,6 +94,17 @@ def te(R_e, t_e, R_g, t_g, spec: SymmetrySpec | None = None, continuous_steps=No
     -------
     (B,) float
         Metres.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.geometry.transforms import rotation_about_axis
+    >>> points = np.array([[0.1, 0.05, 0.05], [-0.1, -0.05, 0.05]])  # model frame, metres
+    >>> R_g, t_g = np.eye(3)[None], np.array([[0.0, 0.0, 0.5]])       # ground truth
+    >>> half_turn = rotation_about_axis(np.array([0.0, 0.0, 1.0]), np.pi)[None]
+    >>> from u6d_bench.metrics import te
+    >>> te(R_g, t_g + [0.003, 0.004, 0.0], R_g, t_g).round(6)  # metres
+    array([0.005])
     """
     R_e = check_rotations(R_e, "R_e")
     R_g = check_rotations(R_g, "R_g")

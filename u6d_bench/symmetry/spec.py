@@ -86,6 +86,8 @@ class SymmetrySpec:
     sphere_center : (3,) float or None
         Centre of a spherical symmetry (case 4), metres.
 
+    Notes
+    -----
     Use the constructors :meth:`none`, :meth:`finite`, :meth:`continuous`, :meth:`sphere`
     and the readers :meth:`from_bop`, :meth:`from_yaml`, :meth:`from_authors`: they
     validate; the raw constructor does not.
@@ -100,7 +102,15 @@ class SymmetrySpec:
     # ------------------------------------------------------------------ constructors
     @classmethod
     def none(cls) -> SymmetrySpec:
-        """No symmetry (case 1)."""
+        """No symmetry (case 1).
+
+        Examples
+        --------
+        >>> from u6d_bench.symmetry import SymmetrySpec
+        >>> s = SymmetrySpec.none()
+        >>> s.case, s.group_name, s.order
+        (1, 'C1', 1)
+        """
         return cls()
 
     @classmethod
@@ -119,6 +129,15 @@ class SymmetrySpec:
         for closure under composition; missing products are added with a warning naming
         them (``complete=False`` raises instead; ``generators=True`` completes silently,
         for a set given as generators on purpose).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from u6d_bench.symmetry import SymmetrySpec
+        >>> flip = np.diag([-1.0, -1.0, 1.0, 1.0])  # half turn about z, as a 4x4 transform
+        >>> s = SymmetrySpec.finite([flip])
+        >>> s.case, s.group_name, s.order, s.transforms.shape
+        (2, 'C2', 2, (2, 4, 4))
         """
         T = _as_transforms(transforms, obj)
         R, t = _checked_rotations(T[:, :3, :3], obj), T[:, :3, 3].copy()
@@ -141,6 +160,17 @@ class SymmetrySpec:
         Each discrete element must map the axis line onto itself (a rotation about the
         axis, which is redundant and dropped, or a 180 degree flip about a perpendicular
         line through the axis).
+
+        Examples
+        --------
+        >>> from u6d_bench.symmetry import SymmetrySpec
+        >>> can = SymmetrySpec.continuous([0, 0, -2])  # normalised, sign made canonical
+        >>> can.case, can.group_name, can.axis.tolist() == [0, 0, 1]
+        (3, 'C-inf', True)
+        >>> box_can = SymmetrySpec.continuous([0, 0, 1], discrete=[[[1, 0, 0, 0], [0, -1, 0, 0],
+        ...                                                          [0, 0, -1, 0], [0, 0, 0, 1]]])
+        >>> box_can.group_name, box_can.has_flip
+        ('D-inf', True)
         """
         a = np.asarray(axis, dtype=np.float64).reshape(-1)
         p = np.asarray(point, dtype=np.float64).reshape(-1)
@@ -180,7 +210,15 @@ class SymmetrySpec:
 
     @classmethod
     def sphere(cls, center=(0.0, 0.0, 0.0), *, obj: str | int | None = None) -> SymmetrySpec:
-        """Every rotation about ``center`` (metres): case 4."""
+        """Every rotation about ``center`` (metres): case 4.
+
+        Examples
+        --------
+        >>> from u6d_bench.symmetry import SymmetrySpec
+        >>> ball = SymmetrySpec.sphere([0.0, 0.0, 0.03])
+        >>> ball.case, ball.group_name
+        (4, 'SO(3)')
+        """
         c = np.asarray(center, dtype=np.float64).reshape(-1)
         if c.shape != (3,) or not np.isfinite(c).all():
             raise U6DError(f"sphere centre must be a finite 3-vector, got {c.tolist()}", obj=obj)
@@ -269,6 +307,13 @@ class SymmetrySpec:
             discrete, BOP's order). A sphere is sampled as BOP would read our
             :meth:`to_bop` entry: three orthogonal axes through the centre, concatenated
             (this does not cover SO(3)).
+
+        Examples
+        --------
+        >>> from u6d_bench.symmetry import SymmetrySpec
+        >>> R, t = SymmetrySpec.continuous([0, 0, 1]).elements(30)  # the authors' sampling
+        >>> R.shape, t.shape
+        ((30, 3, 3), (30, 3))
         """
         axes = self._continuous_axes()
         if not axes:
@@ -301,7 +346,16 @@ class SymmetrySpec:
         return self.R.copy(), self.t.copy()
 
     def is_close(self, other: SymmetrySpec, tol_m: float = 1e-6, tol_rad: float = 1e-6) -> bool:
-        """Same ambiguity set within tolerances (order of elements ignored)."""
+        """Same ambiguity set within tolerances (order of elements ignored).
+
+        Examples
+        --------
+        >>> from u6d_bench.symmetry import SymmetrySpec
+        >>> SymmetrySpec.continuous([0, 0, 1]).is_close(SymmetrySpec.continuous([0, 0, -1]))
+        True
+        >>> SymmetrySpec.continuous([0, 0, 1]).is_close(SymmetrySpec.none())
+        False
+        """
         if self.case != other.case:
             return False
         if self.case == 4:
@@ -335,39 +389,94 @@ class SymmetrySpec:
     # ------------------------------------------------------------------ formats
     @classmethod
     def from_bop(cls, entry: dict, *, obj: str | int | None = None) -> SymmetrySpec:
-        """Read the symmetry fields of a BOP ``models_info.json`` entry (mm)."""
+        """Read the symmetry fields of a BOP ``models_info.json`` entry (mm).
+
+        Examples
+        --------
+        >>> from u6d_bench.symmetry import SymmetrySpec
+        >>> entry = {"symmetries_continuous": [{"axis": [0, 0, 1], "offset": [0, 0, 0]}]}
+        >>> SymmetrySpec.from_bop(entry).group_name
+        'C-inf'
+        """
         from u6d_bench.symmetry.formats import spec_from_bop
 
         return spec_from_bop(entry, obj=obj)
 
     def to_bop(self) -> dict:
-        """The symmetry fields of a BOP ``models_info.json`` entry (mm)."""
+        """The symmetry fields of a BOP ``models_info.json`` entry (mm).
+
+        Examples
+        --------
+        >>> from u6d_bench.symmetry import SymmetrySpec
+        >>> SymmetrySpec.continuous([0, 0, 1], point=[0.0, 0.01, 0.0]).to_bop()  # mm
+        {'symmetries_continuous': [{'axis': [0.0, 0.0, 1.0], 'offset': [0.0, 10.0, 0.0]}]}
+        """
         from u6d_bench.symmetry.formats import spec_to_bop
 
         return spec_to_bop(self)
 
     @classmethod
     def from_yaml(cls, source, *, obj: str | int | None = None) -> SymmetrySpec:
-        """Read our YAML format from a path or a YAML string (see ``symmetry_specs/``)."""
+        """Read our YAML format from a path or a YAML string (see ``symmetry_specs/``).
+
+        Examples
+        --------
+        >>> from u6d_bench.symmetry import SymmetrySpec
+        >>> text = SymmetrySpec.continuous([0, 0, 1]).to_yaml()
+        >>> SymmetrySpec.from_yaml(text).group_name
+        'C-inf'
+        """
         from u6d_bench.symmetry.formats import spec_from_yaml
 
         return spec_from_yaml(source, obj=obj)
 
     def to_yaml(self, path=None, **meta) -> str:
-        """Write our YAML format; returns the text and writes it to ``path`` if given."""
+        """Write our YAML format; returns the text and writes it to ``path`` if given.
+
+        Examples
+        --------
+        >>> from u6d_bench.symmetry import SymmetrySpec
+        >>> print(SymmetrySpec.sphere().to_yaml().strip())
+        # u6d-bench symmetry spec: symmetries act in the model frame, x -> R x + t.
+        # 'case' and 'group' are derived from the elements and checked on reading.
+        format: u6d-symmetry/1
+        units: m
+        case: 4
+        group: SO(3)
+        discrete: []
+        continuous: null
+        sphere:
+          center_m: [0.0, 0.0, 0.0]
+        """
         from u6d_bench.symmetry.formats import spec_to_yaml
 
         return spec_to_yaml(self, path=path, **meta)
 
     @classmethod
     def from_authors(cls, d: dict, *, obj: str | int | None = None) -> SymmetrySpec:
-        """Read the authors' per-axis dict (x/y/z -> order n or "inf", axes through 0)."""
+        """Read the authors' per-axis dict (x/y/z -> order n or "inf", axes through 0).
+
+        Examples
+        --------
+        >>> from u6d_bench.symmetry import SymmetrySpec
+        >>> SymmetrySpec.from_authors({"x": 1, "y": 1, "z": "inf"}).group_name
+        'C-inf'
+        >>> SymmetrySpec.from_authors({"x": 2, "y": 2, "z": 2}).order
+        4
+        """
         from u6d_bench.symmetry.formats import spec_from_authors
 
         return spec_from_authors(d, obj=obj)
 
     def to_authors(self) -> dict:
-        """The authors' per-axis dict; raises if the axes are not the model axes."""
+        """The authors' per-axis dict; raises if the axes are not the model axes.
+
+        Examples
+        --------
+        >>> from u6d_bench.symmetry import SymmetrySpec
+        >>> SymmetrySpec.continuous([0, 0, 1]).to_authors()
+        {'x': 1, 'y': 1, 'z': 'inf'}
+        """
         from u6d_bench.symmetry.formats import spec_to_authors
 
         return spec_to_authors(self)
@@ -375,7 +484,17 @@ class SymmetrySpec:
 
 # ---------------------------------------------------------------------- helpers
 def element_orders(R: np.ndarray, max_order: int = 1000) -> np.ndarray:
-    """Order of each rotation (smallest k with R^k = I within SAME_ROT_RAD), from its angle."""
+    """Order of each rotation (smallest k with R^k = I within SAME_ROT_RAD), from its angle.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.geometry.transforms import rotation_about_axis
+    >>> from u6d_bench.symmetry.spec import element_orders
+    >>> z = np.array([0.0, 0.0, 1.0])
+    >>> element_orders(np.stack([np.eye(3), rotation_about_axis(z, np.pi / 2)])).tolist()
+    [1, 4]
+    """
     ang = rotation_angle(R) / (2.0 * np.pi)
     tol = SAME_ROT_RAD / (2.0 * np.pi)
     out = np.full(len(R), max_order, dtype=np.int64)
