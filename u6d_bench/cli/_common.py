@@ -39,3 +39,11 @@ def friendly_errors(fn):
             warnings.showwarning = old
 
     return wrapper
+
+
+def version_option(prog: str):
+    """``--version`` for a command: the installed distribution's version (the one source,
+    pyproject.toml's ``version``, read by :data:`u6d_bench.__version__`)."""
+    from u6d_bench import __version__
+
+    return click.version_option(__version__, "--version", prog_name=prog)

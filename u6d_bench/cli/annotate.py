@@ -9,13 +9,14 @@ from pathlib import Path
 
 import click
 
-from u6d_bench.cli._common import friendly_errors
+from u6d_bench.cli._common import friendly_errors, version_option
 from u6d_bench.errors import U6DError
 
 _EXT = {"yaml": ".yaml", "bop": ".json", "authors": ".json"}
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
+@version_option("u6d-annotate-symmetry")
 @click.argument("path", type=click.Path(path_type=Path))
 @click.option(
     "-o",

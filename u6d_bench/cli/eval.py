@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from u6d_bench.cli._common import friendly_errors
+from u6d_bench.cli._common import friendly_errors, version_option
 from u6d_bench.geometry.jit import missing_numba_hint
 
 #: From this many rows on, `u6d-eval` suggests the compiled kernels when numba is missing.
@@ -30,6 +30,7 @@ def _labels(paths: list[Path]) -> list[str]:
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@version_option("u6d-eval")
 @click.argument("results", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option("--split", help="Registered split to score against (e.g. novel).")
 @click.option("--bundle", type=click.Path(dir_okay=False),

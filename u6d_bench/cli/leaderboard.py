@@ -19,7 +19,7 @@ from pathlib import Path
 
 import click
 
-from u6d_bench.cli._common import friendly_errors
+from u6d_bench.cli._common import friendly_errors, version_option
 from u6d_bench.errors import U6DError
 
 _EXTRA = "pip install 'u6d-bench[leaderboard]'"
@@ -72,6 +72,7 @@ def _engine(settings):
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@version_option("u6d-leaderboard")
 def main():
     """The u6d-bench leaderboard: web server, scoring workers, administration."""
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from u6d_bench.cli._common import friendly_errors
+from u6d_bench.cli._common import friendly_errors, version_option
 from u6d_bench.errors import U6DError
 
 
@@ -44,6 +44,7 @@ def list_methods() -> list[tuple[str, str, str, str]]:
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@version_option("u6d-predict")
 @click.option("--method", "-m", metavar="NAME", help="Estimator name (see --list).")
 @click.option(
     "--dataset",

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import click
 
-from u6d_bench.cli._common import friendly_errors
+from u6d_bench.cli._common import friendly_errors, version_option
 from u6d_bench.errors import U6DError
 
 SPINNER = "|/-\\"
@@ -61,6 +61,7 @@ class _Progress(io.RawIOBase):
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@version_option("u6d-submit")
 @click.argument("results", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.option("--split", required=True, help="Split name on the server, e.g. novel.")
 @click.option("--server", envvar="U6D_SERVER", required=True, metavar="URL",

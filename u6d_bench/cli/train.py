@@ -7,7 +7,7 @@ import time
 
 import click
 
-from u6d_bench.cli._common import friendly_errors
+from u6d_bench.cli._common import friendly_errors, version_option
 from u6d_bench.errors import U6DError
 
 
@@ -23,6 +23,7 @@ def _widths(text: str) -> tuple[int, ...]:
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@version_option("u6d-train")
 @click.option("--method", "-m", type=click.Choice(["3dcor"]), default="3dcor", show_default=True,
               help="Network to train.")
 @click.option("--data", "data", multiple=True, type=click.Path(exists=True, file_okay=False),

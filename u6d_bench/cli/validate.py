@@ -7,7 +7,7 @@ import sys
 
 import click
 
-from u6d_bench.cli._common import friendly_errors
+from u6d_bench.cli._common import friendly_errors, version_option
 
 
 def load_split(split: str | None, bundle: str | None):
@@ -22,6 +22,7 @@ def load_split(split: str | None, bundle: str | None):
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@version_option("u6d-validate")
 @click.argument("results", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option("--split", help="Check ids against this registered split (e.g. novel).")
 @click.option("--bundle", type=click.Path(dir_okay=False),
