@@ -100,3 +100,18 @@ def test_import_stays_light():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.strip()
     assert out == "[]"
+
+
+def test_the_readme_block_runs_verbatim(novel):
+    """The README's quick-start code block itself, executed."""
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme.split("## Python quick start", 1)[1]
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    assert 'evaluate("results.csv", load_bundle("novel"))' in code
+    namespace: dict = {}
+    exec(compile(code, "README.md", "exec"), namespace)
+    scores = namespace["scores"]
+    assert 0 < scores.auc("IADD") < 100 and len(scores.to_frame()) == 2
