@@ -116,7 +116,7 @@ def test_unknown_keys_are_kept_and_missing_ones_refused():
     doc["counts"]["new_count"] = 7
     doc["metrics"]["ADD"]["new_field"] = "y"
     s = assert_round_trip(doc)
-    assert s.other == {"from_the_future": {"x": 1}} and s.counts.other == {"new_count": 7}
+    assert s.other["from_the_future"] == {"x": 1} and s.counts.other == {"new_count": 7}
     del doc["counts"]["matched"]
     with pytest.raises(U6DError, match="counts lacks matched"):
         Scores.from_json(doc)

@@ -364,6 +364,8 @@ class Scores:
     metrics: dict[str, MetricScore]
     bop19: BopScores | None = None
     other: dict = field(default_factory=dict)
+    #: Top-level key order of the dict this was read from (kept when writing it back).
+    key_order: tuple[str, ...] = ()
 
     _KEYS = Provenance._KEYS + ("counts", "mean_time_per_image_s", "per_object", "metrics")
 
@@ -388,6 +390,7 @@ class Scores:
             metrics={m: MetricScore.from_json(m, v) for m, v in known["metrics"].items()},
             bop19=None if bop is None else BopScores.from_json(bop),
             other=other,
+            key_order=tuple(data),
         )
 
     def to_json(self) -> dict:
@@ -401,7 +404,9 @@ class Scores:
         }
         if self.bop19 is not None:
             out["bop19"] = self.bop19.to_json()
-        return {**out, **self.other}
+        out.update(self.other)
+        first = [k for k in self.key_order if k in out]
+        return {**{k: out[k] for k in first}, **out}
 
     @classmethod
     def read(cls, path: str | Path) -> Scores:
