@@ -88,9 +88,17 @@ def main(
     Prints the group (C1, C2, D4, D-inf, O, I, SO(3), ...), its axes with orders and
     residuals, the units assumed and the time taken, and writes the spec with -o.
 
-    PATH may be a folder (a BOP models/ directory, one folder per object as in YCB-Video
-    or GraspNet, or a flat folder of meshes): then -o DIR receives one spec per object
-    (<obj_id>_<name>.yaml) and a models_info.json with the symmetry fields filled in.
+    PATH may be a folder: a BOP models/ folder (obj_NNNNNN.ply; its models_info.json is
+    read, and a warning names every object whose label the annotation contradicts), a BOP
+    dataset root (its models/), or any folder of meshes, searched recursively: one object
+    per mesh file, except that a folder holding textured.obj or nontextured.ply (YCB-Video,
+    GraspNet) is one object. What is skipped, and why, is listed on stderr. -o DIR then
+    receives one spec per object (<obj_id>_<name>.yaml) and a models_info.json with the
+    symmetry fields filled in.
+
+    The headline is the group written (the appearance group where colour was checked);
+    the next line gives the shape-only group when it differs. With -o - stdout holds the
+    spec alone and the summary (or --json) goes to stderr.
     """
     from u6d_bench.symmetry.annotate import Options
 
@@ -112,20 +120,23 @@ def _single(path, output, fmt, options, unit, as_json, plot):
 
     a = annotate_file(path, options, unit)
     text = _spec_text(a, options, fmt, obj_id=None, name=path.stem)
-    if output is not None and str(output) != "-":
+    to_stdout = output is not None and str(output) == "-"
+    if output is not None and not to_stdout:
         rp.write(output, text)
     if plot is not None:
         from u6d_bench.symmetry.annotate.plotting import plot_axes
 
         plot_axes(a, a.samples, plot)
+    # With -o - stdout carries the spec alone; the summary (or --json) goes to stderr.
     if as_json:
-        click.echo(json.dumps(rp.to_dict(a, options), indent=2))
+        click.echo(json.dumps(rp.to_dict(a, options), indent=2), err=to_stdout)
     else:
-        click.echo(rp.summary(a, options))
-        if output is not None and str(output) != "-":
+        click.echo(rp.summary(a, options), err=to_stdout)
+        if output is not None and not to_stdout:
             click.echo(f"  wrote {output} ({fmt})")
-    if output is not None and str(output) == "-":
+    if to_stdout:
         sys.stdout.write(text)
+        sys.stdout.flush()
     if not a.complete:
         click.echo(
             f"warning: {path}: time budget of {options.time_budget:g} s ran out; the result is "
@@ -147,7 +158,12 @@ def _spec_text(a, options, fmt, obj_id, name):
 def _batch(folder, output, fmt, options, unit, names, as_json, plot):
     from u6d_bench.symmetry.annotate import annotate_file
     from u6d_bench.symmetry.annotate import report as rp
-    from u6d_bench.symmetry.annotate.batch import discover, read_models_info, read_names
+    from u6d_bench.symmetry.annotate.batch import (
+        discover,
+        label_disagreement,
+        read_models_info,
+        read_names,
+    )
 
     if output is None or str(output) == "-":
         raise U6DError(
@@ -155,8 +171,10 @@ def _batch(folder, output, fmt, options, unit, names, as_json, plot):
         )
     if output.exists() and not output.is_dir():
         raise U6DError("batch output must be a folder", path=output)
-    items = discover(folder, read_names(names) if names else None)
-    info_in = read_models_info(folder)
+    found = discover(folder, read_names(names) if names else None)
+    items = found.items
+    info_in = read_models_info(found.models_dir) if found.models_dir is not None else {}
+    _say_discovery(folder, found)
     info_out: dict = {}
     rows = []
     start = time.perf_counter()
@@ -174,20 +192,31 @@ def _batch(folder, output, fmt, options, unit, names, as_json, plot):
             if fmt != "authors":
                 raise
             click.echo(f"warning: object {it.obj_id} ({it.name}): {e.message}", err=True)
-        info_out[str(it.obj_id)] = rp.bop_entry(a, info_in.get(str(it.obj_id)))
+        given = info_in.get(str(it.obj_id))
+        differs = label_disagreement(given, a.spec) if isinstance(given, dict) else None
+        if differs:
+            click.echo(
+                f"warning: object {it.obj_id} ({it.name}): {differs}; "
+                f"{output / 'models_info.json'} has the annotation's fields (check which is right)",
+                err=True,
+            )
+        info_out[str(it.obj_id)] = rp.bop_entry(a, given)
         if plot is not None:
             from u6d_bench.symmetry.annotate.plotting import plot_axes
 
             plot_axes(a, a.samples, Path(plot) / f"{it.stem}.png")
         d = rp.to_dict(a, options)
-        d.update(obj_id=it.obj_id, name=it.name, spec_file=str(out))
+        d.update(obj_id=it.obj_id, name=it.name, spec_file=str(out), source=str(it.path))
+        if differs:
+            d["input_label_differs"] = differs
         rows.append(d)
         if not as_json:
-            app = "-" if a.appearance is None else a.appearance.spec.group_name
+            shape = a.geometric.spec.group_name
+            other = "" if a.appearance is None else f" (shape alone {shape})"
             flag = "" if a.complete else "  (partial)"
             click.echo(
-                f"{it.obj_id:>4} {it.name:<28} geometry {a.geometric.spec.group_name:<6} "
-                f"appearance {app:<6} {a.time_s:6.2f} s  {a.units}{flag}"
+                f"{it.obj_id:>4} {it.name:<28} writes {a.spec.group_name:<6}{other:<20} "
+                f"{a.time_s:6.2f} s  {a.units}{flag}"
             )
     rp.write(output / "models_info.json", json.dumps(info_out, indent=2) + "\n")
     if as_json:
@@ -199,6 +228,27 @@ def _batch(folder, output, fmt, options, unit, names, as_json, plot):
         )
     if any("error" in r for r in rows):
         sys.exit(2)
+
+
+def _say_discovery(folder, found) -> None:
+    """Tell (on stderr) what batch mode took as objects and what it skipped, and why."""
+    where = "BOP models folder " + str(found.models_dir) if found.layout == "bop" else "meshes"
+    click.echo(
+        f"{folder}: {len(found.items)} objects ({where}; one object per mesh file"
+        + (
+            ", a folder with textured.obj/nontextured.ply is one object"
+            if found.layout != "bop"
+            else ""
+        )
+        + ")",
+        err=True,
+    )
+    for p, why in found.skipped:
+        click.echo(f"  skipped {p}: {why}", err=True)
+    if found.other_files:
+        click.echo(
+            f"  ignored {found.other_files} non-mesh files (textures, materials, ...)", err=True
+        )
 
 
 if __name__ == "__main__":

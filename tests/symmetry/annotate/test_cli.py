@@ -7,7 +7,7 @@ import pytest
 import trimesh
 from click.testing import CliRunner
 from conftest import DATA
-from shapes import perturb
+from shapes import labelled_cylinder, perturb
 
 from u6d_bench.cli.annotate import main
 from u6d_bench.symmetry import SymmetrySpec
@@ -57,17 +57,43 @@ def test_authors_format(files, tmp_path):
 def test_bop_json_and_units(files, tmp_path):
     r = run(files / "cyl_mm.ply", "--format", "bop", "-o", "-", "--json", *FAST)
     assert r.exit_code == 0, r.output
-    head, _, _ = r.output.partition("\n}\n")
-    doc = json.loads(head + "\n}")
+    # -o -: stdout is the spec alone (valid JSON); the --json summary goes to stderr.
+    entry = json.loads(r.stdout)
+    doc = json.loads(r.stderr)
     assert doc["units"] == "mm" and "assumed mm" in doc["units_note"]
     assert doc["geometric"]["group"] == "D-inf"
     assert 100 < doc["diameter_m"] * 1000 < 120
-    entry = json.loads(r.output[len(head) + 3 :])
     assert len(entry["symmetries_continuous"]) == 1 and len(entry["symmetries_discrete"]) == 1
     assert SymmetrySpec.from_bop(entry).group_name == "D-inf"
     # --units overrides the detection (the result is a 0.1 km object, still D-inf).
     r = run(files / "cyl_mm.ply", "--units", "m", "--json", *FAST)
     assert json.loads(r.output)["units_note"] == "units m (given)"
+
+
+def test_bop_to_stdout_is_valid_json_with_human_summary(files):
+    r = run(files / "cyl_mm.ply", "--format", "bop", "-o", "-", *FAST)
+    assert r.exit_code == 0, r.output
+    entry = json.loads(r.stdout)
+    assert SymmetrySpec.from_bop(entry).group_name == "D-inf"
+    assert "D-inf (case 3" in r.stderr and "units:" in r.stderr
+
+
+def test_headline_is_the_group_written(tmp_path):
+    # A DOPE-style cylinder: D-inf in shape, but a label off mid-height leaves C1.
+    mesh, _, _ = labelled_cylinder("high")
+    mesh.export(tmp_path / "can.ply")
+    out = tmp_path / "can.yaml"
+    r = run(tmp_path / "can.ply", "-o", out, *FAST)
+    assert r.exit_code == 0, r.output
+    first, second = r.stdout.splitlines()[:2]
+    assert first.startswith("can.ply: C1 (case 1") and "written (appearance" in first
+    assert second.startswith("  shape alone: D-inf (case 3")
+    assert SymmetrySpec.from_yaml(out).group_name == "C1"
+    # Without colour the shape's group is both the headline and the one written.
+    r = run(tmp_path / "can.ply", "--texture", "off", "-o", out, *FAST)
+    assert r.stdout.splitlines()[0].startswith("can.ply: D-inf (case 3")
+    assert "written (shape only)" in r.stdout.splitlines()[0]
+    assert SymmetrySpec.from_yaml(out).group_name == "D-inf"
 
 
 def test_time_budget_marks_partial(files):
@@ -150,7 +176,9 @@ def test_huge_mesh_is_subsampled_with_warning():
 def test_lmo_file_summary():
     r = run(DATA / "lmo_obj_000011_glue_decimated.ply", "--tol-rel", "0.04", *FAST)
     assert r.exit_code == 0, r.output
-    assert "appearance (vertex colours): C2" in r.output
+    first, second = r.output.splitlines()[:2]
+    assert first.endswith("written (appearance, vertex colours)") and ": C2 (case 2" in first
+    assert second == "  shape alone: the same group"
 
 
 def _write(path, text):

@@ -53,17 +53,32 @@ def describe(c: Classification, diameter_m: float) -> list[str]:
 
 
 def summary(a: Annotation, options: Options) -> str:
-    """Short human summary of one annotation."""
+    """Short human summary of one annotation.
+
+    The first line is the group written to the spec (the appearance group where colour was
+    checked, else the shape's); the next line is the other one, so the two are never
+    confused.
+    """
     name = a.path.name if a.path else "mesh"
-    out = [f"{name}: " + describe(a.geometric, a.diameter_m)[0]]
-    out += describe(a.geometric, a.diameter_m)[1:]
-    if a.appearance is not None:
-        app = describe(a.appearance, a.diameter_m)
-        out.append(f"  appearance ({a.colour_note}): {app[0]}")
-        if a.appearance.spec.group_name != a.geometric.spec.group_name:
-            out += ["  " + line for line in app[1:]]
-    else:
+    geo = describe(a.geometric, a.diameter_m)
+    if a.appearance is None:
+        out = [f"{name}: {geo[0]}: written (shape only)"]
         out.append(f"  appearance: not checked ({a.colour_note})")
+        out += geo[1:]
+    else:
+        app = describe(a.appearance, a.diameter_m)
+        out = [f"{name}: {app[0]}: written (appearance, {a.colour_note})"]
+        if a.appearance.spec.group_name != a.geometric.spec.group_name:
+            out.append(
+                f"  shape alone: {geo[0]}; the colours rule out the rest "
+                "(--texture off writes the shape's group)"
+            )
+            out += app[1:]
+            out.append("  shape-alone axes:")
+            out += ["  " + line for line in geo[1:]]
+        else:
+            out.append("  shape alone: the same group")
+            out += app[1:]
     out.append(f"  units: {a.units_note}")
     out.append(
         f"  diameter {a.diameter_m * 1000:.2f} mm, tolerance {options.tol_rel * 100:g}% "
@@ -122,6 +137,7 @@ def to_dict(a: Annotation, options: Options) -> dict:
         if a.appearance is None
         else classification_dict(a.appearance, a.diameter_m),
         "shipped": "appearance" if a.appearance is not None else "geometric",
+        "written_group": a.spec.group_name,
         "notes": list(a.notes),
     }
 
