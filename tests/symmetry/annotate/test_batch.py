@@ -52,7 +52,7 @@ def test_one_object_per_mesh_recursively(tmp_path):
         (5, "part6", "part6.ply"),
         (6, "part8", "part8.ply"),
     ]
-    (path, why), = found.skipped
+    ((path, why),) = found.skipped
     assert path.name == "textured_simple.obj" and "another version" in why
     assert found.other_files == 2  # notes.txt, texture_map.png
 
