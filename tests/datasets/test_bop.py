@@ -14,7 +14,8 @@ from u6d_bench.datasets.base import open_dataset
 from u6d_bench.datasets.bop import BopDataset
 from u6d_bench.datasets.build import build_bundle
 from u6d_bench.datasets.synthetic import SyntheticDataset
-from u6d_bench.errors import U6DError
+from u6d_bench.datasets.visibility import require_visibility, visibility_record
+from u6d_bench.errors import U6DError, U6DWarning
 from u6d_bench.symmetry.spec import SymmetrySpec
 
 
@@ -212,9 +213,12 @@ def test_real_lmo_needs_specs(lmo, tmp_path, monkeypatch):
     monkeypatch.setattr(build, "spec_search_dirs", lambda name: [tmp_path / "none" / name])
     with pytest.raises(
         U6DError, match=r"no symmetry spec for objects \[1, 5, 6, 8, 9, 10, 11, 12\]"
-    ):
+    ) as e:
         build_bundle(open_dataset("bop", lmo), tmp_path / "l.u6d")
     assert not (tmp_path / "l.u6d").exists()
+    # The missing file is named first, and the fix starts with it.
+    assert e.value.message.startswith(f"{lmo / 'models' / 'models_info.json'} not found")
+    assert e.value.hint.startswith("copy the dataset's models_info.json into")
 
 
 def test_real_lmo_bundle_with_facts_specs(lmo, tmp_path, monkeypatch):
@@ -235,7 +239,12 @@ def test_real_lmo_bundle_with_facts_specs(lmo, tmp_path, monkeypatch):
         (12, "holepuncher"),
     ):
         SymmetrySpec.none().to_yaml(specs / f"{oid}_{name}.yaml")
-    b = build_bundle(open_dataset("bop", lmo), tmp_path / "l.u6d", specs=specs)
+    # The real tree has no scene_gt_info.json: said at build time, recorded in the bundle.
+    with pytest.warns(U6DWarning, match=r"visibility unknown for 1517 of 1517 GT instances"):
+        b = build_bundle(open_dataset("bop", lmo), tmp_path / "l.u6d", specs=specs)
+    assert b.manifest["visibility"]["status"] == "unknown"
+    with pytest.raises(U6DError, match="--bop19 needs each GT instance's visible fraction"):
+        require_visibility(b)
     assert b.split == "lmo-test" and len(b.gt) == 1517 and len(b.images) == 200
     assert b.objects[10].spec.group_name == "C2" and b.objects[11].spec.group_name == "C2"
     assert b.objects[1].spec.case == 1
@@ -335,3 +344,33 @@ def test_malformed_bop_files(copy, tmp_path, file, content, message):
         ds = BopDataset(root)
         build_bundle(ds, tmp_path / "x.u6d", n_points=20)
     assert not (tmp_path / "x.u6d").exists()
+
+
+def test_visibility_recorded_and_required(tmp_path, recwarn):
+    """A tree with scene_gt_info.json builds silently with visibility known; one without
+    it in one scene warns, names the file, and the bundle refuses --bop19."""
+    root = tmp_path / "full"
+    make_bop(root)
+    b = build_bundle(open_dataset("bop", root), tmp_path / "full.u6d")
+    assert not [w for w in recwarn if "visibility" in str(w.message)]
+    assert b.manifest["visibility"] == {
+        "status": "known",
+        "known_for": len(b.gt),
+        "gt_instances": len(b.gt),
+        "source": "scene_gt_info.json",
+    }
+    require_visibility(b)  # no error
+    (root / "test" / "000002" / "scene_gt_info.json").unlink()
+    with pytest.warns(U6DWarning, match=r"1 scene lacks it, e.g. .*000002.scene_gt_info.json"):
+        b = build_bundle(open_dataset("bop", root), tmp_path / "part.u6d")
+    assert b.manifest["visibility"]["status"] == "partial"
+    half = int((b.gt.scene_id == 2).sum())
+    with pytest.raises(U6DError, match=rf"none for {half} of {len(b.gt)} GT instances") as e:
+        require_visibility(b)
+    assert "rebuild the bundle" in e.value.hint
+
+
+def test_visibility_record_of_old_bundles():
+    assert visibility_record(np.array([0.5, np.nan]))["status"] == "partial"
+    assert visibility_record(np.array([np.nan]))["status"] == "unknown"
+    assert visibility_record(np.zeros(0))["status"] == "known"

@@ -17,6 +17,7 @@ from u6d_bench.datasets.bundle import (
     verify_bundle,
     write_bundle,
 )
+from u6d_bench.datasets.visibility import require_visibility
 
 __all__ = [
     "Bundle",
@@ -28,6 +29,7 @@ __all__ = [
     "list_bundles",
     "load_bundle",
     "register_bundle",
+    "require_visibility",
     "verify_bundle",
     "write_bundle",
 ]

@@ -102,6 +102,17 @@ class Dataset(ABC):
         """Specs the dataset ships itself (BOP ``models_info.json``); empty if none."""
         return {}
 
+    def missing_spec_file(self) -> Path | None:
+        """The file this layout ships its symmetries in, when it is absent; else None."""
+        return None
+
+    #: the file GT visibility (``visib_fract``) comes from; None: the layout has none
+    visibility_source: ClassVar[str | None] = None
+
+    def missing_visibility_files(self) -> list[Path]:
+        """Files that would give ``visib_fract`` but are absent (after :meth:`gt` ran)."""
+        return []
+
     def all_objects(self) -> dict[int, ObjectModel]:
         """Every object of the split, ignoring the ``obj_ids`` filter (cached)."""
         if self._all is None:

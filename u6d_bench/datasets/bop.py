@@ -156,6 +156,8 @@ class BopDataset(Dataset):
         self._scenes = self._select_scenes(scenes, f"split {full!r}")
         self._cache: dict[tuple[int, str], object] = {}
         self._info: dict | None = None
+        #: scenes whose GT was read without a scene_gt_info.json
+        self._no_gt_info: set[int] = set()
         #: (scene, image) -> scene_gt.json index of each instance gt() returned
         self._instance_index: dict[tuple[int, int], list[int]] = {}
 
@@ -265,6 +267,15 @@ class BopDataset(Dataset):
             name = names.get(oid) or str(info.get(oid, {}).get("name", "")) or f"obj_{oid:06d}"
             out[oid] = ObjectModel(obj_id=oid, name=name, mesh_path=files[oid], units="mm")
         return out
+
+    visibility_source = "scene_gt_info.json"
+
+    def missing_visibility_files(self) -> list[Path]:
+        return [self.scene_dir(s) / "scene_gt_info.json" for s in sorted(self._no_gt_info)]
+
+    def missing_spec_file(self) -> Path | None:
+        path = self.models_dir / "models_info.json"
+        return None if path.is_file() else path
 
     def dataset_specs(self) -> dict[int, SymmetrySpec]:
         """Specs from ``models_info.json`` (an entry without symmetry fields is asymmetric)."""
@@ -423,6 +434,8 @@ class BopDataset(Dataset):
         if not isinstance(entries, list):
             raise U6DError(f"image {im}: expected a list of instances", path=path)
         info = self._scene_json(s, "scene_gt_info.json", required=False)
+        if info is None:
+            self._no_gt_info.add(s)
         info_entries = None if info is None else info.get(str(im))
         objs = self.all_objects()
         wanted = None if self._targets is None else self._targets.get((s, im), {})

@@ -126,11 +126,19 @@ def resolve_specs(
     if missing:
         if not assume_asymmetric:
             looked = [str(d) for d in spec_search_dirs(dataset.spec_dataset)]
+            absent = dataset.missing_spec_file()
+            first = ""
+            hint = (
+                "annotate them (u6d-annotate-symmetry), pass --specs DIR, or pass "
+                "--assume-asymmetric to treat them as having no symmetry."
+            )
+            if absent is not None:  # name the missing file before its consequence
+                first = f"{absent} not found (the dataset's symmetries are read from it), so "
+                hint = f"copy the dataset's {absent.name} into {absent.parent}; or " + hint
             raise U6DError(
-                f"no symmetry spec for objects {missing} (looked in "
+                f"{first}no symmetry spec for objects {missing} (looked in "
                 f"{', '.join(looked)}; the dataset ships none for them)",
-                hint="annotate them (u6d-annotate-symmetry), pass --specs DIR, or pass "
-                "--assume-asymmetric to treat them as having no symmetry.",
+                hint=hint,
             )
         for o in missing:
             chosen[o], source[o] = SymmetrySpec.none(), "assumed asymmetric"
@@ -318,6 +326,27 @@ def _check_info_diameters(dataset: Dataset, objects: dict[int, ObjectModel]) -> 
                 )
 
 
+def _visibility(dataset: Dataset, gt: GTTable) -> dict:
+    """The manifest's visibility block; warns where the layout has visibility files but
+    some GT instances got none (BOP19's visibility filter then cannot be applied)."""
+    from u6d_bench.datasets.visibility import visibility_record
+
+    rec = visibility_record(gt.visib_fract, dataset.visibility_source)
+    if dataset.visibility_source is not None and rec["status"] != "known" and len(gt):
+        files = dataset.missing_visibility_files()
+        n = len(files)
+        where = f" ({n} scene{'s' * (n > 1)} lack{'s' * (n == 1)} it, e.g. {files[0]})" if n else ""
+        warnings.warn(
+            f"visibility unknown for {len(gt) - rec['known_for']} of {len(gt)} GT instances: "
+            f"no {dataset.visibility_source}{where}. The bundle records this and "
+            f"u6d-eval --bop19 refuses it (BOP19 scores only instances with visib_fract >= "
+            f"0.1); copy the dataset's {dataset.visibility_source} files and rebuild.",
+            U6DWarning,
+            stacklevel=3,
+        )
+    return rec
+
+
 # ---------------------------------------------------------------------- build
 def collect(dataset: Dataset) -> tuple[ImageTable, GTTable]:
     """Read every frame's camera and GT (no images) into the two column tables."""
@@ -421,6 +450,7 @@ def build_bundle(
     for oid, o in objects.items():  # mesh paths relative to the dataset root travel better
         if o.mesh_path is not None and Path(o.mesh_path).resolve().is_relative_to(root):
             objects[oid] = replace(o, mesh_path=Path(o.mesh_path).resolve().relative_to(root))
+    visibility = _visibility(dataset, gt)
     manifest = {
         "split": name or dataset.name,
         "source": dataset.kind,
@@ -433,6 +463,7 @@ def build_bundle(
         "units": "m",
         "pose": "model -> camera",
         "spec_sources": {str(k): v for k, v in sorted(spec_source.items())},
+        "visibility": visibility,
         **dataset.provenance(),
         **dataset.rotation_stats(),
     }
