@@ -96,10 +96,72 @@ def test_refuses_other_options_unless_overwrite(bench, reference, tmp_path):
     _run(bench, out, "--limit", "1")
     res = _run(bench, out, "-O", "voxel_m=0.006", ok=False)
     assert res.exit_code == 2 and "other settings (options differ" in res.output
+    # Only the option that differs is named, not the whole options dict.
+    assert "options.voxel_m: was 0.005, now 0.006" in res.output
+    assert "n_starts" not in res.output and "plane_iterations" not in res.output
     res = _run(bench, out, "--seed", "2", ok=False)
     assert res.exit_code == 2 and "seed" in res.output
     _run(bench, out, "--overwrite")
     assert _rows(out) == _rows(reference)
+
+
+def test_ctrl_c_says_what_is_saved_and_how_to_resume(bench, reference, tmp_path, monkeypatch):
+    import shlex
+
+    import u6d_bench.baselines.runner as runner
+
+    calls = []
+    real = runner._fsync
+
+    def interrupt_on_second_image(path):
+        calls.append(path)
+        if len(calls) == 2:  # image 2's rows are written but not yet recorded
+            raise KeyboardInterrupt
+        real(path)
+
+    monkeypatch.setattr(runner, "_fsync", interrupt_on_second_image)
+    out = tmp_path / "c.csv"
+    res = _run(bench, out, "--overwrite", ok=False)
+    assert res.exit_code == 130, res.output
+    assert "interrupted: 1 of 3 images are saved in" in res.output
+    line = next(x for x in res.output.splitlines() if x.startswith("resume with:"))
+    cmd = shlex.split(line.removeprefix("resume with:"))
+    assert cmd[0] == "u6d-predict" and "--overwrite" not in cmd and str(out) in cmd
+    monkeypatch.setattr(runner, "_fsync", real)
+    again = CliRunner().invoke(predict, cmd[1:])
+    assert again.exit_code == 0, again.output
+    assert "1 already done" in again.output
+    assert _rows(out) == _rows(reference)
+
+
+def test_progress_lines_outside_a_terminal(bench, tmp_path):
+    res = _run(bench, tmp_path / "p.csv", "--progress")  # CliRunner's stderr is no tty
+    lines = [x for x in res.output.splitlines() if x.startswith("frames ")]
+    assert lines[-1].startswith("frames 3/3 (100 %), ") and "frames/s" in lines[-1]
+    assert "ETA 0 s" in lines[-1]
+
+
+def test_line_progress_every_n_frames_or_seconds():
+    from u6d_bench.cli.predict import LineProgress
+
+    now = [0.0]
+    said = []
+    with LineProgress(100, said.append, every=10, seconds=30, clock=lambda: now[0]) as p:
+        p.resumed(20)
+        for _ in range(9):  # 9 frames at 2 s: below both limits
+            now[0] += 2.0
+            p.update(1)
+        assert said == ["frames 20/100: 20 already done, resuming"]
+        now[0] += 2.0
+        p.update(1)  # the 10th frame since the last line
+        assert said[-1] == "frames 30/100 (30 %), 0.5 frames/s, elapsed 20 s, ETA 2 min 20 s"
+        now[0] += 31.0  # a slow frame: the time limit prints
+        p.update(1)
+        assert said[-1].startswith("frames 31/100 (31 %)")
+        now[0] += 1.0
+        p.update(1)
+    assert said[-1].startswith("frames 32/100 (32 %)")  # the last state on exit
+    assert len(said) == 4
 
 
 def test_refuses_a_foreign_file(bench, tmp_path):

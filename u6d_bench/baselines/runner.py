@@ -338,6 +338,34 @@ def _read_progress(path: Path, output: Path) -> tuple[dict, dict[tuple[int, int]
     return head["run"], done, size
 
 
+def setting_differences(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
+    """``key: was X, now Y`` for each setting that differs; estimator options are compared
+    one by one (``options.voxel_m: ...``), so only the keys that differ are named."""
+    out = []
+    for k in sorted(set(old) | set(new)):
+        a, b = old.get(k), new.get(k)
+        if a == b:
+            continue
+        if k == "options" and isinstance(a, Mapping) and isinstance(b, Mapping):
+            for o in sorted(set(a) | set(b)):
+                if a.get(o) != b.get(o):
+                    out.append(f"options.{o}: was {a.get(o)!r}, now {b.get(o)!r}")
+        elif k == "bundle_sha256":
+            out.append(f"bundle_sha256: was {str(a)[:12]}..., now {str(b)[:12]}...")
+        else:
+            out.append(f"{k}: was {a!r}, now {b!r}")
+    return out
+
+
+def saved_images(output: str | Path) -> int:
+    """How many images the progress file of ``output`` records as finished (0 if none)."""
+    prog = progress_path(output)
+    if not prog.is_file():
+        return 0
+    with open(prog) as f:
+        return max(0, sum(1 for line in f if line.strip()) - 1)
+
+
 def _prepare_output(output: Path, run: dict, overwrite: bool):
     """Open (or resume) the result file and its progress file; return the writer & state."""
     from u6d_bench.results import ResultWriter
@@ -362,7 +390,7 @@ def _prepare_output(output: Path, run: dict, overwrite: bool):
         diff = sorted(k for k in set(old_run) | set(run) if old_run.get(k) != run.get(k))
         raise U6DError(
             f"was made by a run with other settings ({', '.join(diff)} differ: "
-            f"{', '.join(f'{k}={old_run.get(k)!r}' for k in diff)})",
+            f"{'; '.join(setting_differences(old_run, run))})",
             path=output,
             hint="rerun with the same options, or pass --overwrite to start again",
         )
@@ -401,6 +429,7 @@ def run_predictions(
     scheduler: str | None = None,
     overwrite: bool = False,
     progress: Callable[[int], None] | None = None,
+    resumed: Callable[[int], None] | None = None,
 ) -> RunSummary:
     """Estimate every task's frame and write the result CSV (resumable).
 
@@ -426,7 +455,10 @@ def run_predictions(
     overwrite : bool
         Start the file afresh even if it holds a resumable or different run.
     progress : callable, optional
-        Called with the number of images finished (resumed ones first, in one call).
+        Called with the number of images finished (resumed ones first, in one call,
+        unless ``resumed`` is given).
+    resumed : callable, optional
+        Called once with the number of images a resumed run skips (before any work).
 
     Returns
     -------
@@ -443,7 +475,9 @@ def run_predictions(
     writer, done = _prepare_output(output, run, overwrite)
     todo = [t for t in tasks if t.key not in done]
     skipped = len(tasks) - len(todo)
-    if progress and skipped:
+    if resumed:
+        resumed(skipped)
+    elif progress and skipped:
         progress(skipped)
     if todo and workers <= 1 and not scheduler:
         estimator.setup(objects)

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import shlex
+import sys
+import time
+
 import click
 
 from u6d_bench.cli._common import friendly_errors
@@ -88,7 +92,12 @@ def list_methods() -> list[tuple[str, str, str, str]]:
 @click.option("--masks", is_flag=True, help="Give the estimator the dataset's instance masks.")
 @click.option("--overwrite", is_flag=True, help="Replace an existing result file.")
 @click.option("--data-dir", type=click.Path(file_okay=False), help="Bundle registry ($U6D_DATA).")
-@click.option("--progress/--no-progress", default=True, help="Show a progress bar on stderr.")
+@click.option(
+    "--progress/--no-progress",
+    default=True,
+    help="Show progress on stderr: a bar in a terminal, else a line every 10 % of the "
+    "frames or 30 s (done / total, rate, ETA).",
+)
 @click.option("--list", "list_", is_flag=True, help="List installed methods and their extras.")
 @friendly_errors
 def main(
@@ -115,7 +124,8 @@ def main(
     The frames are those of the split's bundle (u6d-bench build / register); the images
     are read from --data. Each image's rows are written whole, with the image's time in
     seconds, and the run can be resumed: rerun the same command after an interruption
-    and finished images are skipped.
+    and finished images are skipped (Ctrl-C prints how many are saved and the command
+    that resumes). A rerun with other settings is refused, naming the settings that differ.
 
     \b
     Example:
@@ -167,22 +177,45 @@ def main(
     click.echo(
         f"u6d-predict: {method} on {len(tasks)} frames of split {b.split!r} -> {output}", err=True
     )
-    bar = click.progressbar(length=len(tasks), label="frames", file=click.get_text_stream("stderr"))
-    with bar if progress else _NoBar() as pb:
-        summary = run_predictions(
-            method,
-            objects,
-            tasks,
-            output,
-            seed=seed,
-            options=_parse_options(options),
-            bundle_sha256=b.sha256,
-            masks=masks,
-            workers=workers,
-            scheduler=scheduler,
-            overwrite=overwrite,
-            progress=pb.update,
+    err = click.get_text_stream("stderr")
+    if not progress:
+        reporter = _NoBar()
+    elif err.isatty():
+        reporter = click.progressbar(length=len(tasks), label="frames", file=err)
+    else:  # a log file or a pipe: a line every 10 % of the frames or 30 s
+        reporter = LineProgress(len(tasks), lambda line: click.echo(line, err=True))
+    resume = resume_command(
+        method=method, kind=kind, root=root, split=split, bundle=bundle, camera=camera,
+        output=output, seed=seed, options=options, limit=limit, workers=workers,
+        scheduler=scheduler, masks=masks, data_dir=data_dir, progress=progress,
+    )  # fmt: skip
+    try:
+        with reporter as pb:
+            summary = run_predictions(
+                method,
+                objects,
+                tasks,
+                output,
+                seed=seed,
+                options=_parse_options(options),
+                bundle_sha256=b.sha256,
+                masks=masks,
+                workers=workers,
+                scheduler=scheduler,
+                overwrite=overwrite,
+                progress=pb.update,
+                resumed=getattr(pb, "resumed", None),
+            )
+    except KeyboardInterrupt:
+        from u6d_bench.baselines.runner import saved_images
+
+        click.echo(
+            f"\ninterrupted: {saved_images(output)} of {len(tasks)} images are saved in "
+            f"{output} (an image being written when stopped is redone).\n"
+            f"resume with:  {resume}",
+            err=True,
         )
+        sys.exit(130)
     per = summary.seconds_per_image
     click.echo(
         f"wrote {summary.rows_written} estimates for {summary.images_run} frames"
@@ -190,6 +223,111 @@ def main(
         + (f"; {per:.2f} s per frame" if per == per else ""),
         err=True,
     )
+
+
+def resume_command(**a) -> str:
+    """The command line that resumes this run (the same settings, never ``--overwrite``)."""
+    cmd = ["u6d-predict", "--method", a["method"]]
+    if a["kind"]:
+        cmd += ["--dataset", a["kind"]]
+    cmd += ["--data", str(a["root"])]
+    cmd += ["--bundle", str(a["bundle"])] if a["bundle"] else ["--split", a["split"]]
+    for flag, key in (("--camera", "camera"), ("--scheduler", "scheduler")):
+        if a[key]:
+            cmd += [flag, str(a[key])]
+    if a["data_dir"] and not a["bundle"]:
+        cmd += ["--data-dir", str(a["data_dir"])]
+    cmd += ["-o", str(a["output"])]
+    if a["seed"] != 0:
+        cmd += ["--seed", str(a["seed"])]
+    for o in a["options"]:
+        cmd += ["-O", o]
+    if a["limit"]:
+        cmd += ["--limit", str(a["limit"])]
+    if a["workers"] != 1:
+        cmd += ["--workers", str(a["workers"])]
+    if a["masks"]:
+        cmd.append("--masks")
+    if not a["progress"]:
+        cmd.append("--no-progress")
+    return shlex.join(cmd)
+
+
+class LineProgress:
+    """Progress as plain lines (for logs and pipes, where a bar shows nothing until the
+    end): frames done / total, rate and ETA, every ``every`` frames or ``seconds``.
+
+    Parameters
+    ----------
+    total : int
+        Frames of the run (resumed ones included).
+    say : callable
+        Receives each line.
+    every : int, optional
+        Frames between lines (default: a tenth of ``total``, at least 1).
+    seconds : float
+        Longest wait between lines while frames finish.
+    clock : callable
+        Seconds (``time.monotonic``).
+    """
+
+    def __init__(self, total, say, every=None, seconds=30.0, clock=time.monotonic):
+        self.total, self.say, self.clock = int(total), say, clock
+        self.every = max(1, self.total // 10) if every is None else max(1, int(every))
+        self.seconds = float(seconds)
+        self.done = self.skipped = self.run = 0
+        self.t0 = self.last_t = clock()
+        self.last_n = 0
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if exc[0] is None and self.done > self.last_n:
+            self._line()
+        return False
+
+    def resumed(self, n: int) -> None:
+        """``n`` frames were already done by an earlier run (they are not timed)."""
+        self.skipped += int(n)
+        self.done += int(n)
+        if n:
+            self.say(f"frames {self.done}/{self.total}: {n} already done, resuming")
+        self.t0 = self.last_t = self.clock()
+        self.last_n = self.done
+
+    def update(self, n: int) -> None:
+        self.done += int(n)
+        self.run += int(n)
+        now = self.clock()
+        if (
+            self.done - self.last_n >= self.every
+            or now - self.last_t >= self.seconds
+            or self.done >= self.total
+        ):
+            self._line(now)
+
+    def _line(self, now=None) -> None:
+        now = self.clock() if now is None else now
+        elapsed = max(now - self.t0, 1e-9)
+        rate = self.run / elapsed
+        left = self.total - self.done
+        eta = _duration(left / rate) if rate > 0 else "?"
+        pct = 100.0 * self.done / self.total if self.total else 100.0
+        self.say(
+            f"frames {self.done}/{self.total} ({pct:.0f} %), {rate:.3g} frames/s, "
+            f"elapsed {_duration(elapsed)}, ETA {eta}"
+        )
+        self.last_t, self.last_n = now, self.done
+
+
+def _duration(s: float) -> str:
+    s = int(round(s))
+    if s < 60:
+        return f"{s} s"
+    if s < 3600:
+        return f"{s // 60} min {s % 60:02d} s"
+    return f"{s // 3600} h {s % 3600 // 60:02d} min"
 
 
 class _NoBar:
