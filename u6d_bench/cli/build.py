@@ -196,14 +196,17 @@ def info(bundle, as_json, members):
     BUNDLE is a .u6d file or the name of a registered split (e.g. novel).
     """
     from u6d_bench.datasets.bundle import load_bundle
+    from u6d_bench.datasets.visibility import visibility_histogram
 
     bundle = _resolve(bundle)
     b = load_bundle(bundle)
     man = dict(b.manifest)
     listed = man.pop("members", {})
     summary = b.summary()
+    vis = visibility_histogram(b.gt.visib_fract)
     if as_json:
-        out = {"path": str(bundle), "sha256": b.sha256, "manifest": man, "counts": summary}
+        out = {"path": str(bundle), "sha256": b.sha256, "manifest": man, "counts": summary,
+               "visibility": vis}
         if members:
             out["members"] = listed
         out["objects"] = [
@@ -229,6 +232,12 @@ def info(bundle, as_json, members):
         f"counts   {summary['images']} images in {summary['scenes']} scenes, "
         f"{summary['gt_instances']} GT instances, {summary['objects']} objects"
     )
+    if vis["unknown"] < len(b.gt):
+        cells = "  ".join(f"{lab}: {c}" for lab, c in zip(vis["bins"], vis["counts"]))
+        click.echo(f"visible  {cells}  ({100 * vis['share_below_0.5']:.0f} % under half visible"
+                   + (f"; {vis['unknown']} unknown)" if vis["unknown"] else ")"))
+    else:
+        click.echo("visible  unknown (the tree had no scene_gt_info.json)")
     sources = man.get("spec_sources", {})
     click.echo(
         f"{'obj_id':>6}  {'name':<24} {'symmetry':<9} {'diameter':>10} {'box diag':>10} "

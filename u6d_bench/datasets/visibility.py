@@ -70,3 +70,36 @@ def require_visibility(bundle, what: str = "--bop19") -> None:
         "archive has them) and rebuild the bundle with u6d-bench build, or score without "
         f"{what}.",
     )
+
+
+#: Bins of visible fraction used everywhere the toolkit reports occlusion.
+VISIBILITY_BINS = (0.0, 0.1, 0.3, 0.5, 0.7, 0.9, 1.0)
+
+
+def visibility_histogram(visib_fract: np.ndarray) -> dict:
+    """GT instances per bin of visible fraction.
+
+    Parameters
+    ----------
+    visib_fract : (G,) float
+        Visible fraction of each GT instance in [0, 1]; NaN where unknown.
+
+    Returns
+    -------
+    dict
+        ``bins`` (labels such as ``"0.1-0.3"``; the last bin includes 1.0), ``counts``,
+        ``fractions`` (of the instances with a known visibility), ``unknown`` (count) and
+        ``share_below_0.5``.
+    """
+    v = np.asarray(visib_fract, dtype=np.float64)
+    known = v[np.isfinite(v)]
+    edges = np.array(VISIBILITY_BINS)
+    counts = np.histogram(np.clip(known, 0.0, 1.0), bins=edges)[0]
+    n = len(known)
+    return {
+        "bins": [f"{a:g}-{b:g}" for a, b in zip(edges[:-1], edges[1:])],
+        "counts": counts.astype(int).tolist(),
+        "fractions": (counts / n).round(4).tolist() if n else [0.0] * len(counts),
+        "unknown": int(len(v) - n),
+        "share_below_0.5": round(float((known < 0.5).mean()), 4) if n else None,
+    }

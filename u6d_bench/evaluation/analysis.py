@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-#: Visible-fraction bin edges (the last bin includes 1.0).
-VISIBILITY_BINS = (0.0, 0.1, 0.3, 0.5, 0.7, 0.9, 1.0)
+from u6d_bench.datasets.visibility import VISIBILITY_BINS
+
 #: Distance bins: this many equal-count bins of the GT's distances (edges rounded to cm),
 #: so they depend on the split only and compare across result files.
 DISTANCE_BINS = 5

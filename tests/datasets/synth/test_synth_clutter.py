@@ -150,3 +150,20 @@ def test_pile_layout_without_mujoco_is_a_clear_error(monkeypatch):
     monkeypatch.setattr(builtins, "__import__", no_mujoco)
     with pytest.raises(U6DError, match=r"u6d-bench\[physics\]"):
         physics.settle_pile([13, 14], np.random.default_rng(0))
+
+
+def test_visibility_histogram_bins_and_info_line(clutter_tree, tmp_path):
+    from click.testing import CliRunner
+
+    from u6d_bench.cli.bench import main
+    from u6d_bench.datasets.visibility import visibility_histogram
+
+    h = visibility_histogram(np.array([0.05, 0.1, 0.29, 0.3, 0.95, 1.0, np.nan]))
+    assert h["bins"][0] == "0-0.1" and h["bins"][-1] == "0.9-1"
+    assert h["counts"] == [1, 2, 1, 0, 0, 2] and h["unknown"] == 1
+    assert h["share_below_0.5"] == round(4 / 6, 4)
+    out = tmp_path / "c.u6d"
+    r = CliRunner().invoke(main, ["build", "synthetic", str(clutter_tree), "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(main, ["info", str(out)])
+    assert r.exit_code == 0 and "visible  0-0.1:" in r.output and "under half visible" in r.output
