@@ -216,6 +216,12 @@ def evaluation_object(
             obj=obj.obj_id,
             hint="check the model's units: GraspNet and YCB-Video models are in m, BOP in mm.",
         )
+    from u6d_bench.geometry.units import mesh_unit_warning
+
+    odd = mesh_unit_warning(d, obj.units if obj.units in ("m", "mm", "cm") else "m",
+                            fix="check the model's units (BOP: mm; GraspNet, YCB-V: m)")
+    if odd:  # inside the hard limits above, but not a plausible object size
+        warnings.warn(f"object {obj.obj_id} ({obj.name}): {odd}", U6DWarning, stacklevel=3)
     return ObjectModel(
         obj_id=obj.obj_id,
         name=obj.name,

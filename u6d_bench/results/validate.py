@@ -228,6 +228,13 @@ def check_rows(parsed: Parsed, bundle=None) -> tuple[np.ndarray, list[Problem], 
                   f"translation below {METRES_MAX_MM:g} mm: the object would touch the "
                   "camera (metres on this row?)",
                   "write t in millimetres like the other rows.", "t_tiny", WARNING)
+        if not fatal:
+            from u6d_bench.results.units import KIND, check_t_units
+
+            found = check_t_units(t[vi], bundle)
+            if found is not None:
+                p.append(Problem(int(line[vi[0]]), "t", f"median |t| {found[2]:.4g}",
+                                 found[0], found[1], WARNING, KIND))
     if bundle is not None and n:
         img_keys = np.stack([bundle.images.scene_id, bundle.images.im_id], 1).astype(np.int64)
         a, b = _key_codes(keys[:, :2], img_keys)

@@ -286,4 +286,11 @@ def annotate_file(path, options: Options | None = None, units: str | None = None
     s = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}[units]
     if s != 1.0:
         mesh.apply_scale(s)
+    from u6d_bench.geometry.units import mesh_unit_warning
+
+    odd = mesh_unit_warning(float(np.linalg.norm(np.ptp(mesh.vertices, axis=0))), units,
+                            given="given" in note)
+    if odd:  # a 3.6 mm part read as 3.6 m: say so (annotating it is still possible)
+        warnings.warn(U6DWarning(f"{path}: {odd}"), stacklevel=2)
+        note += f"; WARNING: {odd}"
     return annotate_mesh(mesh, options, path=path, units=units, units_note=note)
