@@ -23,6 +23,10 @@ def test_demo_runs_every_stage(tmp_path):
     add = scores["metrics"]["ADD"]
     assert 0 <= add["auc_pooled"] <= 100
     assert scores["counts"]["gt"] >= 1
+    from u6d_bench.evaluation.evaluate import sha256_of
+
+    assert scores["results"]["path"] == str(paths["results"])  # the scored file is recorded
+    assert scores["results"]["sha256"] == sha256_of(paths["results"])
     assert "SYNTHETIC benchmark generated on the spot" in res["banner"]
     assert "NOT the paper's numbers" in res["banner"]
     assert any("[4/4]" in line for line in lines)

@@ -63,8 +63,7 @@ def run_demo(
     from u6d_bench.datasets.base import open_dataset
     from u6d_bench.datasets.build import build_bundle
     from u6d_bench.datasets.synth import make_synthetic
-    from u6d_bench.evaluation import evaluate, write_report
-    from u6d_bench.results import read_results
+    from u6d_bench.evaluation import evaluate_file, write_report
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -109,8 +108,7 @@ def run_demo(
 
     t = time.perf_counter()
     say("[4/4] evaluating")
-    results = read_results(csv, bundle=bundle)
-    evaluation = evaluate(bundle, results)
+    evaluation = evaluate_file(csv, bundle)  # validates, and records the file in `results`
     paths = write_report(evaluation, out / "report", plots=plots)
     seconds["evaluate"] = time.perf_counter() - t
     paths = {"bundle": bundle_path, "results": csv, **paths}

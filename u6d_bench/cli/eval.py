@@ -15,18 +15,9 @@ LARGE_JOB_ROWS = 10_000
 
 
 def _stem(path: Path) -> str:
-    name = path.name
-    for suffix in (".csv.gz", ".gz", ".csv"):
-        if name.endswith(suffix):
-            return name[: -len(suffix)] or name
-    return path.stem
+    from u6d_bench.evaluation.compare import file_stem
 
-
-def _labels(paths: list[Path]) -> list[str]:
-    labels = [_stem(p) for p in paths]
-    if len(set(labels)) < len(labels):  # same names in different folders
-        labels = [f"{lab}-{i + 1}" for i, lab in enumerate(labels)]
-    return labels
+    return file_stem(path)
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
@@ -56,32 +47,52 @@ def _labels(paths: list[Path]) -> list[str]:
               help="Output folder (default: <results>_eval/ next to each CSV).")
 @click.option("--skip-invalid-rows", is_flag=True,
               help="Drop invalid rows (and say how many) instead of refusing the file.")
-@click.option("--no-plots", is_flag=True, help="Skip curves.png and per_object.png.")
+@click.option("--no-plots", is_flag=True,
+              help="Skip the plots (and remove those of an earlier run in the folder).")
+@click.option("--label", "label_opts", multiple=True, metavar="NAME",
+              help="Name of each file in tables and plots, once per file in order "
+                   "(default: a short unique name, the method of a BOP file name).")
+@click.option("--units-ok", is_flag=True,
+              help="Score files whose translations look like another unit than mm.")
+@click.option("--ci", is_flag=True,
+              help="95 % bootstrap intervals (images resampled) for every AUC, recall and "
+                   "AR; with several files also a paired test of each against the first.")
+@click.option("--ci-resamples", type=click.IntRange(min=10), default=1000, show_default=True,
+              help="Bootstrap resamples for --ci.")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seed of the bootstrap resamples (--ci).")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
 @click.option("--json", "as_json", is_flag=True, help="Print scores.json to stdout.")
 @friendly_errors
 def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kind, factor,
-         bop19, continuous_steps, out_dir, skip_invalid_rows, no_plots, quiet, as_json):
+         bop19, continuous_steps, out_dir, skip_invalid_rows, no_plots, label_opts, units_ok,
+         ci, ci_resamples, seed, quiet, as_json):
     """Score BOP19 result files (scene_id,im_id,obj_id,score,R,t,time; t in mm).
 
     Each file is validated first; a file with errors is refused (listing them) unless
-    --skip-invalid-rows. Writes scores.json, errors.csv, curves.png and per_object.png;
-    with several files also a side-by-side table, comparison.json and overlaid curves.
+    --skip-invalid-rows; one whose t looks like cm (or dm, um) is refused unless
+    --units-ok. Writes scores.json, errors.csv, curves.png, per_object.png and recall.png;
+    with several files every valid one is scored, then a side-by-side table,
+    comparison.json and overlaid curves, and the invalid files are listed.
 
-    Exit status: 0 scored, 1 a result file is invalid, 2 other errors.
+    Exit status: 0 every file scored, 1 a result file is invalid (the others are still
+    scored and compared), 2 other errors.
 
     \b
     Examples:
       u6d-eval results.csv --split novel
       u6d-eval a.csv b.csv --bundle novel.u6d --auc absolute --max-threshold 0.1
       u6d-eval results.csv.gz --split novel --bop19 --metrics ADD-S,IADD,MSSD,MSPD
+      u6d-eval a.csv b.csv --split novel --ci --label ours --label baseline
     """
     from u6d_bench.cli.validate import load_split
     from u6d_bench.errors import U6DError
     from u6d_bench.evaluation import evaluate, write_comparison, write_report
+    from u6d_bench.evaluation.compare import short_labels
     from u6d_bench.evaluation.evaluate import metric_key, sha256_of
     from u6d_bench.evaluation.report import format_comparison, format_table
     from u6d_bench.results import validate_file
+    from u6d_bench.results.units import KIND as UNITS_KIND
 
     if not split and not bundle:
         raise U6DError("no split given", hint="pass --split NAME (see `u6d-bench info`) or "
@@ -91,12 +102,22 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
         metric_key(m)  # unknown names fail before any work
     b = load_split(split, bundle)
     paths = [Path(p) for p in results]
-    labels = _labels(paths)
+    if label_opts and len(label_opts) != len(paths):
+        raise U6DError(f"{len(label_opts)} --label for {len(paths)} result files",
+                       hint="give one --label per file, in the files' order, or none.")
+    labels = list(label_opts) if label_opts else short_labels(paths)
+    if len(set(labels)) < len(labels):
+        raise U6DError("two files have the same --label", hint="make the labels unique.")
     talk = not quiet and not as_json
     options = dict(metrics=names, auc=auc_kind, max_threshold_m=max_threshold,
                    threshold=threshold_kind, factor=factor, bop19=bop19,
                    continuous_steps=continuous_steps)
-    evaluations, outs = {}, {}
+    resampling = None
+    if ci:
+        from u6d_bench.evaluation.bootstrap import resample_images
+
+        resampling = resample_images(b.gt.scene_id, b.gt.im_id, ci_resamples, seed)
+    evaluations, outs, replicas, invalid = {}, {}, {}, {}
     for path, label in zip(paths, labels):
         report = validate_file(path, bundle=b)
         if not report.ok and (report.fatal or report.table is None or not skip_invalid_rows):
@@ -106,7 +127,16 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
             click.echo(f"error: {path} is not a valid result file; not scored. Fix the "
                        f"problems above{hint}; `u6d-validate {path}` lists every one.",
                        err=True)
-            sys.exit(1)
+            invalid[path] = "invalid"
+            continue
+        units = [w for w in report.warnings if w.kind == UNITS_KIND]
+        if units and not units_ok:
+            click.echo(units[0].format(path), err=True)
+            click.echo(f"error: {path}: not scored, its translations look like another unit "
+                       "(every estimate would fail). Fix t, or pass --units-ok to score it "
+                       "as it is.", err=True)
+            invalid[path] = "units"
+            continue
         table = report.table
         dropped = report.n_rows - len(table)
         if dropped:
@@ -131,25 +161,50 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
                 ev = evaluate(b, table, results_info=info, progress=progress, **options)
         else:
             ev = evaluate(b, table, results_info=info, **options)
+        if resampling is not None:
+            from u6d_bench.evaluation.bootstrap import confidence_intervals, replicates
+
+            replicas[label] = replicates(ev, resampling)
+            ev.scores["confidence_intervals"] = confidence_intervals(
+                ev, resampling, reps=replicas[label])
         if out_dir is None:
             out = path.parent / f"{_stem(path)}_eval"
         else:
             out = Path(out_dir) / label if len(paths) > 1 else Path(out_dir)
-        outs[label] = write_report(ev, out, plots=not no_plots)
+        removed: list[Path] = []
+        outs[label] = write_report(ev, out, plots=not no_plots, removed=removed)
         evaluations[label] = ev
         if talk:
-            click.echo(f"\n{label}")
+            click.echo(f"\n{label}" + (f" ({path})" if label != _stem(path) else ""))
             click.echo(format_table(ev.scores))
             click.echo("wrote " + ", ".join(str(p) for p in outs[label].values()))
-    if len(paths) > 1:
+            if removed:
+                click.echo("removed from an earlier run (not written this time): "
+                           + ", ".join(str(p) for p in removed))
+    if len(evaluations) > 1:
         comp_dir = Path(out_dir) if out_dir else paths[0].parent / "comparison"
-        comp = write_comparison(evaluations, comp_dir, plots=not no_plots)
+        paired = None
+        if resampling is not None:
+            from u6d_bench.evaluation.bootstrap import paired_test
+
+            first, *rest = list(evaluations)
+            paired = {f"{lab} - {first}": paired_test(replicas[lab], replicas[first],
+                                                       resampling) for lab in rest}
+        comp = write_comparison(evaluations, comp_dir, plots=not no_plots, paired=paired)
         if talk:
             click.echo("\n" + format_comparison({k: v.scores for k, v in evaluations.items()}))
+            if paired:
+                from u6d_bench.evaluation.compare import format_paired
+
+                click.echo("\n" + format_paired(paired))
             click.echo("wrote " + ", ".join(str(p) for p in comp.values()))
-    if as_json:
+    if as_json and evaluations:
         from u6d_bench.evaluation.report import scores_json
 
         doc = (next(iter(evaluations.values())).scores if len(paths) == 1
                else {k: v.scores for k, v in evaluations.items()})
         click.echo(scores_json(doc), nl=False)
+    if invalid:
+        click.echo(f"error: {len(invalid)} of {len(paths)} result files not scored: "
+                   + ", ".join(f"{p} ({why})" for p, why in invalid.items()), err=True)
+        sys.exit(1)

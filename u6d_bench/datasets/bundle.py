@@ -390,6 +390,9 @@ def write_bundle(
             hint="choose a writable folder with -o.",
         ) from None
     try:
+        from u6d_bench.files import fix_mode
+
+        fix_mode(fd)  # mkstemp makes 0600: respect the umask like open() does
         with os.fdopen(fd, "wb") as f:
             with zipfile.ZipFile(f, "w") as zf:
                 for name in order:

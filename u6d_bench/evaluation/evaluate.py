@@ -84,6 +84,9 @@ class Evaluation:
     aucs: dict = field(default_factory=dict)
     #: Seconds spent per stage and per metric (not in scores.json: not reproducible).
     timings: dict = field(default_factory=dict)
+    #: Per-GT arrays the bootstrap resamples beyond ``errors`` (BOP19: ``bop19_valid``,
+    #: ``bop19_hits_MSSD``/``_MSPD``, the fraction of thresholds matched).
+    per_gt: dict = field(default_factory=dict)
 
 
 def _call(key: str, fn, info, R_e, t_e, R_g, t_g, obj, K, continuous_steps):
@@ -203,12 +206,16 @@ def _bop19(bundle, results, cand_kwargs, continuous_steps, progress) -> dict:
         gt.scene_id[cand.pair_gt].tolist(), gt.im_id[cand.pair_gt].tolist())], dtype=float)
     n_valid = int(valid.sum())
     rec = {"MSSD": [], "MSPD": []}
+    hits = {"MSSD": np.zeros(len(gt)), "MSPD": np.zeros(len(gt))}  # per GT, for per-object AR
     for th in BOP19_MSSD:
         ok = match_at_threshold(cand, errs["mssd"], len(gt), th * diam, valid)
         rec["MSSD"].append(100.0 * ok[valid].sum() / n_valid if n_valid else 0.0)
+        hits["MSSD"] += ok / len(BOP19_MSSD)
     for th in BOP19_MSPD:
         ok = match_at_threshold(cand, errs["mspd"], len(gt), th * width / 640.0, valid)
         rec["MSPD"].append(100.0 * ok[valid].sum() / n_valid if n_valid else 0.0)
+        hits["MSPD"] += ok / len(BOP19_MSPD)
+    from u6d_bench.evaluation.stats import per_object_ar
     ar_mssd, ar_mspd = float(np.mean(rec["MSSD"])), float(np.mean(rec["MSPD"]))
     return {
         "AR_MSSD": ar_mssd,
@@ -223,6 +230,10 @@ def _bop19(bundle, results, cand_kwargs, continuous_steps, progress) -> dict:
         "visibility_known_for": int(known.sum()),
         "valid_gt": n_valid,
         "note": "BOP19 also averages AR_VSD (needs depth rendering); not computed here.",
+        "per_object_AR_MSSD": per_object_ar(hits["MSSD"], valid, gt.obj_id),
+        "per_object_AR_MSPD": per_object_ar(hits["MSPD"], valid, gt.obj_id),
+        "_per_gt": {"bop19_valid": valid, "bop19_hits_MSSD": hits["MSSD"],
+                    "bop19_hits_MSPD": hits["MSPD"]},  # popped by evaluate()
     }
 
 
@@ -457,12 +468,18 @@ def evaluate(
         "per_object": per_object,
         "metrics": metric_scores,
     }
+    per_gt_extra = {}
     if bop19:
         t0 = time.perf_counter()
         scores["bop19"] = _bop19(bundle, results, cand_kwargs, continuous_steps, None)
+        per_gt_extra = scores["bop19"].pop("_per_gt", {})
         timings["bop19"] = time.perf_counter() - t0
+    from u6d_bench.evaluation.stats import add_statistics
+
+    add_statistics(scores, errors)  # recall at 0.1 d, ADD(-S), error statistics
     timings["total"] = time.perf_counter() - t_start
-    return Evaluation(errors=errors, scores=scores, aucs=aucs, timings=timings)
+    return Evaluation(errors=errors, scores=scores, aucs=aucs, timings=timings,
+                      per_gt=per_gt_extra)
 
 
 def sha256_of(path: str | Path) -> str:

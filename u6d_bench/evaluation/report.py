@@ -47,8 +47,11 @@ def scores_json(scores: dict) -> str:
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
+    from u6d_bench.files import fix_mode
+
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        fix_mode(fd)  # mkstemp makes 0600: respect the umask like open() does
         with os.fdopen(fd, "wb") as f:
             f.write(data)
         os.replace(tmp, path)
@@ -74,8 +77,17 @@ def errors_csv(evaluation) -> str:
     return df[cols].to_csv(index=False, float_format="%.6g", na_rep="nan")
 
 
-def write_report(evaluation, out_dir, plots: bool = True) -> dict[str, Path]:
-    """Write scores.json, errors.csv and (``plots``) curves.png, per_object.png.
+#: Every file write_report may write: a rerun removes those it does not write this time.
+REPORT_FILES = ("scores.json", "errors.csv", "curves.png", "per_object.png", "recall.png")
+
+
+def write_report(evaluation, out_dir, plots: bool = True,
+                 removed: list | None = None) -> dict[str, Path]:
+    """Write scores.json, errors.csv and (``plots``) curves.png, per_object.png, recall.png.
+
+    Report files of an earlier run that this run does not write (plots after
+    ``plots=False``) are deleted, so a folder never mixes two runs; their paths are
+    appended to ``removed`` when given.
 
     Returns
     -------
@@ -86,8 +98,19 @@ def write_report(evaluation, out_dir, plots: bool = True) -> dict[str, Path]:
     _atomic_write(paths["scores"], scores_json(evaluation.scores).encode())
     _atomic_write(paths["errors"], errors_csv(evaluation).encode())
     if plots and evaluation.aucs:
+        from u6d_bench.evaluation.figures import plot_recall
+
         paths["curves"] = plot_curves({"": evaluation}, out / "curves.png")
         paths["per_object"] = plot_per_object(evaluation, out / "per_object.png")
+        if any(e["unit"] == "m" for e in evaluation.scores["metrics"].values()):
+            paths["recall"] = plot_recall({"": evaluation}, out / "recall.png")
+    written = {p.name for p in paths.values()}
+    for name in REPORT_FILES:
+        stale = out / name
+        if name not in written and stale.is_file():
+            stale.unlink()
+            if removed is not None:
+                removed.append(stale)
     return paths
 
 
@@ -122,32 +145,61 @@ def plot_curves(evaluations: Mapping[str, object], path) -> Path:
         ax.set_xlim(0, next(iter(evaluations.values())).aucs[m].max_threshold)
         ax.set_title(m)
         ax.grid(alpha=0.3)
-        ax.legend(loc="lower right", fontsize="small")
+        from u6d_bench.evaluation.figures import legend_outside
+
+        legend_outside(ax)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=90, bbox_inches="tight")
     return Path(path)
 
 
 def plot_per_object(evaluation, path) -> Path:
-    """AUC per object (bars grouped by object, one colour per metric)."""
-    metrics = list(evaluation.aucs)
-    objs = sorted({o for r in evaluation.aucs.values() for o in r.per_object})
+    """AUC per object (bars grouped by object, one colour per metric), sized for the number
+    of objects (several rows of panels for many); an object excluded from a metric is a
+    hatched grey "n/a" bar, unlike a zero AUC."""
+    from u6d_bench.evaluation.figures import (
+        legend_outside,
+        new_figure,
+        per_object_layout,
+        per_object_values,
+    )
+
+    objs, vals, _ = per_object_values(evaluation)
+    metrics = list(vals)
     names = {int(k): v.get("name", "") for k, v in evaluation.scores["per_object"].items()}
-    fig, (ax,) = _figure(1, width=max(6.0, 0.6 * len(objs) * max(1, len(metrics)) + 2), height=4)
+    width, height, n_rows = per_object_layout(len(objs), len(metrics))
+    fig = new_figure(width, height)
+    per_row = max(1, math.ceil(len(objs) / n_rows))
     w = 0.8 / max(1, len(metrics))
-    x = np.arange(len(objs))
-    for i, m in enumerate(metrics):
-        vals = [evaluation.aucs[m].per_object.get(o, np.nan) for o in objs]
-        ax.bar(x + i * w - 0.4 + w / 2, vals, width=w, label=m)
-    ax.set_xticks(x, [f"{o} {names.get(o, '')}".strip() for o in objs], rotation=45,
-                  ha="right", fontsize="small")
-    ax.set_ylabel("AUC (%)")
-    ax.set_ylim(0, 112)  # room for the legend above the bars
-    ax.set_yticks(range(0, 101, 20))
-    ax.legend(fontsize="small", ncol=max(1, len(metrics)), loc="upper center")
-    ax.grid(axis="y", alpha=0.3)
+    colours = [f"C{i}" for i in range(len(metrics))]
+    for r in range(n_rows):
+        ax = fig.add_subplot(n_rows, 1, r + 1)
+        idx = np.arange(r * per_row, min(len(objs), (r + 1) * per_row))
+        x = np.arange(len(idx))
+        for i, m in enumerate(metrics):
+            v = vals[m][idx]
+            pos = x + i * w - 0.4 + w / 2
+            ax.bar(pos, np.nan_to_num(v), width=w, color=colours[i],
+                   label=m if r == 0 else None)
+            na = np.isnan(v)
+            if na.any():
+                ax.bar(pos[na], 100, width=w, color="none", edgecolor="0.6", hatch="//",
+                       label="n/a (excluded)" if r == 0 and i == min(
+                           j for j, mm in enumerate(metrics) if np.isnan(vals[mm]).any())
+                       else None)
+                for p in pos[na]:
+                    ax.text(p, 50, "n/a", rotation=90, ha="center", va="center",
+                            fontsize="small", color="0.4")
+        ax.set_xticks(x, [f"{objs[i]} {names.get(objs[i], '')}".strip() for i in idx],
+                      rotation=45, ha="right")
+        ax.set_xlim(-0.6, max(per_row, 1) - 0.4)
+        ax.set_ylabel("AUC (%)")
+        ax.set_ylim(0, 100)
+        ax.grid(axis="y", alpha=0.3)
+        if r == 0:
+            legend_outside(ax)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=90, bbox_inches="tight")
     return Path(path)
 
 
@@ -155,72 +207,82 @@ def _fmt(v, nd=2) -> str:
     return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{nd}f}"
 
 
-def _median(entry: dict) -> str:
-    v = entry.get("median_error")
-    if v is None:
-        return "-"
-    unit = entry["unit"]
-    return f"{v * 1000:.1f} mm" if unit == "m" else f"{v:.2f} {unit}"
+def _err(v, unit: str, nd: int = 1) -> str:
+    return "-" if v is None else f"{v:.{nd}f}"
 
 
 def format_table(scores: dict) -> str:
-    """A compact terminal table of one scores dict."""
-    rows = [("metric", "AUC pooled", "AUC mean/obj", "median (matched)")]
+    """A compact terminal table of one scores dict (fits 100 columns).
+
+    Per metric: pooled AUC, mean of per-object AUCs (``*``: over fewer objects than the
+    split has, see the notes), recall at 0.1 x diameter, error median / mean / quartiles
+    of the matched instances and the share of instances under 2 / 5 / 10 mm (px, deg).
+    """
+    n_obj = len(scores["per_object"])
+    rows = [("metric", "AUC pooled", "mean/obj", "<0.1d", "median", "mean", "q1-q3",
+             "<2/5/10 (%)", "unit")]
+    notes = []
     for name, e in scores["metrics"].items():
-        rows.append((name, _fmt(e.get("auc_pooled")), _fmt(e.get("auc_mean_per_object")),
-                     _median(e)))
+        st = e.get("error_stats") or {}
+        used = len(e.get("per_object") or {})
+        fewer = e.get("auc_mean_per_object") is not None and used < n_obj
+        mean_obj = _fmt(e.get("auc_mean_per_object")) + ("*" if fewer else "")
+        if fewer:
+            ex = e.get("objects_excluded") or {}
+            why = f" ({', '.join(ex)} excluded: no finite symmetry group)" if ex else ""
+            notes.append(f"* {name}: mean/obj over {used} of {n_obj} objects{why}")
+        shares = st.get("share_under") or {}
+        share = "/".join("-" if v is None else f"{v:.0f}" for v in shares.values())
+        q = (f"{_err(st.get('q1'), st.get('unit'))}-{_err(st.get('q3'), st.get('unit'))}"
+             if st.get("q1") is not None else "-")
+        rows.append((name, _fmt(e.get("auc_pooled")), mean_obj, _fmt(e.get("recall_0.1d"), 1),
+                     _err(st.get("median"), ""), _err(st.get("mean"), ""), q, share or "-",
+                     st.get("unit", e["unit"])))
+    adds = scores.get("add_or_add_s") or {}
+    if adds.get("recall_0.1d") is not None:
+        rows.append(("ADD(-S)", "", "", _fmt(adds["recall_0.1d"], 1), "", "", "", "", ""))
     if "bop19" in scores:
         b = scores["bop19"]
-        rows.append(("AR_MSSD (BOP19)", _fmt(b["AR_MSSD"]), "", ""))
-        rows.append(("AR_MSPD (BOP19)", _fmt(b["AR_MSPD"]), "", ""))
-    widths = [max(len(r[i]) for r in rows) for i in range(4)]
-    lines = ["  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in
-                       enumerate(zip(r, widths))) for r in rows]
+        rows.append(("AR_MSSD (BOP19)", _fmt(b["AR_MSSD"]), "", "", "", "", "", "", ""))
+        rows.append(("AR_MSPD (BOP19)", _fmt(b["AR_MSPD"]), "", "", "", "", "", "", ""))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = ["  ".join(c.ljust(w) if i in (0, 8) else c.rjust(w) for i, (c, w) in
+                       enumerate(zip(r, widths))).rstrip() for r in rows]
     c = scores["counts"]
     o = scores["options"]
     thr = (f"relative ({o['auc_factor']:g} x {o['auc_threshold']})" if o["auc"] == "relative"
            else f"absolute (VOCap, max {o['max_threshold_m']:g} m)")
-    lines.insert(1, "-" * len(lines[0]))
+    lines.insert(1, "-" * max(len(line) for line in lines))
     lines.append(f"GT {c['gt']} | matched {c['matched']} | missing {c['missing']} | "
                  f"extra {c['extra']} | AUC {thr} | split {scores['bundle']['split']}")
-    excl = {n: e["objects_excluded"] for n, e in scores["metrics"].items()
-            if e["objects_excluded"]}
-    for n, ex in excl.items():
-        lines.append(f"{n}: objects {', '.join(ex)} excluded (no finite symmetry group)")
+    lines.append("AUC, <0.1d (recall at error < 0.1 x diameter) and <2/5/10 in % of GT; "
+                 "median, mean, q1-q3: matched errors")
+    if adds.get("recall_0.1d") is not None:
+        lines.append("ADD(-S): ADD for asymmetric objects, ADD-S for symmetric ones (LINEMOD)")
+    lines += notes
+    if "confidence_intervals" in scores:
+        from u6d_bench.evaluation.compare import format_intervals
+
+        lines += ["", format_intervals(scores["confidence_intervals"])]
     return "\n".join(lines)
 
 
-def format_comparison(all_scores: Mapping[str, dict]) -> str:
-    """Several result files side by side: pooled AUC (mean per object) per metric."""
-    labels = list(all_scores)
-    metrics = list(dict.fromkeys(m for s in all_scores.values() for m in s["metrics"]))
-    rows = [["metric"] + labels]
-    for m in metrics:
-        row = [m]
-        for lab in labels:
-            e = all_scores[lab]["metrics"].get(m)
-            row.append("-" if e is None or e.get("auc_pooled") is None else
-                       f"{e['auc_pooled']:.2f} ({e['auc_mean_per_object']:.2f})")
-        rows.append(row)
-    if all("bop19" in s for s in all_scores.values()):
-        for k in ("AR_MSSD", "AR_MSPD"):
-            rows.append([k] + [_fmt(all_scores[lab]["bop19"][k]) for lab in labels])
-    for k in ("matched", "missing", "extra"):
-        rows.append([k] + [str(all_scores[lab]["counts"][k]) for lab in labels])
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    lines = ["  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in
-                       enumerate(zip(r, widths))) for r in rows]
-    lines.insert(1, "-" * len(lines[0]))
-    lines.append("AUC: pooled (mean of per-object AUCs)")
-    return "\n".join(lines)
+from u6d_bench.evaluation.compare import format_comparison  # noqa: E402,F401 (re-export)
 
 
-def write_comparison(evaluations: Mapping[str, object], out_dir, plots: bool = True):
-    """comparison.json (label -> scores) and overlaid curves for several evaluations."""
+def write_comparison(evaluations: Mapping[str, object], out_dir, plots: bool = True,
+                     paired: Mapping[str, dict] | None = None):
+    """comparison.json (label -> scores; with ``paired``, ``"paired_tests"`` too) and
+    overlaid curves (comparison_curves.png, comparison_recall.png)."""
     out = _out_dir(out_dir)
     paths = {"comparison": out / "comparison.json"}
     doc = {label: ev.scores for label, ev in evaluations.items()}
+    if paired:
+        doc["paired_tests"] = dict(paired)
     _atomic_write(paths["comparison"], scores_json(doc).encode())
     if plots and any(ev.aucs for ev in evaluations.values()):
+        from u6d_bench.evaluation.figures import plot_recall
+
         paths["curves"] = plot_curves(evaluations, out / "comparison_curves.png")
+        paths["recall"] = plot_recall(evaluations, out / "comparison_recall.png")
     return paths

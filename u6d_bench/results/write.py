@@ -91,6 +91,9 @@ def write_results(
         raise U6DError("output folder does not exist", path=parent, hint="create it first.")
     fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        from u6d_bench.files import fix_mode
+
+        fix_mode(fd)  # mkstemp makes 0600: respect the umask like open() does
         with os.fdopen(fd, "wb") as f:
             f.write(data)
         os.replace(tmp, path)

@@ -1,0 +1,315 @@
+"""Bootstrap confidence intervals and paired tests of the scores, resampling images.
+
+The independent unit of a benchmark is the image (instances of one image share the
+lighting, clutter and the estimator's mistakes), so images are resampled with
+replacement, not instances, which would overstate certainty. Every score here is a ratio
+of sums over GT instances, which makes the bootstrap a matrix product:
+
+* pooled AUC (relative) = 100 x sum_i s_i / sum_i 1, with ``s_i = max(0, 1 - e_i / thr_i)``
+  the instance's own area term; recalls and BOP's AR are the same with ``s_i`` a hit (or
+  the fraction of thresholds hit) and the denominator counting targets only;
+* absolute AUC (VOCap, right-endpoint sum) = (sum_i s_i + r / thr) / n, ``s_i = max(0,
+  1 - e_i / thr)``, where ``r`` is the largest error below the threshold (the toolbox's
+  last strip): a per-image maximum, taken over the images drawn;
+* mean per object = the unweighted mean of per-object ratios (objects absent from a
+  resample are left out of its mean).
+
+With the per-image sums ``S`` (images x statistics) and a multinomial count matrix ``C``
+(resamples x images: how often each image is drawn), all resampled numerators are ``C @
+S``. Percentile intervals (2.5 % and 97.5 %); paired tests use the same ``C`` for both
+files, so the difference's interval accounts for their correlation (both scored on the
+same hard images). See ``docs/evaluation.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from u6d_bench.errors import U6DError
+
+DEFAULT_RESAMPLES = 1000
+DEFAULT_SEED = 0
+LEVEL = 0.95
+
+
+@dataclass(frozen=True, eq=False)
+class Statistic:
+    """A score as a ratio of sums over GT instances.
+
+    Attributes
+    ----------
+    value : (G,) float
+        Each instance's contribution to the numerator (0 where not counted).
+    counted : (G,) float
+        Each instance's contribution to the denominator (1 or 0).
+    obj : (G,) int or None
+        Object ids: the score is then the mean over objects of per-object ratios.
+    end : (G,) float or None
+        VOCap's last strip: per instance ``e / thr`` where ``e <= thr`` (else 0); the
+        maximum over the drawn instances (per object) is added to the numerator.
+    """
+
+    value: np.ndarray
+    counted: np.ndarray
+    obj: np.ndarray | None = None
+    end: np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Resampling:
+    """Image resamples shared by every file scored against one split.
+
+    Attributes
+    ----------
+    counts : (B, I) float
+        How often each image is drawn in each resample (rows sum to I).
+    image : (G,) int
+        Each GT instance's image index 0..I-1.
+    seed : int
+    """
+
+    counts: np.ndarray
+    image: np.ndarray
+    seed: int
+
+    @property
+    def n_resamples(self) -> int:
+        return self.counts.shape[0]
+
+    @property
+    def n_images(self) -> int:
+        return self.counts.shape[1]
+
+
+def image_codes(scene_id: np.ndarray, im_id: np.ndarray) -> tuple[np.ndarray, int]:
+    """Per GT instance its image index 0..I-1 (images with GT only), and I."""
+    keys = np.stack([np.asarray(scene_id, np.int64), np.asarray(im_id, np.int64)], 1)
+    if len(keys) == 0:
+        return np.zeros(0, np.int64), 0
+    _, code = np.unique(keys, axis=0, return_inverse=True)
+    code = code.reshape(-1)
+    return code, int(code.max()) + 1
+
+
+def resample_images(scene_id, im_id, n_resamples: int = DEFAULT_RESAMPLES,
+                    seed: int = DEFAULT_SEED) -> Resampling:
+    """Draw ``n_resamples`` bootstrap samples of the images that hold GT instances.
+
+    Parameters
+    ----------
+    scene_id, im_id : (G,) int
+        The GT instances' image ids (the bundle's GT table, in its order).
+    n_resamples : int
+        Number of resamples B (>= 10).
+    seed : int
+        numpy ``default_rng`` seed: the same seed, split and B give the same resamples.
+    """
+    if n_resamples < 10:
+        raise U6DError(f"{n_resamples} bootstrap resamples are too few",
+                       hint="use at least 100 (default 1000).")
+    image, n = image_codes(scene_id, im_id)
+    if n == 0:
+        raise U6DError("the split has no GT instances: nothing to resample")
+    rng = np.random.default_rng(seed)
+    draws = rng.integers(0, n, size=(n_resamples, n), dtype=np.int64)
+    draws += (np.arange(n_resamples, dtype=np.int64) * n)[:, None]
+    counts = np.bincount(draws.ravel(), minlength=n_resamples * n)
+    return Resampling(counts=counts.reshape(n_resamples, n).astype(np.float64), image=image,
+                      seed=seed)
+
+
+def _per_image(x: np.ndarray, image: np.ndarray, n: int, obj_idx=None, n_obj: int = 1):
+    if obj_idx is None:
+        return np.bincount(image, weights=x, minlength=n)[:, None]
+    return np.bincount(image * n_obj + obj_idx, weights=x,
+                       minlength=n * n_obj).reshape(n, n_obj)
+
+
+def _end_max(end: np.ndarray, image: np.ndarray, n: int, drawn: np.ndarray | None):
+    """Max over drawn images of the per-image max of ``end``: (B,) (or () for all)."""
+    per_img = np.zeros(n)
+    np.maximum.at(per_img, image, end)
+    if drawn is None:
+        return per_img.max(initial=0.0)
+    return np.where(drawn, per_img[None, :], 0.0).max(axis=1, initial=0.0)
+
+
+def evaluate_statistics(stats: dict, image: np.ndarray, n_images: int,
+                        counts: np.ndarray | None = None) -> dict:
+    """Each statistic (percent) under image weights ``counts`` (B, I); None = the data.
+
+    Returns
+    -------
+    dict name -> (B,) float (or a float for ``counts=None``); NaN where undefined.
+    """
+    single = counts is None
+    W = np.ones((1, n_images)) if single else np.asarray(counts, dtype=np.float64)
+    drawn = None if single else W > 0
+    out = {}
+    # Pooled statistics: one matrix product for all of them.
+    pooled = [k for k, s in stats.items() if s.obj is None]
+    if pooled:
+        cols = [_per_image(stats[k].value, image, n_images) for k in pooled]
+        cols += [_per_image(stats[k].counted, image, n_images) for k in pooled]
+        M = W @ np.concatenate(cols, axis=1)
+        m = len(pooled)
+        for j, k in enumerate(pooled):
+            num, den = M[:, j].copy(), M[:, m + j]
+            s = stats[k]
+            if s.end is not None:
+                num += _end_max(s.end, image, n_images, drawn)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                out[k] = np.where(den > 0, 100.0 * num / np.where(den > 0, den, 1), np.nan)
+    for k, s in stats.items():
+        if s.obj is None:
+            continue
+        ids, oi = np.unique(s.obj, return_inverse=True)
+        n_obj = len(ids)
+        num = W @ _per_image(s.value, image, n_images, oi, n_obj)
+        den = W @ _per_image(s.counted, image, n_images, oi, n_obj)
+        if s.end is not None:
+            for j in range(n_obj):  # per object: VOCap's last strip
+                sel = oi == j
+                num[:, j] += _end_max(s.end[sel], image[sel], n_images, drawn)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ratio = np.where(den > 0, 100.0 * num / np.where(den > 0, den, 1), np.nan)
+            ok = den > 0
+            out[k] = np.where(ok.any(1), np.nansum(ratio, 1) / np.maximum(ok.sum(1), 1),
+                              np.nan)
+    out = {k: out[k] for k in stats}  # the caller's order
+    if single:
+        out = {k: float(v[0]) for k, v in out.items()}
+    return out
+
+
+def score_statistics(ev) -> dict:
+    """The resamplable scores of an :class:`~u6d_bench.evaluation.Evaluation`.
+
+    Keys are ``(group, field)``: (metric, "auc_pooled"), (metric, "auc_mean_per_object"),
+    (metric, "recall_0.1d"), ("ADD(-S)", "recall_0.1d"), ("bop19", "AR_MSSD"), ...
+    """
+    from u6d_bench.evaluation.stats import ADD_OR_ADD_S, DIAMETER_FRACTION, recall_hits
+
+    scores, errors = ev.scores, ev.errors
+    obj = errors["obj_id"].to_numpy()
+    out = {}
+    per_obj = scores["per_object"]
+    for name, entry in scores["metrics"].items():
+        if entry.get("auc_kind") is None:
+            continue
+        e = errors[f"{entry['key']}_m"].to_numpy()
+        counted = ~np.isnan(e)
+        end = None
+        with np.errstate(invalid="ignore"):
+            if entry["auc_kind"] == "relative":
+                thr = np.array([per_obj[str(int(o))]["auc_threshold_m"] for o in obj])
+                s = np.clip(1.0 - e / thr, 0.0, 1.0)
+            else:
+                thr = float(scores["options"]["max_threshold_m"])
+                inside = counted & (e <= thr)
+                s = np.where(inside, 1.0 - e / thr, 0.0)
+                end = np.where(inside, e / thr, 0.0)
+        s = np.where(counted, s, 0.0)
+        c = counted.astype(np.float64)
+        out[(name, "auc_pooled")] = Statistic(s, c, end=end)
+        out[(name, "auc_mean_per_object")] = Statistic(s, c, obj=obj, end=end)
+    key = f"recall_{DIAMETER_FRACTION:g}d"
+    for name, (hit, counted) in recall_hits(scores, errors).items():
+        group = ADD_OR_ADD_S if name == ADD_OR_ADD_S else name
+        out[(group, key)] = Statistic(hit, counted.astype(np.float64))
+    bop = getattr(ev, "per_gt", {}) or {}
+    if "bop19_valid" in bop:
+        valid = np.asarray(bop["bop19_valid"], np.float64)
+        for mode in ("MSSD", "MSPD"):
+            out[("bop19", f"AR_{mode}")] = Statistic(bop[f"bop19_hits_{mode}"] * valid, valid)
+    return out
+
+
+def replicates(ev, resampling: Resampling) -> tuple[dict, dict]:
+    """Point estimates and (B,) resampled values of every score of ``ev``."""
+    stats = score_statistics(ev)
+    if len(ev.errors) != len(resampling.image):
+        raise U6DError("the resamples were drawn for another split",
+                       hint="draw them from this evaluation's GT (resample_images).")
+    point = evaluate_statistics(stats, resampling.image, resampling.n_images)
+    reps = evaluate_statistics(stats, resampling.image, resampling.n_images,
+                               resampling.counts)
+    return point, reps
+
+
+def _interval(x: np.ndarray, level: float) -> tuple[float | None, float | None]:
+    x = x[np.isfinite(x)]
+    if len(x) == 0:
+        return None, None
+    a = (1.0 - level) / 2.0
+    lo, hi = np.percentile(x, [100 * a, 100 * (1 - a)])
+    return float(lo), float(hi)
+
+
+def _nest(flat: dict) -> dict:
+    out: dict = {}
+    for (group, field), v in flat.items():
+        out.setdefault(group, {})[field] = v
+    return out
+
+
+def method_info(resampling: Resampling, level: float = LEVEL) -> dict:
+    return {
+        "method": "percentile bootstrap over images (with replacement)",
+        "unit": "image",
+        "images": resampling.n_images,
+        "resamples": resampling.n_resamples,
+        "seed": resampling.seed,
+        "level": level,
+    }
+
+
+def confidence_intervals(ev, resampling: Resampling, level: float = LEVEL,
+                         reps: tuple[dict, dict] | None = None) -> dict:
+    """The ``confidence_intervals`` block of scores.json for one evaluation.
+
+    Returns
+    -------
+    dict
+        The method (resamples, seed, level, images) and ``intervals``: group -> field ->
+        {"estimate", "low", "high"} (percent).
+    """
+    point, rep = reps or replicates(ev, resampling)
+    flat = {}
+    for k, v in rep.items():
+        lo, hi = _interval(v, level)
+        flat[k] = {"estimate": point[k], "low": lo, "high": hi}
+    return {**method_info(resampling, level), "intervals": _nest(flat)}
+
+
+def paired_test(reps_a: tuple[dict, dict], reps_b: tuple[dict, dict],
+                resampling: Resampling, level: float = LEVEL) -> dict:
+    """Paired bootstrap of A - B per score over the same resampled images.
+
+    Parameters
+    ----------
+    reps_a, reps_b : the :func:`replicates` of two evaluations of the same split.
+
+    Returns
+    -------
+    dict
+        The method and ``differences``: group -> field -> {"difference" (A - B, points),
+        "low", "high", "significant" (the interval excludes 0), "p_value" (two-sided
+        bootstrap: twice the smaller share of resampled differences on either side of 0)}.
+    """
+    (pa, ra), (pb, rb) = reps_a, reps_b
+    flat = {}
+    for k in ra:
+        if k not in rb:
+            continue
+        d = ra[k] - rb[k]
+        lo, hi = _interval(d, level)
+        fin = d[np.isfinite(d)]
+        p = (min(1.0, 2.0 * min(float(np.mean(fin <= 0)), float(np.mean(fin >= 0))))
+             if len(fin) else None)
+        flat[k] = {"difference": pa[k] - pb[k], "low": lo, "high": hi,
+                   "significant": bool(lo is not None and (lo > 0 or hi < 0)),
+                   "p_value": p}
+    return {**method_info(resampling, level), "differences": _nest(flat)}

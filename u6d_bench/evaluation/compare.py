@@ -1,0 +1,188 @@
+"""Several result files side by side: short labels, a table that fits the terminal, tests.
+
+* :func:`short_labels`: a short unique name per file (BOP's ``METHOD_DATASET-SPLIT.csv``
+  gives ``METHOD``; long names are cut in the middle; clashes are numbered).
+* :func:`format_comparison`: one cell per (score, file); laid out with scores as rows
+  and files as columns when that fits ``width`` (default 100) columns, else transposed
+  (files as rows), else split into blocks of columns that fit.
+* :func:`format_intervals`, :func:`format_paired`: the bootstrap intervals of one file and
+  the paired differences between files (:mod:`u6d_bench.evaluation.bootstrap`).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+#: Longest default label (characters).
+MAX_LABEL = 16
+#: Terminal width the tables fit.
+WIDTH = 100
+_BOP_NAME = re.compile(r"^([^_]+)_([A-Za-z0-9]+(?:-[A-Za-z0-9]+)*)$")
+
+
+def file_stem(path: str | Path) -> str:
+    """The file name without ``.csv``, ``.csv.gz`` or ``.gz``."""
+    name = Path(path).name
+    for suffix in (".csv.gz", ".gz", ".csv"):
+        if name.endswith(suffix):
+            return name[: -len(suffix)] or name
+    return Path(path).stem
+
+
+def _cut(name: str, n: int) -> str:
+    if len(name) <= n:
+        return name
+    head = (n - 1) // 2
+    return name[:head] + "~" + name[len(name) - (n - 1 - head):]
+
+
+def short_labels(paths: Sequence[str | Path], max_len: int = MAX_LABEL) -> list[str]:
+    """A short unique label per result file.
+
+    BOP result files are named ``METHOD_DATASET-SPLIT.csv``: the method is the label. Names
+    longer than ``max_len`` are cut in the middle (``cosypose~refine``); labels that still
+    clash get ``-1``, ``-2``, ... in file order.
+    """
+    stems = [file_stem(p) for p in paths]
+    methods = []
+    for s in stems:
+        m = _BOP_NAME.match(s)
+        methods.append(m.group(1) if m else s)
+    if len(set(methods)) < len(methods):  # same method twice: the whole stems say more
+        methods = stems
+    labels = [_cut(m, max_len) for m in methods]
+    if len(set(labels)) < len(labels):
+        seen: dict[str, int] = {}
+        for lab in labels:
+            seen[lab] = seen.get(lab, 0) + 1
+        counter: dict[str, int] = {}
+        out = []
+        for lab in labels:
+            if seen[lab] > 1:
+                counter[lab] = counter.get(lab, 0) + 1
+                lab = _cut(lab, max_len - 3) + f"-{counter[lab]}"
+            out.append(lab)
+        labels = out
+    return labels
+
+
+def _fmt(v, nd: int = 2) -> str:
+    return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{nd}f}"
+
+
+def _render(rows: list[list[str]]) -> list[str]:
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = ["  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in
+                       enumerate(zip(r, widths))).rstrip() for r in rows]
+    lines.insert(1, "-" * max(len(line) for line in lines))
+    return lines
+
+
+def fit_table(rows: list[list[str]], width: int = WIDTH) -> list[str]:
+    """Lines of ``rows`` (first row = header, first column = row names) within ``width``:
+    as given, else transposed, else in blocks of columns (row names repeated)."""
+    for cand in (rows, [list(c) for c in zip(*rows)]):
+        lines = _render(cand)
+        if max(len(line) for line in lines) <= width:
+            return lines
+    # Neither fits: the layout with fewer columns, cut into blocks of columns.
+    cand = min((rows, [list(c) for c in zip(*rows)]), key=lambda r: len(r[0]))
+    widths = [max(len(r[i]) for r in cand) for i in range(len(cand[0]))]
+    blocks, cur, used = [], [], widths[0]
+    for j in range(1, len(widths)):
+        if cur and used + 2 + widths[j] > width:
+            blocks.append(cur)
+            cur, used = [], widths[0]
+        cur.append(j)
+        used += 2 + widths[j]
+    blocks.append(cur)
+    out: list[str] = []
+    for b in blocks:
+        if out:
+            out.append("")
+        out += _render([[r[0]] + [r[j] for j in b] for r in cand])
+    return out
+
+
+def comparison_rows(all_scores: Mapping[str, dict]) -> list[list[str]]:
+    """Scores as rows, files as columns: the cells of :func:`format_comparison`."""
+    labels = list(all_scores)
+    metrics = list(dict.fromkeys(m for s in all_scores.values() for m in s["metrics"]))
+    rows = [["score"] + labels]
+    for m in metrics:
+        cells = []
+        for lab in labels:
+            e = all_scores[lab]["metrics"].get(m)
+            cells.append("-" if e is None or e.get("auc_pooled") is None else
+                         f"{e['auc_pooled']:.2f} ({e['auc_mean_per_object']:.2f})")
+        if any(c != "-" for c in cells):
+            rows.append([f"{m} AUC"] + cells)
+    for m in metrics:
+        cells = [_fmt(all_scores[lab]["metrics"].get(m, {}).get("recall_0.1d"))
+                 for lab in labels]
+        if any(c != "-" for c in cells):
+            rows.append([f"{m} <0.1d"] + cells)
+    adds = [all_scores[lab].get("add_or_add_s", {}).get("recall_0.1d") for lab in labels]
+    if any(v is not None for v in adds):
+        rows.append(["ADD(-S) <0.1d"] + [_fmt(v) for v in adds])
+    if all("bop19" in s for s in all_scores.values()):
+        for k in ("AR_MSSD", "AR_MSPD"):
+            rows.append([k] + [_fmt(all_scores[lab]["bop19"][k]) for lab in labels])
+    for k in ("matched", "missing", "extra"):
+        rows.append([k] + [str(all_scores[lab]["counts"][k]) for lab in labels])
+    return rows
+
+
+def format_comparison(all_scores: Mapping[str, dict], width: int = WIDTH) -> str:
+    """Several result files side by side within ``width`` columns."""
+    lines = fit_table(comparison_rows(all_scores), width)
+    lines.append("AUC: pooled (mean of per-object AUCs), percent; <0.1d: recall at "
+                 "error < 0.1 x diameter")
+    return "\n".join(lines)
+
+
+_FIELD_NAMES = {"auc_pooled": "AUC pooled", "auc_mean_per_object": "AUC mean/obj",
+                "recall_0.1d": "<0.1d"}
+
+
+def _score_name(group: str, field: str) -> str:
+    return f"{group} {_FIELD_NAMES.get(field, field)}" if group != "bop19" else field
+
+
+def _method_line(block: dict, what: str) -> str:
+    return (f"{what} ({block['level']:.0%} percentile bootstrap over {block['images']} images, "
+            f"{block['resamples']} resamples, seed {block['seed']}):")
+
+
+def format_intervals(block: dict) -> str:
+    """The ``confidence_intervals`` block of scores.json as a table."""
+    rows = [["score", "estimate", f"{block['level']:.0%} interval"]]
+    for group, fields in block["intervals"].items():
+        for field, v in fields.items():
+            rows.append([_score_name(group, field), _fmt(v["estimate"]),
+                         f"[{_fmt(v['low'])}, {_fmt(v['high'])}]"])
+    return "\n".join([_method_line(block, "Confidence intervals")] + fit_table(rows))
+
+
+def format_paired(tests: Mapping[str, dict]) -> str:
+    """Paired tests ``"A - B" -> paired_test(...)`` as one table per pair."""
+    out = []
+    for name, block in tests.items():
+        rows = [["score", name, f"{block['level']:.0%} interval", "p", ""]]
+        for group, fields in block["differences"].items():
+            for field, v in fields.items():
+                p = v["p_value"]
+                ps = "-" if p is None else (f"<{1 / block['resamples']:.0g}" if p == 0
+                                            else f"{p:.3f}")
+                rows.append([_score_name(group, field), f"{v['difference']:+.2f}",
+                             f"[{v['low']:+.2f}, {v['high']:+.2f}]" if v["low"] is not None
+                             else "-", ps, "significant" if v["significant"] else "tie"])
+        if out:
+            out.append("")
+        out.append(_method_line(block, "Paired differences"))
+        out += fit_table(rows)
+    out.append("significant: the interval excludes 0 (at this level); tie: it does not")
+    return "\n".join(out)
