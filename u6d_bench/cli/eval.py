@@ -175,7 +175,7 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
         outs[label] = write_report(ev, out, plots=not no_plots, removed=removed)
         evaluations[label] = ev
         if talk:
-            click.echo(f"\n{label}" + (f" ({path})" if label != _stem(path) else ""))
+            click.echo(f"\n{label}" + ("" if label == _stem(path) else f"\n({path})"))
             click.echo(format_table(ev.scores))
             click.echo("wrote " + ", ".join(str(p) for p in outs[label].values()))
             if removed:

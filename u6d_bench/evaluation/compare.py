@@ -35,7 +35,7 @@ def file_stem(path: str | Path) -> str:
 def _cut(name: str, n: int) -> str:
     if len(name) <= n:
         return name
-    head = (n - 1) // 2
+    head = n // 2
     return name[:head] + "~" + name[len(name) - (n - 1 - head):]
 
 

@@ -255,8 +255,8 @@ def format_table(scores: dict) -> str:
     lines.insert(1, "-" * max(len(line) for line in lines))
     lines.append(f"GT {c['gt']} | matched {c['matched']} | missing {c['missing']} | "
                  f"extra {c['extra']} | AUC {thr} | split {scores['bundle']['split']}")
-    lines.append("AUC, <0.1d (recall at error < 0.1 x diameter) and <2/5/10 in % of GT; "
-                 "median, mean, q1-q3: matched errors")
+    lines.append("% of GT: AUC, <0.1d (error < 0.1 x diameter), <2/5/10; median, mean, q1-q3: "
+                 "matched errors")
     if adds.get("recall_0.1d") is not None:
         lines.append("ADD(-S): ADD for asymmetric objects, ADD-S for symmetric ones (LINEMOD)")
     lines += notes
