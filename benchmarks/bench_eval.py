@@ -9,7 +9,7 @@
 2. Parsing: validate_file on a 10^6-row CSV (parse + every check). Target < 10 s.
 
     python benchmarks/bench_eval.py [--estimates 200000] [--parse-rows 1000000]
-                                    [--points 2000] [--skip-e2e] [--skip-parse]
+                                    [--points 2000] [--skip-e2e] [--skip-parse] [--ci 1000]
 """
 
 from __future__ import annotations
@@ -115,6 +115,26 @@ def bench_e2e(args, tmp: Path) -> None:
           "   (target < 150 s, stretch < 90 s)")
     for name, e in ev.scores["metrics"].items():
         print(f"  {name:6s} AUC pooled {e['auc_pooled']:.2f}")
+    if args.ci:
+        from u6d_bench.evaluation.bootstrap import (
+            confidence_intervals,
+            paired_test,
+            replicates,
+            resample_images,
+        )
+
+        t5 = time.perf_counter()
+        res = resample_images(bundle.gt.scene_id, bundle.gt.im_id, args.ci, seed=0)
+        reps = replicates(ev, res)
+        ci = confidence_intervals(ev, res, reps=reps)
+        t6 = time.perf_counter()
+        paired_test(reps, replicates(ev, res), res)
+        t7 = time.perf_counter()
+        add = ci["intervals"]["ADD"]["auc_pooled"]
+        print(f"  --ci ({args.ci} resamples of {res.n_images} images) {t6 - t5:7.2f} s = "
+              f"{100 * (t6 - t5) / (t4 - t0):.1f} % of the run (target < 20 %); ADD AUC "
+              f"[{add['low']:.2f}, {add['high']:.2f}]")
+        print(f"  paired test (a second file's resamples + differences) {t7 - t6:7.2f} s")
 
 
 def bench_parse(args, tmp: Path) -> None:
@@ -143,6 +163,8 @@ def main() -> None:
     ap.add_argument("--parse-rows", type=int, default=1_000_000)
     ap.add_argument("--objects", type=int, default=26)
     ap.add_argument("--points", type=int, default=2000)
+    ap.add_argument("--ci", type=int, default=0, metavar="B",
+                    help="also time u6d-eval --ci with B resamples (e.g. 1000)")
     ap.add_argument("--skip-e2e", action="store_true")
     ap.add_argument("--skip-parse", action="store_true")
     args = ap.parse_args()

@@ -138,7 +138,7 @@ def test_per_object_figure_is_sized_for_the_objects():
     sizes = [per_object_layout(n, 4) for n in (2, 15, 30, 80)]
     length = [w * rows for w, _, rows in sizes]  # total length of the rows of bars
     assert length == sorted(length) and sizes[0][0] >= 6
-    for w, h, rows in sizes:
+    for w, h, _ in sizes:
         assert w / h <= 4.5 and w <= 24
     assert sizes[-1][2] > 1  # many objects: several rows of panels
 
@@ -163,5 +163,5 @@ def test_ci_intervals_are_reproducible_and_paired(files, lmo_bundle):
     assert "Paired differences" in r.output and "significant" in r.output
     assert "Confidence intervals" in r.output
     assert max(len(line) for line in r.output.splitlines() if "/" not in line) <= 100
-    r2 = run(*args)
+    run(*args)
     assert json.loads((out / "comparison.json").read_text()) == doc  # seeded

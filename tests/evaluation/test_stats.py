@@ -42,7 +42,8 @@ def test_recall_and_add_or_add_s_follow_the_linemod_rule(lmo_bundle):
     assert s["add_or_add_s"]["per_object"]["11"] == pytest.approx(100 * want[glue].mean())
     assert s["metrics"]["ADD"]["per_object"]["1"]["recall_0.1d"] == pytest.approx(
         100 * np.mean((add < 0.1 * diam)[~glue]))
-    assert "recall_0.1d" not in s["metrics"]["RE"] and s["metrics"]["RE"]["error_stats"]["unit"] == "deg"
+    assert "recall_0.1d" not in s["metrics"]["RE"]
+    assert s["metrics"]["RE"]["error_stats"]["unit"] == "deg"
     only_add = evaluate(lmo_bundle, r, metrics=["ADD"]).scores["add_or_add_s"]
     assert only_add["recall_0.1d"] is None and "ADD-S" in only_add["note"]
 

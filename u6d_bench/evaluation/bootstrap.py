@@ -57,30 +57,46 @@ class Statistic:
     end: np.ndarray | None = None
 
 
+#: Resamples drawn (and evaluated) at a time: bounds memory to BLOCK x images numbers.
+BLOCK = 50
+
+
 @dataclass(frozen=True, eq=False)
 class Resampling:
     """Image resamples shared by every file scored against one split.
 
+    The count matrix (how often each image is drawn in each resample) is generated in
+    blocks of :data:`BLOCK` resamples from one seeded stream, so memory stays at BLOCK x
+    images numbers and the same seed always gives the same resamples.
+
     Attributes
     ----------
-    counts : (B, I) float
-        How often each image is drawn in each resample (rows sum to I).
     image : (G,) int
         Each GT instance's image index 0..I-1.
+    n_images : int
+    n_resamples : int
     seed : int
     """
 
-    counts: np.ndarray
     image: np.ndarray
+    n_images: int
+    n_resamples: int
     seed: int
 
-    @property
-    def n_resamples(self) -> int:
-        return self.counts.shape[0]
+    def blocks(self):
+        """Yield the count matrix by blocks of rows: (b, I) float, each row sums to I."""
+        rng = np.random.default_rng(self.seed)
+        n = self.n_images
+        for start in range(0, self.n_resamples, BLOCK):
+            b = min(BLOCK, self.n_resamples - start)
+            draws = rng.integers(0, n, size=(b, n), dtype=np.int64)
+            draws += (np.arange(b, dtype=np.int64) * n)[:, None]
+            yield np.bincount(draws.ravel(), minlength=b * n).reshape(b, n).astype(np.float64)
 
     @property
-    def n_images(self) -> int:
-        return self.counts.shape[1]
+    def counts(self) -> np.ndarray:
+        """The whole (B, I) count matrix (for small splits and tests)."""
+        return np.concatenate(list(self.blocks()), axis=0)
 
 
 def image_codes(scene_id: np.ndarray, im_id: np.ndarray) -> tuple[np.ndarray, int]:
@@ -95,7 +111,7 @@ def image_codes(scene_id: np.ndarray, im_id: np.ndarray) -> tuple[np.ndarray, in
 
 def resample_images(scene_id, im_id, n_resamples: int = DEFAULT_RESAMPLES,
                     seed: int = DEFAULT_SEED) -> Resampling:
-    """Draw ``n_resamples`` bootstrap samples of the images that hold GT instances.
+    """Bootstrap resamples of the images that hold GT instances.
 
     Parameters
     ----------
@@ -112,12 +128,7 @@ def resample_images(scene_id, im_id, n_resamples: int = DEFAULT_RESAMPLES,
     image, n = image_codes(scene_id, im_id)
     if n == 0:
         raise U6DError("the split has no GT instances: nothing to resample")
-    rng = np.random.default_rng(seed)
-    draws = rng.integers(0, n, size=(n_resamples, n), dtype=np.int64)
-    draws += (np.arange(n_resamples, dtype=np.int64) * n)[:, None]
-    counts = np.bincount(draws.ravel(), minlength=n_resamples * n)
-    return Resampling(counts=counts.reshape(n_resamples, n).astype(np.float64), image=image,
-                      seed=seed)
+    return Resampling(image=image, n_images=n, n_resamples=int(n_resamples), seed=int(seed))
 
 
 def _per_image(x: np.ndarray, image: np.ndarray, n: int, obj_idx=None, n_obj: int = 1):
@@ -234,8 +245,9 @@ def replicates(ev, resampling: Resampling) -> tuple[dict, dict]:
         raise U6DError("the resamples were drawn for another split",
                        hint="draw them from this evaluation's GT (resample_images).")
     point = evaluate_statistics(stats, resampling.image, resampling.n_images)
-    reps = evaluate_statistics(stats, resampling.image, resampling.n_images,
-                               resampling.counts)
+    parts = [evaluate_statistics(stats, resampling.image, resampling.n_images, block)
+             for block in resampling.blocks()]
+    reps = {k: np.concatenate([p[k] for p in parts]) for k in stats}
     return point, reps
 
 
