@@ -123,17 +123,19 @@ def bench_e2e(args, tmp: Path) -> None:
             resample_images,
         )
 
-        t5 = time.perf_counter()
+        cpu_run = time.process_time() - c0
+        t5, c5 = time.perf_counter(), time.process_time()
         res = resample_images(bundle.gt.scene_id, bundle.gt.im_id, args.ci, seed=0)
         reps = replicates(ev, res)
         ci = confidence_intervals(ev, res, reps=reps)
-        t6 = time.perf_counter()
+        t6, c6 = time.perf_counter(), time.process_time()
         paired_test(reps, replicates(ev, res), res)
         t7 = time.perf_counter()
         add = ci["intervals"]["ADD"]["auc_pooled"]
-        print(f"  --ci ({args.ci} resamples of {res.n_images} images) {t6 - t5:7.2f} s = "
-              f"{100 * (t6 - t5) / (t4 - t0):.1f} % of the run (target < 20 %); ADD AUC "
-              f"[{add['low']:.2f}, {add['high']:.2f}]")
+        print(f"  --ci ({args.ci} resamples of {res.n_images} images) {t6 - t5:7.2f} s wall "
+              f"= {100 * (t6 - t5) / (t4 - t0):.1f} % of the run's wall time, {c6 - c5:.2f} s "
+              f"CPU = {100 * (c6 - c5) / cpu_run:.1f} % of its CPU time (target < 20 %)")
+        print(f"  ADD AUC pooled 95 % interval [{add['low']:.2f}, {add['high']:.2f}]")
         print(f"  paired test (a second file's resamples + differences) {t7 - t6:7.2f} s")
 
 

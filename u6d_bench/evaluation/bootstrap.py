@@ -91,7 +91,7 @@ class Resampling:
             b = min(BLOCK, self.n_resamples - start)
             draws = rng.integers(0, n, size=(b, n), dtype=np.int64)
             draws += (np.arange(b, dtype=np.int64) * n)[:, None]
-            yield np.bincount(draws.ravel(), minlength=b * n).reshape(b, n).astype(np.float64)
+            yield np.bincount(draws.ravel(), minlength=b * n).reshape(b, n).astype(np.float32)
 
     @property
     def counts(self) -> np.ndarray:
@@ -132,19 +132,92 @@ def resample_images(scene_id, im_id, n_resamples: int = DEFAULT_RESAMPLES,
 
 
 def _per_image(x: np.ndarray, image: np.ndarray, n: int, obj_idx=None, n_obj: int = 1):
+    """Sums of ``x`` per image (n, 1), or per image and object (n, n_obj)."""
     if obj_idx is None:
         return np.bincount(image, weights=x, minlength=n)[:, None]
     return np.bincount(image * n_obj + obj_idx, weights=x,
                        minlength=n * n_obj).reshape(n, n_obj)
 
 
-def _end_max(end: np.ndarray, image: np.ndarray, n: int, drawn: np.ndarray | None):
-    """Max over drawn images of the per-image max of ``end``: (B,) (or () for all)."""
-    per_img = np.zeros(n)
-    np.maximum.at(per_img, image, end)
-    if drawn is None:
-        return per_img.max(initial=0.0)
-    return np.where(drawn, per_img[None, :], 0.0).max(axis=1, initial=0.0)
+def _max_per_image(end: np.ndarray, image: np.ndarray, n: int, obj_idx=None, n_obj: int = 1):
+    """Max of ``end`` per image (n, 1), or per image and object (n, n_obj); 0 where none."""
+    out = np.zeros(n * n_obj)
+    code = image if obj_idx is None else image * n_obj + obj_idx
+    np.maximum.at(out, code, end)
+    return out.reshape(n, n_obj)
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedStatistics:
+    """Per-image sufficient statistics of several scores, for :func:`apply_weights`.
+
+    Attributes
+    ----------
+    sums : (I, K) float
+        Per image, every score's numerator columns, then its denominator columns (one
+        column each for a pooled score, one per object for a mean per object).
+    layout : dict name -> (first column, number of columns, per_object)
+    ends : dict name -> (I, columns) float
+        VOCap's per-image maximum end term, for the scores that have one.
+    """
+
+    sums: np.ndarray
+    layout: dict
+    ends: dict
+    #: ``sums`` = ``unique[:, column]``: identical columns (the denominators of metrics
+    #: evaluated on the same instances) are multiplied once.
+    unique: np.ndarray | None = None
+    column: np.ndarray | None = None
+
+
+def prepare_statistics(stats: dict, image: np.ndarray, n_images: int) -> PreparedStatistics:
+    """Per-image sums of every statistic (one pass over the GT instances)."""
+    cols, layout, ends, at = [], {}, {}, 0
+    for k, s in stats.items():
+        if s.obj is None:
+            oi, n_obj = None, 1
+        else:
+            _, oi = np.unique(s.obj, return_inverse=True)
+            oi = oi.reshape(-1)
+            n_obj = int(oi.max()) + 1 if len(oi) else 0
+        cols += [_per_image(s.value, image, n_images, oi, n_obj),
+                 _per_image(s.counted, image, n_images, oi, n_obj)]
+        layout[k] = (at, n_obj, s.obj is not None)
+        if s.end is not None:
+            ends[k] = _max_per_image(s.end, image, n_images, oi, n_obj)
+        at += 2 * n_obj
+    sums = np.concatenate(cols, axis=1) if cols else np.zeros((n_images, 0))
+    unique, column = np.unique(sums, axis=1, return_inverse=True)
+    return PreparedStatistics(sums=sums, layout=layout, ends=ends,
+                              unique=np.ascontiguousarray(unique, dtype=np.float32),
+                              column=column.reshape(-1))
+
+
+def apply_weights(prep: PreparedStatistics, W: np.ndarray, exact: bool = False) -> dict:
+    """Every score (percent) under image weights ``W`` (B, I): name -> (B,); NaN where
+    undefined (no instance counted). One matrix product for all scores: in float32 over
+    the distinct columns (relative error ~1e-6, i.e. < 1e-3 points; twice as fast), or in
+    float64 over all of them with ``exact`` (the point estimates)."""
+    if exact or prep.unique is None:
+        M = np.asarray(W, dtype=np.float64) @ prep.sums
+    else:
+        M = (np.asarray(W, dtype=np.float32) @ prep.unique)[:, prep.column].astype(np.float64)
+    drawn = W > 0
+    out = {}
+    for k, (at, n, per_object) in prep.layout.items():
+        num, den = M[:, at : at + n].copy(), M[:, at + n : at + 2 * n]
+        if k in prep.ends:
+            E = prep.ends[k]
+            for j in range(n):  # VOCap's last strip: the largest drawn end term
+                num[:, j] += np.where(drawn, E[None, :, j], 0.0).max(axis=1, initial=0.0)
+        ok = den > 0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ratio = np.where(ok, 100.0 * num / np.where(ok, den, 1.0), 0.0)
+        if per_object:
+            out[k] = np.where(ok.any(1), ratio.sum(1) / np.maximum(ok.sum(1), 1), np.nan)
+        else:
+            out[k] = np.where(ok[:, 0], ratio[:, 0], np.nan)
+    return out
 
 
 def evaluate_statistics(stats: dict, image: np.ndarray, n_images: int,
@@ -155,44 +228,11 @@ def evaluate_statistics(stats: dict, image: np.ndarray, n_images: int,
     -------
     dict name -> (B,) float (or a float for ``counts=None``); NaN where undefined.
     """
-    single = counts is None
-    W = np.ones((1, n_images)) if single else np.asarray(counts, dtype=np.float64)
-    drawn = None if single else W > 0
-    out = {}
-    # Pooled statistics: one matrix product for all of them.
-    pooled = [k for k, s in stats.items() if s.obj is None]
-    if pooled:
-        cols = [_per_image(stats[k].value, image, n_images) for k in pooled]
-        cols += [_per_image(stats[k].counted, image, n_images) for k in pooled]
-        M = W @ np.concatenate(cols, axis=1)
-        m = len(pooled)
-        for j, k in enumerate(pooled):
-            num, den = M[:, j].copy(), M[:, m + j]
-            s = stats[k]
-            if s.end is not None:
-                num += _end_max(s.end, image, n_images, drawn)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                out[k] = np.where(den > 0, 100.0 * num / np.where(den > 0, den, 1), np.nan)
-    for k, s in stats.items():
-        if s.obj is None:
-            continue
-        ids, oi = np.unique(s.obj, return_inverse=True)
-        n_obj = len(ids)
-        num = W @ _per_image(s.value, image, n_images, oi, n_obj)
-        den = W @ _per_image(s.counted, image, n_images, oi, n_obj)
-        if s.end is not None:
-            for j in range(n_obj):  # per object: VOCap's last strip
-                sel = oi == j
-                num[:, j] += _end_max(s.end[sel], image[sel], n_images, drawn)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ratio = np.where(den > 0, 100.0 * num / np.where(den > 0, den, 1), np.nan)
-            ok = den > 0
-            out[k] = np.where(ok.any(1), np.nansum(ratio, 1) / np.maximum(ok.sum(1), 1),
-                              np.nan)
-    out = {k: out[k] for k in stats}  # the caller's order
-    if single:
-        out = {k: float(v[0]) for k, v in out.items()}
-    return out
+    prep = prepare_statistics(stats, image, n_images)
+    if counts is None:
+        return {k: float(v[0]) for k, v in
+                apply_weights(prep, np.ones((1, n_images)), exact=True).items()}
+    return apply_weights(prep, np.asarray(counts, dtype=np.float64))
 
 
 def score_statistics(ev) -> dict:
@@ -244,9 +284,10 @@ def replicates(ev, resampling: Resampling) -> tuple[dict, dict]:
     if len(ev.errors) != len(resampling.image):
         raise U6DError("the resamples were drawn for another split",
                        hint="draw them from this evaluation's GT (resample_images).")
-    point = evaluate_statistics(stats, resampling.image, resampling.n_images)
-    parts = [evaluate_statistics(stats, resampling.image, resampling.n_images, block)
-             for block in resampling.blocks()]
+    prep = prepare_statistics(stats, resampling.image, resampling.n_images)
+    point = {k: float(v[0]) for k, v in
+             apply_weights(prep, np.ones((1, resampling.n_images)), exact=True).items()}
+    parts = [apply_weights(prep, block) for block in resampling.blocks()]
     reps = {k: np.concatenate([p[k] for p in parts]) for k in stats}
     return point, reps
 

@@ -67,7 +67,8 @@ def test_bop_json_and_units(files, tmp_path):
     assert SymmetrySpec.from_bop(entry).group_name == "D-inf"
     # --units overrides the detection (the result is a 0.1 km object, still D-inf).
     r = run(files / "cyl_mm.ply", "--units", "m", "--json", *FAST)
-    assert json.loads(r.output)["units_note"] == "units m (given)"
+    assert json.loads(r.stdout)["units_note"].startswith("units m (given)")
+    assert "likely in millimetres" in r.stderr  # ... but implausible, and said so
 
 
 def test_time_budget_marks_partial(files):

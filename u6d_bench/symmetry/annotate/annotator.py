@@ -291,6 +291,8 @@ def annotate_file(path, options: Options | None = None, units: str | None = None
     odd = mesh_unit_warning(float(np.linalg.norm(np.ptp(mesh.vertices, axis=0))), units,
                             given="given" in note)
     if odd:  # a 3.6 mm part read as 3.6 m: say so (annotating it is still possible)
-        warnings.warn(U6DWarning(f"{path}: {odd}"), stacklevel=2)
         note += f"; WARNING: {odd}"
-    return annotate_mesh(mesh, options, path=path, units=units, units_note=note)
+    out = annotate_mesh(mesh, options, path=path, units=units, units_note=note)
+    if odd:  # after the mesh's own errors, which come first
+        warnings.warn(U6DWarning(f"{path}: {odd}"), stacklevel=2)
+    return out
