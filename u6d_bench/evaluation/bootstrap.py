@@ -58,7 +58,7 @@ class Statistic:
 
 
 #: Resamples drawn (and evaluated) at a time: bounds memory to BLOCK x images numbers.
-BLOCK = 50
+BLOCK = 250
 
 
 @dataclass(frozen=True, eq=False)
@@ -241,12 +241,16 @@ def score_statistics(ev) -> dict:
     Keys are ``(group, field)``: (metric, "auc_pooled"), (metric, "auc_mean_per_object"),
     (metric, "recall_0.1d"), ("ADD(-S)", "recall_0.1d"), ("bop19", "AR_MSSD"), ...
     """
-    from u6d_bench.evaluation.stats import ADD_OR_ADD_S, DIAMETER_FRACTION, recall_hits
+    from u6d_bench.evaluation.stats import (
+        ADD_OR_ADD_S,
+        DIAMETER_FRACTION,
+        per_gt_value,
+        recall_hits,
+    )
 
     scores, errors = ev.scores, ev.errors
     obj = errors["obj_id"].to_numpy()
     out = {}
-    per_obj = scores["per_object"]
     for name, entry in scores["metrics"].items():
         if entry.get("auc_kind") is None:
             continue
@@ -255,7 +259,7 @@ def score_statistics(ev) -> dict:
         end = None
         with np.errstate(invalid="ignore"):
             if entry["auc_kind"] == "relative":
-                thr = np.array([per_obj[str(int(o))]["auc_threshold_m"] for o in obj])
+                thr = per_gt_value(scores, obj, "auc_threshold_m")
                 s = np.clip(1.0 - e / thr, 0.0, 1.0)
             else:
                 thr = float(scores["options"]["max_threshold_m"])

@@ -66,8 +66,14 @@ def error_statistics(errors: np.ndarray, unit: str) -> dict:
 
 def gt_diameters(scores: dict, obj_id: np.ndarray) -> np.ndarray:
     """Each GT instance's object diameter (m) from ``scores["per_object"]``."""
-    diam = {int(k): float(v["diameter_m"]) for k, v in scores["per_object"].items()}
-    return np.array([diam[int(o)] for o in obj_id], dtype=np.float64)
+    return per_gt_value(scores, obj_id, "diameter_m")
+
+
+def per_gt_value(scores: dict, obj_id: np.ndarray, field: str) -> np.ndarray:
+    """``scores["per_object"][obj][field]`` for each GT instance's object (vectorised)."""
+    ids, inv = np.unique(np.asarray(obj_id, dtype=np.int64), return_inverse=True)
+    vals = np.array([float(scores["per_object"][str(int(o))][field]) for o in ids])
+    return vals[inv.reshape(-1)] if len(ids) else np.zeros(0)
 
 
 def symmetric_objects(scores: dict) -> list[int]:
