@@ -190,7 +190,9 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
             first, *rest = list(evaluations)
             paired = {f"{lab} - {first}": paired_test(replicas[lab], replicas[first],
                                                        resampling) for lab in rest}
-        comp = write_comparison(evaluations, comp_dir, plots=not no_plots, paired=paired)
+        removed = []
+        comp = write_comparison(evaluations, comp_dir, plots=not no_plots, paired=paired,
+                                removed=removed)
         if talk:
             click.echo("\n" + format_comparison({k: v.scores for k, v in evaluations.items()}))
             if paired:
@@ -198,6 +200,9 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
 
                 click.echo("\n" + format_paired(paired))
             click.echo("wrote " + ", ".join(str(p) for p in comp.values()))
+            if removed:
+                click.echo("removed from an earlier run (not written this time): "
+                           + ", ".join(str(p) for p in removed))
     if as_json and evaluations:
         from u6d_bench.evaluation.report import scores_json
 

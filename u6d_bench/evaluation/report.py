@@ -271,9 +271,10 @@ from u6d_bench.evaluation.compare import format_comparison  # noqa: E402,F401 (r
 
 
 def write_comparison(evaluations: Mapping[str, object], out_dir, plots: bool = True,
-                     paired: Mapping[str, dict] | None = None):
+                     paired: Mapping[str, dict] | None = None, removed: list | None = None):
     """comparison.json (label -> scores; with ``paired``, ``"paired_tests"`` too) and
-    overlaid curves (comparison_curves.png, comparison_recall.png)."""
+    overlaid curves (comparison_curves.png, comparison_recall.png); plots of an earlier
+    run that this one does not write are deleted (and appended to ``removed``)."""
     out = _out_dir(out_dir)
     paths = {"comparison": out / "comparison.json"}
     doc = {label: ev.scores for label, ev in evaluations.items()}
@@ -285,4 +286,10 @@ def write_comparison(evaluations: Mapping[str, object], out_dir, plots: bool = T
 
         paths["curves"] = plot_curves(evaluations, out / "comparison_curves.png")
         paths["recall"] = plot_recall(evaluations, out / "comparison_recall.png")
+    written = {p.name for p in paths.values()}
+    for name in ("comparison_curves.png", "comparison_recall.png"):
+        if name not in written and (out / name).is_file():
+            (out / name).unlink()
+            if removed is not None:
+                removed.append(out / name)
     return paths
