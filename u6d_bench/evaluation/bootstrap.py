@@ -1,0 +1,372 @@
+"""Bootstrap confidence intervals and paired tests of the scores, resampling images.
+
+The independent unit of a benchmark is the image (instances of one image share the
+lighting, clutter and the estimator's mistakes), so images are resampled with
+replacement, not instances, which would overstate certainty. Every score here is a ratio
+of sums over GT instances, which makes the bootstrap a matrix product:
+
+* pooled AUC (relative) = 100 x sum_i s_i / sum_i 1, with ``s_i = max(0, 1 - e_i / thr_i)``
+  the instance's own area term; recalls and BOP's AR are the same with ``s_i`` a hit (or
+  the fraction of thresholds hit) and the denominator counting targets only;
+* absolute AUC (VOCap, right-endpoint sum) = (sum_i s_i + r / thr) / n, ``s_i = max(0,
+  1 - e_i / thr)``, where ``r`` is the largest error below the threshold (the toolbox's
+  last strip): a per-image maximum, taken over the images drawn;
+* mean per object = the unweighted mean of per-object ratios (objects absent from a
+  resample are left out of its mean).
+
+With the per-image sums ``S`` (images x statistics) and a multinomial count matrix ``C``
+(resamples x images: how often each image is drawn), all resampled numerators are ``C @
+S``. Percentile intervals (2.5 % and 97.5 %); paired tests use the same ``C`` for both
+files, so the difference's interval accounts for their correlation (both scored on the
+same hard images). See ``docs/evaluation.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from u6d_bench.errors import U6DError
+
+DEFAULT_RESAMPLES = 1000
+DEFAULT_SEED = 0
+LEVEL = 0.95
+
+
+@dataclass(frozen=True, eq=False)
+class Statistic:
+    """A score as a ratio of sums over GT instances.
+
+    Attributes
+    ----------
+    value : (G,) float
+        Each instance's contribution to the numerator (0 where not counted).
+    counted : (G,) float
+        Each instance's contribution to the denominator (1 or 0).
+    obj : (G,) int or None
+        Object ids: the score is then the mean over objects of per-object ratios.
+    end : (G,) float or None
+        VOCap's last strip: per instance ``e / thr`` where ``e <= thr`` (else 0); the
+        maximum over the drawn instances (per object) is added to the numerator.
+    """
+
+    value: np.ndarray
+    counted: np.ndarray
+    obj: np.ndarray | None = None
+    end: np.ndarray | None = None
+
+
+#: Resamples drawn (and evaluated) at a time: bounds memory to BLOCK x images numbers.
+BLOCK = 250
+
+
+@dataclass(frozen=True, eq=False)
+class Resampling:
+    """Image resamples shared by every file scored against one split.
+
+    The count matrix (how often each image is drawn in each resample) is generated in
+    blocks of :data:`BLOCK` resamples from one seeded stream, so memory stays at BLOCK x
+    images numbers and the same seed always gives the same resamples.
+
+    Attributes
+    ----------
+    image : (G,) int
+        Each GT instance's image index 0..I-1.
+    n_images : int
+    n_resamples : int
+    seed : int
+    """
+
+    image: np.ndarray
+    n_images: int
+    n_resamples: int
+    seed: int
+
+    def blocks(self):
+        """Yield the count matrix by blocks of rows: (b, I) float, each row sums to I."""
+        rng = np.random.default_rng(self.seed)
+        n = self.n_images
+        for start in range(0, self.n_resamples, BLOCK):
+            b = min(BLOCK, self.n_resamples - start)
+            draws = rng.integers(0, n, size=(b, n), dtype=np.int64)
+            draws += (np.arange(b, dtype=np.int64) * n)[:, None]
+            yield np.bincount(draws.ravel(), minlength=b * n).reshape(b, n).astype(np.float32)
+
+    @property
+    def counts(self) -> np.ndarray:
+        """The whole (B, I) count matrix (for small splits and tests)."""
+        return np.concatenate(list(self.blocks()), axis=0)
+
+
+def image_codes(scene_id: np.ndarray, im_id: np.ndarray) -> tuple[np.ndarray, int]:
+    """Per GT instance its image index 0..I-1 (images with GT only), and I."""
+    keys = np.stack([np.asarray(scene_id, np.int64), np.asarray(im_id, np.int64)], 1)
+    if len(keys) == 0:
+        return np.zeros(0, np.int64), 0
+    _, code = np.unique(keys, axis=0, return_inverse=True)
+    code = code.reshape(-1)
+    return code, int(code.max()) + 1
+
+
+def resample_images(scene_id, im_id, n_resamples: int = DEFAULT_RESAMPLES,
+                    seed: int = DEFAULT_SEED) -> Resampling:
+    """Bootstrap resamples of the images that hold GT instances.
+
+    Parameters
+    ----------
+    scene_id, im_id : (G,) int
+        The GT instances' image ids (the bundle's GT table, in its order).
+    n_resamples : int
+        Number of resamples B (>= 10).
+    seed : int
+        numpy ``default_rng`` seed: the same seed, split and B give the same resamples.
+    """
+    if n_resamples < 10:
+        raise U6DError(f"{n_resamples} bootstrap resamples are too few",
+                       hint="use at least 100 (default 1000).")
+    image, n = image_codes(scene_id, im_id)
+    if n == 0:
+        raise U6DError("the split has no GT instances: nothing to resample")
+    return Resampling(image=image, n_images=n, n_resamples=int(n_resamples), seed=int(seed))
+
+
+def _per_image(x: np.ndarray, image: np.ndarray, n: int, obj_idx=None, n_obj: int = 1):
+    """Sums of ``x`` per image (n, 1), or per image and object (n, n_obj)."""
+    if obj_idx is None:
+        return np.bincount(image, weights=x, minlength=n)[:, None]
+    return np.bincount(image * n_obj + obj_idx, weights=x,
+                       minlength=n * n_obj).reshape(n, n_obj)
+
+
+def _max_per_image(end: np.ndarray, image: np.ndarray, n: int, obj_idx=None, n_obj: int = 1):
+    """Max of ``end`` per image (n, 1), or per image and object (n, n_obj); 0 where none."""
+    out = np.zeros(n * n_obj)
+    code = image if obj_idx is None else image * n_obj + obj_idx
+    np.maximum.at(out, code, end)
+    return out.reshape(n, n_obj)
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedStatistics:
+    """Per-image sufficient statistics of several scores, for :func:`apply_weights`.
+
+    Attributes
+    ----------
+    sums : (I, K) float
+        Per image, every score's numerator columns, then its denominator columns (one
+        column each for a pooled score, one per object for a mean per object).
+    layout : dict name -> (first column, number of columns, per_object)
+    ends : dict name -> (I, columns) float
+        VOCap's per-image maximum end term, for the scores that have one.
+    """
+
+    sums: np.ndarray
+    layout: dict
+    ends: dict
+    #: ``sums`` = ``unique[:, column]``: identical columns (the denominators of metrics
+    #: evaluated on the same instances) are multiplied once.
+    unique: np.ndarray | None = None
+    column: np.ndarray | None = None
+
+
+def prepare_statistics(stats: dict, image: np.ndarray, n_images: int) -> PreparedStatistics:
+    """Per-image sums of every statistic (one pass over the GT instances)."""
+    cols, layout, ends, at = [], {}, {}, 0
+    for k, s in stats.items():
+        if s.obj is None:
+            oi, n_obj = None, 1
+        else:
+            _, oi = np.unique(s.obj, return_inverse=True)
+            oi = oi.reshape(-1)
+            n_obj = int(oi.max()) + 1 if len(oi) else 0
+        cols += [_per_image(s.value, image, n_images, oi, n_obj),
+                 _per_image(s.counted, image, n_images, oi, n_obj)]
+        layout[k] = (at, n_obj, s.obj is not None)
+        if s.end is not None:
+            ends[k] = _max_per_image(s.end, image, n_images, oi, n_obj)
+        at += 2 * n_obj
+    sums = np.concatenate(cols, axis=1) if cols else np.zeros((n_images, 0))
+    unique, column = np.unique(sums, axis=1, return_inverse=True)
+    return PreparedStatistics(sums=sums, layout=layout, ends=ends,
+                              unique=np.ascontiguousarray(unique, dtype=np.float32),
+                              column=column.reshape(-1))
+
+
+def apply_weights(prep: PreparedStatistics, W: np.ndarray, exact: bool = False) -> dict:
+    """Every score (percent) under image weights ``W`` (B, I): name -> (B,); NaN where
+    undefined (no instance counted). One matrix product for all scores: in float32 over
+    the distinct columns (relative error ~1e-6, i.e. < 1e-3 points; twice as fast), or in
+    float64 over all of them with ``exact`` (the point estimates)."""
+    if exact or prep.unique is None:
+        M = np.asarray(W, dtype=np.float64) @ prep.sums
+    else:
+        M = (np.asarray(W, dtype=np.float32) @ prep.unique)[:, prep.column].astype(np.float64)
+    drawn = W > 0
+    out = {}
+    for k, (at, n, per_object) in prep.layout.items():
+        num, den = M[:, at : at + n].copy(), M[:, at + n : at + 2 * n]
+        if k in prep.ends:
+            E = prep.ends[k]
+            for j in range(n):  # VOCap's last strip: the largest drawn end term
+                num[:, j] += np.where(drawn, E[None, :, j], 0.0).max(axis=1, initial=0.0)
+        ok = den > 0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ratio = np.where(ok, 100.0 * num / np.where(ok, den, 1.0), 0.0)
+        if per_object:
+            out[k] = np.where(ok.any(1), ratio.sum(1) / np.maximum(ok.sum(1), 1), np.nan)
+        else:
+            out[k] = np.where(ok[:, 0], ratio[:, 0], np.nan)
+    return out
+
+
+def evaluate_statistics(stats: dict, image: np.ndarray, n_images: int,
+                        counts: np.ndarray | None = None) -> dict:
+    """Each statistic (percent) under image weights ``counts`` (B, I); None = the data.
+
+    Returns
+    -------
+    dict name -> (B,) float (or a float for ``counts=None``); NaN where undefined.
+    """
+    prep = prepare_statistics(stats, image, n_images)
+    if counts is None:
+        return {k: float(v[0]) for k, v in
+                apply_weights(prep, np.ones((1, n_images)), exact=True).items()}
+    return apply_weights(prep, np.asarray(counts, dtype=np.float64))
+
+
+def score_statistics(ev) -> dict:
+    """The resamplable scores of an :class:`~u6d_bench.evaluation.Evaluation`.
+
+    Keys are ``(group, field)``: (metric, "auc_pooled"), (metric, "auc_mean_per_object"),
+    (metric, "recall_0.1d"), ("ADD(-S)", "recall_0.1d"), ("bop19", "AR_MSSD"), ...
+    """
+    from u6d_bench.evaluation.stats import (
+        ADD_OR_ADD_S,
+        DIAMETER_FRACTION,
+        per_gt_value,
+        recall_hits,
+    )
+
+    scores, errors = ev.scores, ev.errors
+    obj = errors["obj_id"].to_numpy()
+    out = {}
+    for name, entry in scores["metrics"].items():
+        if entry.get("auc_kind") is None:
+            continue
+        e = errors[f"{entry['key']}_m"].to_numpy()
+        counted = ~np.isnan(e)
+        end = None
+        with np.errstate(invalid="ignore"):
+            if entry["auc_kind"] == "relative":
+                thr = per_gt_value(scores, obj, "auc_threshold_m")
+                s = np.clip(1.0 - e / thr, 0.0, 1.0)
+            else:
+                thr = float(scores["options"]["max_threshold_m"])
+                inside = counted & (e <= thr)
+                s = np.where(inside, 1.0 - e / thr, 0.0)
+                end = np.where(inside, e / thr, 0.0)
+        s = np.where(counted, s, 0.0)
+        c = counted.astype(np.float64)
+        out[(name, "auc_pooled")] = Statistic(s, c, end=end)
+        out[(name, "auc_mean_per_object")] = Statistic(s, c, obj=obj, end=end)
+    key = f"recall_{DIAMETER_FRACTION:g}d"
+    for name, (hit, counted) in recall_hits(scores, errors).items():
+        group = ADD_OR_ADD_S if name == ADD_OR_ADD_S else name
+        out[(group, key)] = Statistic(hit, counted.astype(np.float64))
+    bop = getattr(ev, "per_gt", {}) or {}
+    if "bop19_valid" in bop:
+        valid = np.asarray(bop["bop19_valid"], np.float64)
+        for mode in ("MSSD", "MSPD"):
+            out[("bop19", f"AR_{mode}")] = Statistic(bop[f"bop19_hits_{mode}"] * valid, valid)
+    return out
+
+
+def replicates(ev, resampling: Resampling) -> tuple[dict, dict]:
+    """Point estimates and (B,) resampled values of every score of ``ev``."""
+    stats = score_statistics(ev)
+    if len(ev.errors) != len(resampling.image):
+        raise U6DError("the resamples were drawn for another split",
+                       hint="draw them from this evaluation's GT (resample_images).")
+    prep = prepare_statistics(stats, resampling.image, resampling.n_images)
+    point = {k: float(v[0]) for k, v in
+             apply_weights(prep, np.ones((1, resampling.n_images)), exact=True).items()}
+    parts = [apply_weights(prep, block) for block in resampling.blocks()]
+    reps = {k: np.concatenate([p[k] for p in parts]) for k in stats}
+    return point, reps
+
+
+def _interval(x: np.ndarray, level: float) -> tuple[float | None, float | None]:
+    x = x[np.isfinite(x)]
+    if len(x) == 0:
+        return None, None
+    a = (1.0 - level) / 2.0
+    lo, hi = np.percentile(x, [100 * a, 100 * (1 - a)])
+    return float(lo), float(hi)
+
+
+def _nest(flat: dict) -> dict:
+    out: dict = {}
+    for (group, field), v in flat.items():
+        out.setdefault(group, {})[field] = v
+    return out
+
+
+def method_info(resampling: Resampling, level: float = LEVEL) -> dict:
+    return {
+        "method": "percentile bootstrap over images (with replacement)",
+        "unit": "image",
+        "images": resampling.n_images,
+        "resamples": resampling.n_resamples,
+        "seed": resampling.seed,
+        "level": level,
+    }
+
+
+def confidence_intervals(ev, resampling: Resampling, level: float = LEVEL,
+                         reps: tuple[dict, dict] | None = None) -> dict:
+    """The ``confidence_intervals`` block of scores.json for one evaluation.
+
+    Returns
+    -------
+    dict
+        The method (resamples, seed, level, images) and ``intervals``: group -> field ->
+        {"estimate", "low", "high"} (percent).
+    """
+    point, rep = reps or replicates(ev, resampling)
+    flat = {}
+    for k, v in rep.items():
+        lo, hi = _interval(v, level)
+        flat[k] = {"estimate": point[k], "low": lo, "high": hi}
+    return {**method_info(resampling, level), "intervals": _nest(flat)}
+
+
+def paired_test(reps_a: tuple[dict, dict], reps_b: tuple[dict, dict],
+                resampling: Resampling, level: float = LEVEL) -> dict:
+    """Paired bootstrap of A - B per score over the same resampled images.
+
+    Parameters
+    ----------
+    reps_a, reps_b : the :func:`replicates` of two evaluations of the same split.
+
+    Returns
+    -------
+    dict
+        The method and ``differences``: group -> field -> {"difference" (A - B, points),
+        "low", "high", "significant" (the interval excludes 0), "p_value" (two-sided
+        bootstrap: twice the smaller share of resampled differences on either side of 0)}.
+    """
+    (pa, ra), (pb, rb) = reps_a, reps_b
+    flat = {}
+    for k in ra:
+        if k not in rb:
+            continue
+        d = ra[k] - rb[k]
+        lo, hi = _interval(d, level)
+        fin = d[np.isfinite(d)]
+        p = (min(1.0, 2.0 * min(float(np.mean(fin <= 0)), float(np.mean(fin >= 0))))
+             if len(fin) else None)
+        flat[k] = {"difference": pa[k] - pb[k], "low": lo, "high": hi,
+                   "significant": bool(lo is not None and (lo > 0 or hi < 0)),
+                   "p_value": p}
+    return {**method_info(resampling, level), "differences": _nest(flat)}
