@@ -181,7 +181,13 @@ def albedo_at(texture: Texture, spec: SymmetrySpec, p: np.ndarray, *, seed: int 
 
 
 def _wear(albedo: np.ndarray, q: np.ndarray, s: float, seed: int) -> np.ndarray:
-    """Low-frequency brightness variation (fading, dirt, print density), so that a
-    repeating pattern still has distinctive local patches, as real prints do."""
+    """Low-frequency brightness variation (fading, dirt) and sparse small prints (text,
+    logos), so that a repeating pattern still has distinctive, corner-rich patches, as
+    real packaging does."""
     w = _value_noise(q, 2.5 * s, seed + 11)
-    return np.clip(albedo * (0.65 + 0.7 * w)[:, None], 0.0, 1.0)
+    out = albedo * (0.65 + 0.7 * w)[:, None]
+    cell = np.floor(q / (0.3 * s)).astype(np.int64).T
+    ink = _hash01(*cell, seed + 23)
+    out[ink < 0.08] *= 0.15  # dark print
+    out[ink > 0.95] = 0.5 + 0.5 * out[ink > 0.95]  # light print
+    return np.clip(out, 0.0, 1.0)
