@@ -67,6 +67,40 @@ def lmo_tables(obj_ids=(1, 11)) -> tuple[GTTable, ImageTable]:
     return table, images
 
 
+def lmo_bop_tables(obj_ids=(1, 11)):
+    """The raw BOP tables of the same scene: GT rotations as stored, vertices in mm.
+
+    The shipped scene has no scene_gt_info.json: every instance is taken as fully visible.
+    """
+    from u6d_bench.datasets.bop_tables import make_tables, read_ply_vertices
+    from u6d_bench.geometry.mesh import diameter as diam
+
+    doc = json.loads((DATA / "scene_gt.json").read_text())
+    cam = json.loads((DATA / "camera.json").read_text())
+    K = np.array([[cam["fx"], 0, cam["cx"]], [0, cam["fy"], cam["cy"]], [0, 0, 1.0]])
+    rows = [(int(im), k, g) for im, gs in sorted(doc.items(), key=lambda x: int(x[0]))
+            for k, g in enumerate(gs)]
+    n = len(rows)
+    gt = {"scene_id": np.full(n, SCENE, np.int64),
+          "im_id": np.array([r[0] for r in rows], np.int64),
+          "obj_id": np.array([r[2]["obj_id"] for r in rows], np.int64),
+          "gt_id": np.array([r[1] for r in rows], np.int64),
+          "R": np.array([r[2]["cam_R_m2c"] for r in rows], np.float64).reshape(n, 3, 3),
+          "t_mm": np.array([r[2]["cam_t_m2c"] for r in rows], np.float64).reshape(n, 3),
+          "visib_fract": np.ones(n)}
+    keep = np.isin(gt["obj_id"], obj_ids)
+    gt = {k: v[keep] for k, v in gt.items()}
+    ims = np.array(sorted(int(k) for k in doc), np.int64)
+    images = {"scene_id": np.full(len(ims), SCENE, np.int64), "im_id": ims,
+              "K": np.repeat(K[None], len(ims), axis=0),
+              "width": np.full(len(ims), cam["width"], np.int64)}
+    vertices = {o: read_ply_vertices(DATA / f"obj_{o:06d}.ply") for o in obj_ids}
+    info = {o: {"diameter": float(diam(vertices[o]))} for o in obj_ids}
+    if 11 in info:
+        info[11]["symmetries_discrete"] = [GLUE_SYM]
+    return make_tables("lmo", gt, images, info, vertices)
+
+
 def build_lmo_bundle(folder: Path) -> Bundle:
     """Write and load the bundle (exercises the real bundle format)."""
     gt, images = lmo_tables()
@@ -74,6 +108,7 @@ def build_lmo_bundle(folder: Path) -> Bundle:
         Path(folder) / "lmo-test.u6d", objects=lmo_objects(), gt=gt, images=images,
         manifest={"split": "lmo-test", "source": "bop", "source_split": "test",
                   "camera": "primesense", "command": "tests/evaluation/lmo.py"},
+        bop=lmo_bop_tables(),
     )
     return load_bundle(path)
 

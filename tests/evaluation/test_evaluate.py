@@ -39,7 +39,9 @@ def test_perfect_results_score_100_on_every_metric(tmp_path, lmo_bundle):
             assert e["auc_pooled"] == pytest.approx(100, abs=1e-6), name
             assert e["auc_mean_per_object"] == pytest.approx(100, abs=1e-6), name
         assert e["median_error"] == pytest.approx(0, abs=1e-6), name
-    assert s["bop19"]["AR_MSSD"] == 100 and s["bop19"]["AR_MSPD"] == 100
+    b19 = s["bop19"]
+    assert b19["bop19_average_recall_mssd"] == 1.0 and b19["bop19_average_recall_mspd"] == 1.0
+    assert b19["valid_gt"] == len(lmo_bundle.gt)
     c = s["counts"]
     assert c["gt"] == c["matched"] == len(lmo_bundle.gt) and c["missing"] == c["extra"] == 0
     assert s["bundle"]["sha256"] == lmo_bundle.sha256 and s["results"]["sha256"]
@@ -70,7 +72,7 @@ def test_empty_file_scores_zero_and_reports_every_gt_missing(tmp_path, lmo_bundl
     assert s["counts"]["missing"] == len(lmo_bundle.gt) and s["counts"]["matched"] == 0
     for e in s["metrics"].values():
         assert e["auc_pooled"] == 0 and e["auc_mean_per_object"] == 0
-    assert s["bop19"]["AR_MSSD"] == 0
+    assert s["bop19"]["bop19_average_recall_mssd"] == 0
 
 
 def test_shuffling_rows_changes_nothing(tmp_path, lmo_bundle):
@@ -185,19 +187,65 @@ def test_multi_instance_greedy_matching_and_extras():
     assert ev.scores["counts"]["extra"] == 1 and ev.scores["counts"]["matched"] == 3
 
 
-def test_bop19_visibility_filter_and_thresholds():
-    b = toy_bundle(visib=(0.05, 0.5, 0.9, 0.3))
+def with_bop_tables(b, targets19=None):
+    """The toy bundle with raw BOP tables made from its own GT (mm)."""
+    from dataclasses import replace
+
+    from u6d_bench.datasets.bop_tables import make_tables
+
+    gt = b.gt
+    gid = np.zeros(len(gt), np.int64)
+    for k in range(1, len(gt)):
+        gid[k] = gid[k - 1] + 1 if gt.im_id[k] == gt.im_id[k - 1] else 0
+    cols = {"scene_id": gt.scene_id, "im_id": gt.im_id, "obj_id": gt.obj_id, "gt_id": gid,
+            "R": gt.R, "t_mm": gt.t_m * 1000.0, "visib_fract": gt.visib_fract}
+    ims = {"scene_id": b.images.scene_id, "im_id": b.images.im_id, "K": b.images.K,
+           "width": b.images.width}
+    o = b.objects[3]
+    t = make_tables("toy", cols, ims, {3: {"diameter": o.diameter_m * 1000.0}},
+                    {3: o.points * 1000.0}, targets19=targets19)
+    return replace(b, bop=t)
+
+
+def test_bop19_keeps_gt_under_10_percent_and_uses_thresholds():
+    b = with_bop_tables(toy_bundle(visib=(0.05, 0.5, 0.9, 0.3)))
     gt = b.gt
     diam = b.objects[3].diameter_m
     t = gt.t_m.copy()
     t[2] += [0.22 * diam, 0, 0]  # MSSD = 0.22 x diameter: correct from threshold 0.25 on
-    rows = np.array([1, 2, 3])  # no estimate for the 5 %-visible instance
+    rows = np.array([1, 2, 3])  # no estimate for the 5 %-visible instance: a miss
     res = ResultTable(scene_id=gt.scene_id[rows], im_id=gt.im_id[rows], obj_id=gt.obj_id[rows],
                       score=np.ones(3), R=gt.R[rows], t_m=t[rows], time_s=np.full(3, 0.1),
                       line=np.arange(3) + 2)
     s = evaluate(b, res, metrics=["ADD"], bop19=True).scores["bop19"]
-    assert s["valid_gt"] == 3 and s["visibility_filter_applied"]
-    assert s["AR_MSSD"] == pytest.approx((4 * 200 / 3 + 6 * 100) / 10)
+    assert s["valid_gt"] == 4  # visib_gt_min = -1: the 5 % instance is a target too
+    assert s["per_error"]["mssd"]["tp_counts"] == [2] * 4 + [3] * 6
+    assert s["bop19_average_recall_mssd"] == np.mean([0.5] * 4 + [0.75] * 6)
+
+
+def test_bop19_valid_gt_are_the_inst_count_most_visible():
+    b = toy_bundle(visib=(0.05, 0.5, 0.02), n_inst=(3,))
+    t19 = {"scene_id": np.zeros(1, np.int64), "im_id": np.zeros(1, np.int64),
+           "obj_id": np.full(1, 3), "inst_count": np.full(1, 2)}
+    b = with_bop_tables(b, targets19=t19)
+    gt = b.gt
+    # three estimates, one on each instance; only the two best scores are kept (n_top = 2)
+    res = ResultTable(scene_id=gt.scene_id, im_id=gt.im_id, obj_id=gt.obj_id,
+                      score=np.array([0.5, 0.9, 0.7]), R=gt.R, t_m=gt.t_m,
+                      time_s=np.full(3, 0.1), line=np.arange(3) + 2)
+    s = evaluate(b, res, metrics=["ADD"], bop19=True).scores["bop19"]
+    # valid: instances 1 (0.5) and 0 (0.05); kept: the estimates on 1 and 2 (0.9, 0.7)
+    assert s["valid_gt"] == 2 and s["per_error"]["mssd"]["tp_counts"] == [1] * 10
+
+
+def test_bop_modes_refuse_a_bundle_without_bop_tables(lmo_bundle):
+    from u6d_bench.errors import U6DError
+
+    b = toy_bundle()
+    res = as_results(b.gt)
+    with pytest.raises(U6DError, match="raw BOP tables") as e:
+        evaluate(b, res, metrics=["ADD"], bop19=True)
+    assert "u6d-bench build" in (e.value.hint or "")
 
 
 def test_acpd_skips_continuous_objects_with_a_reason():

@@ -49,7 +49,11 @@ def _labels(paths: list[Path]) -> list[str]:
               help="What the relative threshold is a fraction of.")
 @click.option("--factor", type=float, default=0.5, show_default=True,
               help="Relative threshold = factor x --threshold.")
-@click.option("--bop19", is_flag=True, help="Also compute BOP19's AR_MSSD and AR_MSPD.")
+@click.option("--bop19", is_flag=True,
+              help="Also run BOP19 exactly as the BOP toolkit's eval_bop19_pose.py "
+                   "(AR_MSSD, AR_MSPD; needs a bundle built from a BOP tree).")
+@click.option("--bop24", is_flag=True,
+              help="Also run BOP24 6D detection exactly as eval_bop24_pose.py (mAPs).")
 @click.option("--continuous-steps", type=int, default=None,
               help="Sample continuous symmetries at N angles for ACPD/MCPD.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False),
@@ -61,7 +65,7 @@ def _labels(paths: list[Path]) -> list[str]:
 @click.option("--json", "as_json", is_flag=True, help="Print scores.json to stdout.")
 @friendly_errors
 def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kind, factor,
-         bop19, continuous_steps, out_dir, skip_invalid_rows, no_plots, quiet, as_json):
+         bop19, bop24, continuous_steps, out_dir, skip_invalid_rows, no_plots, quiet, as_json):
     """Score BOP19 result files (scene_id,im_id,obj_id,score,R,t,time; t in mm).
 
     Each file is validated first; a file with errors is refused (listing them) unless
@@ -95,7 +99,7 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
     talk = not quiet and not as_json
     options = dict(metrics=names, auc=auc_kind, max_threshold_m=max_threshold,
                    threshold=threshold_kind, factor=factor, bop19=bop19,
-                   continuous_steps=continuous_steps)
+                   bop24=bop24, continuous_steps=continuous_steps)
     evaluations, outs = {}, {}
     for path, label in zip(paths, labels):
         report = validate_file(path, bundle=b)

@@ -147,6 +147,7 @@ class BopDataset(Dataset):
         self.split, self.split_dir = full, self.root / full
         scenes = sorted(int(p.name) for p in self.split_dir.iterdir() if _SCENE_RE.match(p.name))
         self._targets = None
+        self._use_targets = targets is not False
         tpath = self.root / TARGETS_FILE
         if targets is None:
             targets = tpath.is_file() and full.startswith("test")
@@ -219,6 +220,12 @@ class BopDataset(Dataset):
                     f"entry {i} needs scene_id, im_id, obj_id (and inst_count)", path=path
                 ) from None
         return out
+
+    def bop_tables(self):
+        """What the BOP toolkit reads of this split, raw (:mod:`~u6d_bench.datasets.bop_tables`)."""
+        from u6d_bench.datasets.bop_tables import read_bop_tables
+
+        return read_bop_tables(self, use_targets=self._use_targets)
 
     # ------------------------------------------------------------------ objects
     def models_info(self) -> dict:

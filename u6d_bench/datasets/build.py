@@ -436,5 +436,16 @@ def build_bundle(
         **dataset.provenance(),
         **dataset.rotation_stats(),
     }
-    path = write_bundle(out_path, objects=objects, gt=gt, images=images, manifest=manifest)
+    # BOP trees also keep what the toolkit reads, raw, for --bop19/--bop24 (bop_tables.py).
+    bop = None
+    if hasattr(dataset, "bop_tables"):
+        try:
+            bop = dataset.bop_tables()
+            manifest["bop_tables"] = "stored"
+        except U6DError as e:
+            manifest["bop_tables"] = f"not stored: {e.message}"
+            warnings.warn(f"the bundle will not support --bop19/--bop24: {e}", U6DWarning,
+                          stacklevel=2)
+    path = write_bundle(out_path, objects=objects, gt=gt, images=images, manifest=manifest,
+                        bop=bop)
     return load_bundle(path)

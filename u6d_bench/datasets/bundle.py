@@ -15,7 +15,16 @@ permissions, so that building the same split twice gives identical bytes:
     (N, 3) float64 evaluation points in the model frame, metres.
 ``gt/<column>.npy``, ``images/<column>.npy``
     the columns of :class:`~u6d_bench.records.GTTable` and
-    :class:`~u6d_bench.records.ImageTable` (metres, model -> camera).
+    :class:`~u6d_bench.records.ImageTable` (metres, model -> camera; GT rotations
+    re-orthonormalised where the source's were off).
+``bop/...`` (format 2, bundles built from BOP trees)
+    what the BOP toolkit reads, raw, for ``--bop19`` / ``--bop24``
+    (:mod:`u6d_bench.datasets.bop_tables`): every GT instance of the evaluated images with
+    its rotation as stored and its visib_fract, the target lists, the raw
+    ``models_info.json`` entries and the model vertices (mm).
+
+Format 1 bundles (no ``bop/`` members) still load; the BOP modes refuse them with the
+command that rebuilds them.
 
 Registered bundles live in ``<data dir>/bundles/<split>.u6d``; the data directory is
 ``$U6D_DATA``, default ``~/.u6d``.
@@ -42,7 +51,7 @@ from u6d_bench.records import GTTable, ImageTable, ObjectModel
 from u6d_bench.symmetry.spec import SymmetrySpec
 
 FORMAT = "u6d-bundle"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 SUFFIX = ".u6d"
 MANIFEST = "manifest.json"
 OBJECTS = "objects.json"
@@ -80,6 +89,8 @@ class Bundle:
     images: ImageTable
     path: Path | None = None
     sha256: str = ""
+    #: the raw BOP inputs of the BOP modes (None: not a BOP tree, or a format-1 bundle)
+    bop: object = None
 
     @property
     def split(self) -> str:
@@ -290,7 +301,8 @@ def _sorted_tables(gt: GTTable, images: ImageTable) -> tuple[GTTable, ImageTable
 
 
 def bundle_members(
-    *, objects: dict[int, ObjectModel], gt: GTTable, images: ImageTable, manifest: dict
+    *, objects: dict[int, ObjectModel], gt: GTTable, images: ImageTable, manifest: dict,
+    bop=None,
 ) -> dict[str, bytes]:
     """The bundle's members as bytes, manifest last (it holds the others' sha256)."""
     from u6d_bench import __version__
@@ -322,6 +334,10 @@ def bundle_members(
         members[f"gt/{col}.npy"] = _npy_bytes(getattr(gt, col))
     for col in _IMAGE_COLUMNS:
         members[f"images/{col}.npy"] = _npy_bytes(getattr(images, col))
+    if bop is not None:
+        from u6d_bench.datasets.bop_tables import tables_to_members
+
+        members.update(tables_to_members(bop))
     man = dict(manifest)
     man.setdefault("source", "")
     man.setdefault("camera", "")
@@ -351,6 +367,7 @@ def write_bundle(
     gt: GTTable,
     images: ImageTable,
     manifest: dict,
+    bop=None,
 ) -> Path:
     """Write a bundle atomically (temporary file + rename) with deterministic bytes.
 
@@ -367,6 +384,9 @@ def write_bundle(
     manifest : dict
         At least ``split`` (a plain name); usually ``source``, ``source_split``,
         ``camera``, ``command``. The format fields, counts and member checksums are added.
+    bop : BopTables, optional
+        The raw BOP inputs (:func:`~u6d_bench.datasets.bop_tables.read_bop_tables`),
+        stored under ``bop/`` for the BOP modes.
 
     Returns
     -------
@@ -374,7 +394,7 @@ def write_bundle(
         ``path``.
     """
     path = Path(path)
-    members = bundle_members(objects=objects, gt=gt, images=images, manifest=manifest)
+    members = bundle_members(objects=objects, gt=gt, images=images, manifest=manifest, bop=bop)
     order = [MANIFEST, *sorted(n for n in members if n != MANIFEST)]
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
@@ -574,6 +594,8 @@ def load_bundle(path: str | Path) -> Bundle:
 
     gt = GTTable(**{c: col("gt", c) for c in _GT_COLUMNS})
     images = ImageTable(**{c: col("images", c) for c in _IMAGE_COLUMNS})
+    from u6d_bench.datasets.bop_tables import tables_from_members
+
     return Bundle(
         manifest=man,
         objects=objects,
@@ -581,6 +603,7 @@ def load_bundle(path: str | Path) -> Bundle:
         images=images,
         path=path,
         sha256=sha256_file(path),
+        bop=tables_from_members(data, path),
     )
 
 

@@ -10,7 +10,7 @@ Steps (see ``docs/evaluation.md``):
    instance without a match has error ``inf`` and stays in the denominator;
 4. AUC per metric (relative: 0.5 x box diagonal per object, normalised and pooled; or
    absolute: the YCB-V toolbox's VOCap with a fixed threshold), pooled and per object;
-5. optionally BOP19's average recalls AR_MSSD and AR_MSPD.
+5. optionally the BOP protocols, exactly as the BOP toolkit (:mod:`u6d_bench.evaluation.bop`).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from u6d_bench.errors import U6DError
-from u6d_bench.evaluation.match import Candidates, assign, candidates, match_at_threshold
+from u6d_bench.evaluation.match import Candidates, assign, candidates
 from u6d_bench.records import ResultTable
 
 #: Command-line names -> metric registry keys.
@@ -38,10 +38,6 @@ DISPLAY = {"add": "ADD", "add_s": "ADD-S", "iadd": "IADD", "acpd": "ACPD", "mcpd
 DEFAULT_METRICS = ("ADD", "ADD-S", "IADD", "ACPD")
 #: Metrics defined on finite symmetry sets only (skipped for axes/spheres unless sampled).
 FINITE_ONLY = {"acpd", "mcpd"}
-#: BOP19: correctness thresholds (MSSD x diameter; MSPD px x image width / 640).
-BOP19_MSSD = tuple(np.round(np.arange(0.05, 0.51, 0.05), 2).tolist())
-BOP19_MSPD = tuple(range(5, 51, 5))
-BOP19_VISIB_MIN = 0.1
 #: Pairs per metric call: bounds memory (pairs x points x 3 floats) and paces progress.
 CHUNK = 20000
 FORMAT = "u6d-scores"
@@ -186,46 +182,6 @@ def _unit(key: str) -> str:
     return METRICS[key].unit
 
 
-def _bop19(bundle, results, cand_kwargs, continuous_steps, progress) -> dict:
-    """BOP19's AR_MSSD and AR_MSPD (percent) with BOP's matching and visibility filter."""
-    gt = bundle.gt
-    vis = np.asarray(gt.visib_fract, dtype=np.float64)
-    known = np.isfinite(vis)
-    valid = np.where(known, vis >= BOP19_VISIB_MIN, True)
-    cand = candidates(**cand_kwargs, n_top=valid.astype(np.int64))
-    errs, _ = pair_errors(["mssd", "mspd"], bundle, results, cand.pair_est, cand.pair_gt,
-                          continuous_steps=continuous_steps, progress=progress)
-    diam = np.array([bundle.objects[int(o)].diameter_m for o in gt.obj_id[cand.pair_gt]])
-    img = {(int(a), int(b)): int(w) for a, b, w in zip(
-        bundle.images.scene_id.tolist(), bundle.images.im_id.tolist(),
-        bundle.images.width.tolist())}
-    width = np.array([img[(int(a), int(b))] for a, b in zip(
-        gt.scene_id[cand.pair_gt].tolist(), gt.im_id[cand.pair_gt].tolist())], dtype=float)
-    n_valid = int(valid.sum())
-    rec = {"MSSD": [], "MSPD": []}
-    for th in BOP19_MSSD:
-        ok = match_at_threshold(cand, errs["mssd"], len(gt), th * diam, valid)
-        rec["MSSD"].append(100.0 * ok[valid].sum() / n_valid if n_valid else 0.0)
-    for th in BOP19_MSPD:
-        ok = match_at_threshold(cand, errs["mspd"], len(gt), th * width / 640.0, valid)
-        rec["MSPD"].append(100.0 * ok[valid].sum() / n_valid if n_valid else 0.0)
-    ar_mssd, ar_mspd = float(np.mean(rec["MSSD"])), float(np.mean(rec["MSPD"]))
-    return {
-        "AR_MSSD": ar_mssd,
-        "AR_MSPD": ar_mspd,
-        "AR_mean_MSSD_MSPD": (ar_mssd + ar_mspd) / 2.0,
-        "recalls_MSSD": dict(zip([f"{t:g}" for t in BOP19_MSSD], rec["MSSD"])),
-        "recalls_MSPD": dict(zip([f"{t:g}" for t in BOP19_MSPD], rec["MSPD"])),
-        "mssd_thresholds_x_diameter": list(BOP19_MSSD),
-        "mspd_thresholds_px_x_width_over_640": list(BOP19_MSPD),
-        "visib_gt_min": BOP19_VISIB_MIN,
-        "visibility_filter_applied": bool(known.all()) and len(gt) > 0,
-        "visibility_known_for": int(known.sum()),
-        "valid_gt": n_valid,
-        "note": "BOP19 also averages AR_VSD (needs depth rendering); not computed here.",
-    }
-
-
 def evaluate(
     bundle,
     results: ResultTable,
@@ -236,6 +192,7 @@ def evaluate(
     threshold: str = "box_diagonal",
     factor: float = 0.5,
     bop19: bool = False,
+    bop24: bool = False,
     continuous_steps: int | None = None,
     progress: Callable[[int, int], None] | None = None,
     results_info: dict | None = None,
@@ -255,8 +212,9 @@ def evaluate(
         Relative: threshold ``factor`` x ``threshold`` (box diagonal or diameter) per
         object, errors normalised and pooled. Absolute: the YCB-V toolbox's VOCap with
         ``max_threshold_m``.
-    bop19 : bool
-        Also compute BOP19's AR_MSSD and AR_MSPD.
+    bop19, bop24 : bool
+        Also run the BOP protocols (``scripts/eval_bop19_pose.py``'s average recalls,
+        ``scripts/eval_bop24_pose.py``'s mAPs) on the bundle's raw BOP tables.
     continuous_steps : int, optional
         Sample continuous symmetries at this many angles for ACPD/MCPD (and pass it to
         IADD, which is otherwise exact).
@@ -448,6 +406,7 @@ def evaluate(
             "auc_factor": factor if auc == "relative" else None,
             "max_threshold_m": max_threshold_m if auc == "absolute" else None,
             "bop19": bool(bop19),
+            "bop24": bool(bop24),
             "continuous_steps": continuous_steps,
             "matching": "per (scene_id, im_id, obj_id): top-n by score (n = GT instances), "
                         "greedy in score order by smallest error; unmatched GT = inf",
@@ -457,10 +416,10 @@ def evaluate(
         "per_object": per_object,
         "metrics": metric_scores,
     }
-    if bop19:
-        t0 = time.perf_counter()
-        scores["bop19"] = _bop19(bundle, results, cand_kwargs, continuous_steps, None)
-        timings["bop19"] = time.perf_counter() - t0
+    if bop19 or bop24:
+        from u6d_bench.evaluation.bop import protocols
+
+        scores.update(protocols(bundle, results, bop19=bop19, bop24=bop24, timings=timings))
     timings["total"] = time.perf_counter() - t_start
     return Evaluation(errors=errors, scores=scores, aucs=aucs, timings=timings)
 

@@ -163,16 +163,38 @@ def _median(entry: dict) -> str:
     return f"{v * 1000:.1f} mm" if unit == "m" else f"{v:.2f} {unit}"
 
 
+#: The BOP figures shown (scores.json entry, key, label); values are fractions, as the toolkit's.
+BOP_ROWS = (
+    ("bop19", "bop19_average_recall_vsd", "AR_VSD (BOP19)"),
+    ("bop19", "bop19_average_recall_mssd", "AR_MSSD (BOP19)"),
+    ("bop19", "bop19_average_recall_mspd", "AR_MSPD (BOP19)"),
+    ("bop19", "bop19_average_recall", "AR (BOP19)"),
+    ("bop24", "bop24_mAP_mssd", "mAP_MSSD (BOP24)"),
+    ("bop24", "bop24_mAP_mssd_mm", "mAP_MSSD_mm (BOP24)"),
+    ("bop24", "bop24_mAP_mspd", "mAP_MSPD (BOP24)"),
+    ("bop24", "bop24_mAP", "mAP (BOP24)"),
+    ("bop24", "bop25_mAP", "mAP (BOP25)"),
+    ("bop24", "bop25_mAP_mm", "mAP_mm (BOP25)"),
+)
+
+
+def _bop_rows(all_scores: Mapping[str, dict]) -> list[list[str]]:
+    rows = []
+    for entry, key, label in BOP_ROWS:
+        vals = [s.get(entry, {}).get(key) for s in all_scores.values()]
+        if any(v is not None for v in vals):
+            rows.append([label] + [_fmt(v, 4) for v in vals])
+    return rows
+
+
 def format_table(scores: dict) -> str:
     """A compact terminal table of one scores dict."""
     rows = [("metric", "AUC pooled", "AUC mean/obj", "median (matched)")]
     for name, e in scores["metrics"].items():
         rows.append((name, _fmt(e.get("auc_pooled")), _fmt(e.get("auc_mean_per_object")),
                      _median(e)))
-    if "bop19" in scores:
-        b = scores["bop19"]
-        rows.append(("AR_MSSD (BOP19)", _fmt(b["AR_MSSD"]), "", ""))
-        rows.append(("AR_MSPD (BOP19)", _fmt(b["AR_MSPD"]), "", ""))
+    for label, value in _bop_rows({"": scores}):
+        rows.append((label, value, "", ""))
     widths = [max(len(r[i]) for r in rows) for i in range(4)]
     lines = ["  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in
                        enumerate(zip(r, widths))) for r in rows]
@@ -202,9 +224,7 @@ def format_comparison(all_scores: Mapping[str, dict]) -> str:
             row.append("-" if e is None or e.get("auc_pooled") is None else
                        f"{e['auc_pooled']:.2f} ({e['auc_mean_per_object']:.2f})")
         rows.append(row)
-    if all("bop19" in s for s in all_scores.values()):
-        for k in ("AR_MSSD", "AR_MSPD"):
-            rows.append([k] + [_fmt(all_scores[lab]["bop19"][k]) for lab in labels])
+    rows.extend(_bop_rows(all_scores))
     for k in ("matched", "missing", "extra"):
         rows.append([k] + [str(all_scores[lab]["counts"][k]) for lab in labels])
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]

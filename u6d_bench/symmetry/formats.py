@@ -342,3 +342,63 @@ def spec_to_authors(spec: SymmetrySpec) -> dict:
             "through the origin, so the authors' x/y/z format cannot express it"
         )
     return out
+
+
+# ---------------------------------------------------------------------- BOP sampling
+def bop_symmetry_transformations(
+    entry: dict, max_sym_disc_step: float = 0.01, *, obj=None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The symmetry set the BOP toolkit evaluates MSSD/MSPD over, from a raw entry.
+
+    Written from the definition of ``misc.get_symmetry_transformations`` (toolkit commit
+    cea62d6): the identity plus every ``symmetries_discrete`` matrix as given (not
+    re-orthonormalised, not deduplicated: a discrete rotation about a continuous axis is
+    kept), and, where ``symmetries_continuous`` is present, every discrete element
+    composed with ``n = ceil(pi / max_sym_disc_step)`` rotations ``i * 2 pi / n``,
+    ``i = 0..n-1`` (the identity included) about each continuous axis, concatenated over
+    axes (not composed): ``R = R_c R_d``, ``t = R_c t_d + t_c``.
+
+    Parameters
+    ----------
+    entry : dict
+        One ``models_info.json`` entry (its translations and offsets in the model's
+        units, mm for BOP).
+    max_sym_disc_step : float
+        BOP's parameter (0.01 in every BOP script).
+
+    Returns
+    -------
+    R : (K, 3, 3) float
+    t : (K, 3) float
+        In the entry's units, in BOP's order (discrete-major, then axis, then angle).
+    """
+    if not isinstance(entry, dict):
+        raise U6DError(f"models_info entry must be an object, got {type(entry).__name__}", obj=obj)
+    Rd, td = [np.eye(3)], [np.zeros(3)]
+    for i, row in enumerate(entry.get("symmetries_discrete") or []):
+        try:
+            m = np.asarray(row, dtype=np.float64).reshape(4, 4)
+        except (TypeError, ValueError):
+            raise U6DError(f"symmetries_discrete[{i}] must be 16 numbers, got {row!r}",
+                           obj=obj) from None
+        Rd.append(m[:3, :3])
+        td.append(m[:3, 3])
+    Rd, td = np.array(Rd), np.array(td)
+    cont = entry.get("symmetries_continuous") or []
+    if not cont:
+        return Rd, td
+    n = int(np.ceil(np.pi / max_sym_disc_step))
+    angles = np.arange(n) * (2.0 * np.pi / n)
+    Rc, tc = [], []
+    for i, c in enumerate(cont):
+        if not isinstance(c, dict) or "axis" not in c:
+            raise U6DError(f"symmetries_continuous[{i}] must have an 'axis'", obj=obj)
+        a = _vec3(c["axis"], f"symmetries_continuous[{i}].axis", obj)
+        off = _vec3(c.get("offset", [0, 0, 0]), f"symmetries_continuous[{i}].offset", obj)
+        R = rotation_about_axis(a, angles)
+        Rc.append(R)
+        tc.append(off - R @ off)
+    Rc, tc = np.concatenate(Rc), np.concatenate(tc)
+    R = np.einsum("cij,djk->dcik", Rc, Rd).reshape(-1, 3, 3)
+    t = (np.einsum("cij,dj->dci", Rc, td) + tc[None]).reshape(-1, 3)
+    return R, t

@@ -1,0 +1,629 @@
+"""The BOP protocols, decision for decision as the BOP toolkit's scripts (commit cea62d6).
+
+``bop19``: ``scripts/eval_bop19_pose.py`` (6D localization, average recall);
+``bop24``: ``scripts/eval_bop24_pose.py`` (6D detection, COCO-interpolated mAP).
+
+Both read the bundle's raw BOP tables (:mod:`u6d_bench.datasets.bop_tables`): raw GT
+rotations, the dataset's own ``models_info.json`` symmetries and diameters, the model
+vertices, the target files. Step by step (``docs/evaluation.md``):
+
+BOP19 (visib_gt_min = -1, n_top = -1)
+    1. targets: per (scene, image, object) of ``test_targets_bop19.json`` an inst_count;
+    2. valid GT: in each image, per target object, the inst_count most visible instances
+       (visibility descending, ``scene_gt.json`` order on ties), however little visible;
+    3. per target the inst_count estimates of highest score (equal scores: file order);
+    4. MSSD / MSPD (vertices, the symmetry set of ``misc.get_symmetry_transformations(info,
+       0.01)``) of each kept estimate against every GT instance of its object in the image;
+       MSSD is inf where the centres are a diameter or more apart (the toolkit's shortcut);
+    5. per threshold (MSSD: 0.05..0.5 x diameter, MSPD: 5..50 px x 640 / width) greedy
+       matching in score order, each estimate taking the valid, unmatched GT of smallest
+       error below the threshold (lowest gt_id on equal errors);
+    6. recall = matched valid GT / valid GT per threshold; AR = np.mean over thresholds.
+BOP24 (visib_gt_min = 0.1, n_top = 0)
+    1. at most 100 estimates per image (200 for xyzibd), by score;
+    2. images of ``test_targets_bop24.json``; every object with GT in the image is a target;
+    3. every estimate of such an object, against every GT instance of it;
+    4. greedy matching per threshold with every GT matchable; GT under 0.1 visibility are
+       not counted and the estimates matched to them are ignored;
+    5. per object: precision/recall over the estimates in score order, AP = COCO's 101-point
+       interpolation; mean over thresholds, then over objects with a target.
+
+VSD (AR_VSD) plugs in through :func:`average_recall`: give it the errors of
+``Localization.pair_est`` x ``pair_gt`` (one column per tau) and the thresholds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from u6d_bench.errors import U6DError
+
+#: The toolkit commit these functions were checked against (tests/conformance).
+TOOLKIT_COMMIT = "cea62d651c7e395b2e1962b9749e4e89693c6ac4"
+#: The scripts' thresholds, as they reach eval_calc_scores.py (np.arange values, exact).
+MSSD_THRESHOLDS = tuple(float(x) for x in np.arange(0.05, 0.51, 0.05))
+MSPD_THRESHOLDS = tuple(float(x) for x in np.arange(5, 51, 5))
+MSSD_MM_THRESHOLDS = tuple(float(x) for x in range(2, 21, 2))
+MAX_SYM_DISC_STEP = 0.01
+BOP24_VISIB_MIN = 0.1
+BOP24_MAX_PER_IMAGE = {"xyzibd": 200}
+BOP24_MAX_PER_IMAGE_DEFAULT = 100
+
+
+def protocols(bundle, results, *, bop19: bool = False, bop24: bool = False,
+              timings: dict | None = None) -> dict:
+    """``{"bop19": ..., "bop24": ...}`` for the protocols asked (scores.json entries)."""
+    import time
+
+    out = {}
+    for name, on, fn in (("bop19", bop19, globals()["bop19"]), ("bop24", bop24,
+                                                                 globals()["bop24"])):
+        if on:
+            t0 = time.perf_counter()
+            out[name] = fn(bundle, results)
+            if timings is not None:
+                timings[name] = time.perf_counter() - t0
+    return out
+
+
+def tables_of(bundle):
+    """The bundle's raw BOP tables, or a U6DError saying how to rebuild it."""
+    t = getattr(bundle, "bop", None)
+    if t is None:
+        m = getattr(bundle, "manifest", {}) or {}
+        cmd = m.get("command") or "u6d-bench build bop ROOT -o BUNDLE.u6d"
+        version = m.get("format_version")
+        if m.get("source") not in ("bop", "synthetic"):
+            why = f"it was not built from a BOP tree (source {m.get('source')!r})"
+        elif isinstance(version, int) and version < 2:
+            why = f"it was built by an older u6d-bench (bundle format {version})"
+        else:
+            why = "it was written without them"
+            if str(m.get("bop_tables", "")).startswith("not stored"):
+                why += f" ({m['bop_tables']})"
+        raise U6DError(
+            f"the BOP modes need the raw BOP tables (raw GT rotations, visibilities, targets, "
+            f"models_info.json, model vertices) and this bundle has none: {why}",
+            path=getattr(bundle, "path", None),
+            hint=f"rebuild it from the BOP tree with the current u6d-bench: {cmd}",
+        )
+    return t
+
+
+# ---------------------------------------------------------------------- shared steps
+def _codes(keys: np.ndarray, *others: np.ndarray):
+    """Compact codes of integer key rows, shared across several arrays of rows."""
+    arrs = [np.asarray(k, np.int64) for k in (keys, *others)]
+    allk = np.concatenate([a.reshape(len(a), a.shape[1] if a.ndim == 2 else 1) for a in arrs])
+    if len(allk) == 0:
+        return [np.zeros(0, np.int64) for _ in (keys, *others)]
+    _, code = np.unique(allk, axis=0, return_inverse=True)
+    code = code.reshape(-1)
+    out, s = [], 0
+    for k in (keys, *others):
+        out.append(code[s : s + len(k)])
+        s += len(k)
+    return out
+
+
+def _rank_in_group(group: np.ndarray, *sort_keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Order (by group, then the keys, last key least significant) and the rank in group."""
+    order = np.lexsort(tuple(reversed(sort_keys)) + (group,)) if len(group) else np.zeros(0, int)
+    g = group[order]
+    first = np.searchsorted(g, g, side="left")
+    rank = np.empty(len(group), np.int64)
+    rank[order] = np.arange(len(group)) - first
+    return order, rank
+
+
+@dataclass(frozen=True, eq=False)
+class Pairs:
+    """Estimates kept for a protocol and their (estimate, GT) pairs.
+
+    Attributes
+    ----------
+    est : (E,) int
+        Result rows evaluated, in the toolkit's processing order.
+    pair_est, pair_gt : (P,) int
+        Result row and BOP-GT row of each pair, grouped by (image, object), estimates in
+        decreasing score (file order on ties), GT in scene_gt.json order.
+    pair_group : (P,) int
+        Group code of each pair.
+    group_n_gt : (M,) int
+        GT instances per group code.
+    """
+
+    est: np.ndarray
+    pair_est: np.ndarray
+    pair_gt: np.ndarray
+    pair_group: np.ndarray
+    group_n_gt: np.ndarray
+
+
+def _pairs(gt_keys, est_keys, est_rows, est_rank_key, gt_rows):
+    """Every (kept estimate, GT of its group) pair; ``est_rank_key`` orders estimates."""
+    g_gt, g_est = _codes(gt_keys[gt_rows], est_keys[est_rows])
+    order = np.lexsort((est_rank_key, g_est)) if len(est_rows) else np.zeros(0, int)
+    est_sorted, ge = est_rows[order], g_est[order]
+    gt_order = np.argsort(g_gt, kind="stable")
+    M = int(max(g_gt.max(initial=-1), g_est.max(initial=-1))) + 1
+    size = np.bincount(g_gt, minlength=M)
+    start = np.searchsorted(g_gt[gt_order], np.arange(M), side="left")
+    reps = size[ge]
+    pe = np.repeat(est_sorted, reps)
+    pg_code = np.repeat(ge, reps)
+    offs = np.arange(len(pe)) - np.repeat(np.cumsum(reps) - reps, reps)
+    pg = gt_rows[gt_order[start[pg_code] + offs]] if len(pe) else pe
+    return Pairs(est=est_sorted, pair_est=pe, pair_gt=pg, pair_group=pg_code, group_n_gt=size)
+
+
+def greedy_match(pairs: Pairs, ok: np.ndarray, err: np.ndarray, n_gt: int,
+                 n_est: int) -> tuple[np.ndarray, np.ndarray]:
+    """pose_matching.match_poses on every group at once.
+
+    Estimates in score order each take, among the GT of their group they may match
+    (``ok``: valid, error below the threshold) and that are still free, the one of
+    smallest error (the first in GT order on equal errors).
+
+    Returns
+    -------
+    gt_est : (n_gt,) int
+        The matched result row per GT row, -1 where none.
+    est_gt : (n_est,) int
+        The matched GT row per result row, -1 where none.
+    """
+    gt_est = np.full(n_gt, -1, np.int64)
+    est_gt = np.full(n_est, -1, np.int64)
+    P = len(pairs.pair_est)
+    if P == 0:
+        return gt_est, est_gt
+    grp = pairs.pair_group
+    # Groups with one GT instance (nearly all): the first estimate that may match it wins.
+    single = pairs.group_n_gt[grp] == 1
+    cand = np.flatnonzero(single & ok)
+    if len(cand):
+        _, first = np.unique(grp[cand], return_index=True)
+        win = cand[first]
+        gt_est[pairs.pair_gt[win]] = pairs.pair_est[win]
+        est_gt[pairs.pair_est[win]] = pairs.pair_gt[win]
+    multi = np.flatnonzero(~single & ok)
+    if len(multi):
+        for g in np.unique(grp[multi]):
+            idx = np.flatnonzero(grp == g)
+            taken: set[int] = set()
+            ests = pairs.pair_est[idx]
+            runs = np.flatnonzero(np.r_[True, ests[1:] != ests[:-1], True])
+            for s, t in zip(runs[:-1], runs[1:]):
+                best, best_err = -1, np.inf
+                for r in idx[s:t]:
+                    gi = int(pairs.pair_gt[r])
+                    if ok[r] and gi not in taken and (best < 0 or err[r] < best_err):
+                        best, best_err = gi, err[r]
+                if best >= 0:
+                    taken.add(best)
+                    gt_est[best] = ests[s]
+                    est_gt[ests[s]] = best
+    return gt_est, est_gt
+
+
+# ---------------------------------------------------------------------- errors
+def pair_errors(tables, results, pairs: Pairs, error: str) -> np.ndarray:
+    """The toolkit's MSSD (mm) or MSPD (px) of every pair, un-normalised.
+
+    Vertices and symmetry sets per object (``misc.get_symmetry_transformations(info,
+    0.01)``), raw GT rotations; MSSD is inf where ``||t_e - t_g|| >= diameter``.
+    """
+    from u6d_bench.metrics.bop_errors import mspd_set, mssd_set
+    from u6d_bench.symmetry.formats import bop_symmetry_transformations
+
+    gt = tables.gt
+    P = len(pairs.pair_est)
+    out = np.full(P, np.nan)
+    if P == 0:
+        return out
+    e, g = pairs.pair_est, pairs.pair_gt
+    R_e, t_e = np.asarray(results.R, np.float64)[e], np.asarray(results.t_m, np.float64)[e] * 1000
+    R_g, t_g = gt["R"][g], gt["t_mm"][g]
+    obj = gt["obj_id"][g]
+    if error == "mspd":
+        K = _image_column(tables, "K", gt["scene_id"][g], gt["im_id"][g])
+    for oid in np.unique(obj):
+        sel = np.flatnonzero(obj == oid)
+        info = tables.models_info[int(oid)]
+        Rs, ts = bop_symmetry_transformations(info, MAX_SYM_DISC_STEP, obj=int(oid))
+        pts = tables.vertices[int(oid)]
+        if error == "mssd":
+            near = np.linalg.norm(t_e[sel] - t_g[sel], axis=1) < float(info["diameter"])
+            vals = np.full(len(sel), np.inf)
+            s = sel[near]
+            if len(s):
+                vals[near] = mssd_set(R_e[s], t_e[s], R_g[s], t_g[s], pts, Rs, ts)
+            out[sel] = vals
+        elif error == "mspd":
+            out[sel] = mspd_set(R_e[sel], t_e[sel], R_g[sel], t_g[sel], K[sel], pts, Rs, ts)
+        else:
+            raise U6DError(f"unknown BOP error {error!r}", hint="use mssd or mspd.")
+    return out
+
+
+def _image_column(tables, col, scene, im):
+    ims = tables.images
+    code = {(int(a), int(b)): i for i, (a, b) in
+            enumerate(zip(ims["scene_id"].tolist(), ims["im_id"].tolist()))}
+    idx = np.array([code[(int(a), int(b))] for a, b in zip(scene.tolist(), im.tolist())],
+                   dtype=np.int64)
+    return ims[col][idx]
+
+
+def normalise(tables, pairs: Pairs, error: str, err: np.ndarray, relative: bool = True):
+    """eval_calc_scores.py's normalisation: MSSD / diameter, MSPD x 640 / width."""
+    gt = tables.gt
+    g = pairs.pair_gt
+    if error == "mssd" and relative:
+        diam = np.array([float(tables.models_info[int(o)]["diameter"])
+                         for o in gt["obj_id"][g]], dtype=np.float64)
+        return err / diam
+    if error == "mspd":
+        width = _image_column(tables, "width", gt["scene_id"][g], gt["im_id"][g])
+        if (width <= 0).any():
+            raise U6DError("MSPD needs each image's width, which the bundle lacks",
+                           hint="add width/height to the dataset's camera.json and rebuild.")
+        return (640.0 / width.astype(np.float64)) * err
+    return err
+
+
+def _require_visibility(tables, rows):
+    vis = tables.gt["visib_fract"][rows]
+    if np.isnan(vis).any():
+        i = int(rows[np.flatnonzero(np.isnan(vis))[0]])
+        raise U6DError(
+            f"visib_fract of GT instance {int(tables.gt['gt_id'][i])} of scene "
+            f"{int(tables.gt['scene_id'][i])} image {int(tables.gt['im_id'][i])} is unknown: "
+            "the BOP protocols need scene_gt_info.json",
+            hint="compute it with the toolkit's scripts/calc_gt_info.py, then rebuild.")
+
+
+# ---------------------------------------------------------------------- BOP19
+@dataclass(frozen=True, eq=False)
+class Localization:
+    """BOP19's threshold-free part: valid GT, kept estimates, pairs.
+
+    Attributes
+    ----------
+    pairs : Pairs
+    valid : (G,) bool
+        Over the bundle's BOP GT rows (False outside the target images).
+    n_targets : int
+        Valid GT instances (the recall's denominator).
+    """
+
+    pairs: Pairs
+    valid: np.ndarray
+    n_targets: int
+
+
+def localization(tables, results) -> Localization:
+    """Targets, valid GT and kept estimates of BOP19 (steps 1-3 of the module docstring)."""
+    gt, t19 = tables.gt, tables.targets19
+    G = len(gt["obj_id"])
+    gt_img = np.stack([gt["scene_id"], gt["im_id"]], 1)
+    gt_key = np.stack([gt["scene_id"], gt["im_id"], gt["obj_id"]], 1)
+    t_key = np.stack([t19["scene_id"], t19["im_id"], t19["obj_id"]], 1)
+    # The toolkit keys targets by (scene, image, object): a repeated entry overrides.
+    tk_code, gk_code = _codes(t_key, gt_key)
+    inst = {}
+    for c, n in zip(tk_code.tolist(), t19["inst_count"].tolist()):
+        inst[c] = n
+    inst_of_code = np.zeros(int(max(tk_code.max(initial=-1), gk_code.max(initial=-1))) + 1,
+                            np.int64)
+    is_target_code = np.zeros(len(inst_of_code), bool)
+    for c, n in inst.items():
+        inst_of_code[c] = n
+        is_target_code[c] = True
+    timg_code, gimg_code = _codes(t_key[:, :2], gt_img)
+    in_target_image = np.isin(gimg_code, timg_code)
+    gt_target = is_target_code[gk_code] if G else np.zeros(0, bool)
+    _require_visibility(tables, np.flatnonzero(gt_target))
+    # Valid: the inst_count most visible of each target (image, object).
+    vis = np.nan_to_num(gt["visib_fract"], nan=-np.inf)
+    _, rank = _rank_in_group(gk_code, -vis, gt["gt_id"])
+    valid = gt_target & (rank < inst_of_code[gk_code]) & in_target_image
+    # Estimates: those of a target, top inst_count by score (file order on ties).
+    E = len(results)
+    ekey = np.stack([results.scene_id, results.im_id, results.obj_id], 1).astype(np.int64)
+    _, ek_code = _codes(t_key, ekey)
+    tk_set = np.zeros(int(max(ek_code.max(initial=-1), tk_code.max(initial=-1))) + 1, bool)
+    tk_set[list(inst)] = True
+    inst_full = np.zeros(len(tk_set), np.int64)
+    for c, n in inst.items():
+        inst_full[c] = n
+    is_t = tk_set[ek_code] if E else np.zeros(0, bool)
+    rows = np.flatnonzero(is_t)
+    score = np.asarray(results.score, np.float64)
+    line = np.asarray(results.line, np.int64)
+    _, erank = _rank_in_group(ek_code[rows], -score[rows], line[rows], rows)
+    kept = rows[erank < inst_full[ek_code[rows]]]
+    kept_rank = np.empty(E, np.int64)
+    kept_rank[rows] = erank
+    gt_rows = np.flatnonzero(gt_target)
+    pairs = _pairs(gt_key, ekey, kept, kept_rank[kept], gt_rows)
+    return Localization(pairs=pairs, valid=valid, n_targets=int(valid.sum()))
+
+
+def recall_at(loc: Localization, err_norm: np.ndarray, threshold: float) -> tuple[int, int]:
+    """(matched valid GT, valid GT) at one threshold on normalised pair errors."""
+    p = loc.pairs
+    ok = (err_norm < threshold) & loc.valid[p.pair_gt] if len(p.pair_gt) else np.zeros(0, bool)
+    gt_est, _ = greedy_match(p, ok, err_norm, len(loc.valid), int(p.pair_est.max(initial=-1)) + 1)
+    return int((loc.valid & (gt_est >= 0)).sum()), loc.n_targets
+
+
+def average_recall(loc: Localization, err_norm: np.ndarray, thresholds) -> dict:
+    """AR over thresholds as eval_bop19_pose.py computes it.
+
+    Parameters
+    ----------
+    loc : Localization
+    err_norm : (P,) or (P, T) float
+        Normalised errors of ``loc.pairs``; with T columns (VSD: one per tau), every
+        column is scored at every threshold (tau-major, as the script loops).
+    thresholds : sequence of float
+
+    Returns
+    -------
+    dict
+        ``average_recall``, ``recalls`` (one per (column, threshold)), ``tp_counts``,
+        ``targets``.
+    """
+    e = np.asarray(err_norm, np.float64)
+    cols = e.reshape(len(e), -1) if e.ndim > 1 else e[:, None]
+    recalls, tps = [], []
+    for j in range(cols.shape[1]):
+        for th in thresholds:
+            tp, n = recall_at(loc, cols[:, j], float(th))
+            tps.append(tp)
+            recalls.append(0.0 if n == 0 else tp / float(n))
+    return {"average_recall": float(np.mean(recalls)), "recalls": recalls, "tp_counts": tps,
+            "targets": loc.n_targets}
+
+
+def _average_time(results, rows: np.ndarray) -> float:
+    """bop19/24_average_time_per_image: the first time seen per image, in row order."""
+    t = np.asarray(results.time_s, np.float64)[rows]
+    if len(rows) == 0 or (t < 0).any():
+        return -1.0
+    img = np.stack([results.scene_id[rows], results.im_id[rows]], 1)
+    _, first = np.unique(img, axis=0, return_index=True)
+    return float(np.mean(t[np.sort(first)]))
+
+
+def bop19(bundle, results, *, vsd=None) -> dict:
+    """BOP19 as ``scripts/eval_bop19_pose.py``: AR_MSSD, AR_MSPD (and AR_VSD if given).
+
+    Parameters
+    ----------
+    bundle : Bundle
+        With raw BOP tables (:func:`tables_of`).
+    results : ResultTable
+    vsd : callable(tables, results, Localization) -> dict, optional
+        Returns ``average_recall`` etc. of VSD (e.g. :func:`average_recall` on its
+        errors); then ``bop19_average_recall`` is the mean of the three, as the script.
+
+    Returns
+    -------
+    dict
+        The script's names (``bop19_average_recall_mssd``, ...; fractions in [0, 1]), the
+        per-threshold recalls and match counts, and the protocol's provenance.
+    """
+    tables = tables_of(bundle)
+    loc = localization(tables, results)
+    out = {"protocol": "bop19", "script": "scripts/eval_bop19_pose.py",
+           "toolkit_commit": TOOLKIT_COMMIT}
+    per = {}
+    for error, ths in (("mssd", MSSD_THRESHOLDS), ("mspd", MSPD_THRESHOLDS)):
+        err = pair_errors(tables, results, loc.pairs, error)
+        per[error] = average_recall(loc, normalise(tables, loc.pairs, error, err), ths)
+        per[error]["thresholds"] = list(ths)
+    if vsd is not None:
+        per["vsd"] = vsd(tables, results, loc)
+    for k, v in per.items():
+        out[f"bop19_average_recall_{k}"] = v["average_recall"]
+    if "vsd" in per:
+        out["bop19_average_recall"] = float(np.mean(
+            [per["vsd"]["average_recall"], per["mssd"]["average_recall"],
+             per["mspd"]["average_recall"]]))
+    else:
+        out["bop19_average_recall"] = None
+        out["note"] = ("bop19_average_recall (the mean of VSD, MSSD and MSPD) needs AR_VSD, "
+                       "not computed here")
+    out["bop19_average_time_per_image"] = _average_time(results, np.arange(len(results)))
+    out["per_error"] = per
+    out["valid_gt"] = loc.n_targets
+    out["visib_gt_min"] = -1
+    out["targets"] = tables.sources.get("bop19")
+    out["estimates_evaluated"] = int(len(loc.pairs.est))
+    return out
+
+
+# ---------------------------------------------------------------------- BOP24
+def calc_ap(tp_in_order: np.ndarray, n_gt: int) -> float:
+    """score.calc_ap with COCO's 101 recall points, on TP flags in score order."""
+    tp = np.cumsum(tp_in_order.astype(bool))
+    fp = np.cumsum(~tp_in_order.astype(bool))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rec = tp / float(n_gt)
+        pre = tp / (tp + fp)
+    pre = np.where(np.isfinite(pre), pre, 0.0)
+    mrec = np.concatenate(([0], np.sort(rec), [1]))
+    # The toolkit sorts rec (not stably) and takes max(mpre[mrec >= rt]): a set maximum,
+    # so any order of equal recalls gives the same value.
+    mpre = np.concatenate(([0], pre[np.argsort(rec, kind="stable")], [0]))
+    rts = np.linspace(0.0, 1.00, 101, endpoint=True)
+    suffix = np.maximum.accumulate(mpre[::-1])[::-1]
+    # first index with mrec >= rt; mrec is sorted
+    idx = np.searchsorted(mrec, rts, side="left")
+    vals = np.where(idx < len(mrec), suffix[np.minimum(idx, len(mrec) - 1)], 0.0)
+    return float(np.mean(vals))
+
+
+@dataclass(frozen=True, eq=False)
+class Detection:
+    """BOP24's threshold-free part.
+
+    Attributes
+    ----------
+    pairs : Pairs
+    est_order : (E',) int
+        Evaluated result rows in the toolkit's final order (score, then processing order).
+    gt_rows : (G',) int
+        BOP-GT rows of the target images.
+    """
+
+    pairs: Pairs
+    est_order: np.ndarray
+    gt_rows: np.ndarray
+
+
+def detection(tables, results) -> Detection:
+    """Cap per image, target images, evaluated estimates and pairs (steps 1-3)."""
+    gt, t24 = tables.gt, tables.targets24
+    cap = BOP24_MAX_PER_IMAGE.get(tables.dataset, BOP24_MAX_PER_IMAGE_DEFAULT)
+    E = len(results)
+    score = np.asarray(results.score, np.float64)
+    line = np.asarray(results.line, np.int64)
+    eimg = np.stack([results.scene_id, results.im_id], 1).astype(np.int64)
+    ekey = np.stack([results.scene_id, results.im_id, results.obj_id], 1).astype(np.int64)
+    # 1. cap: per image the `cap` highest scores (file order on ties).
+    img_code, = _codes(eimg)
+    _, rank_img = _rank_in_group(img_code, -score, line, np.arange(E))
+    capped = rank_img < cap
+    # 2. target images in file order (first appearance); the toolkit's scene order is the
+    #    first appearance of each scene, then of each image within it.
+    t_img = np.stack([t24["scene_id"], t24["im_id"]], 1)
+    scene_first = {}
+    im_first = {}
+    for k, (s, i) in enumerate(t_img.tolist()):
+        scene_first.setdefault(s, k)
+        im_first.setdefault((s, i), k)
+    gt_img = np.stack([gt["scene_id"], gt["im_id"]], 1)
+    gt_in = np.array([(s, i) in im_first for s, i in gt_img.tolist()], dtype=bool).reshape(-1)
+    gt_rows = np.flatnonzero(gt_in)
+    _require_visibility(tables, gt_rows)
+    # 3. every object with GT in a target image; its estimates, all of them.
+    gt_key = np.stack([gt["scene_id"], gt["im_id"], gt["obj_id"]], 1)
+    gk_code, ek_code = _codes(gt_key[gt_rows], ekey)
+    has_gt = np.zeros(int(max(gk_code.max(initial=-1), ek_code.max(initial=-1))) + 1, bool)
+    has_gt[gk_code] = True
+    rows = np.flatnonzero(capped & has_gt[ek_code]) if E else np.zeros(0, np.int64)
+    # processing order: scene, image (targets-file order), object (first GT in the image),
+    # then score (file order on ties)
+    obj_first = {}
+    for r in gt_rows.tolist():
+        obj_first.setdefault((int(gt["scene_id"][r]), int(gt["im_id"][r]),
+                              int(gt["obj_id"][r])), int(gt["gt_id"][r]))
+    s_rank = np.array([scene_first[int(s)] for s in results.scene_id[rows]], np.int64)
+    i_rank = np.array([im_first[(int(s), int(i))] for s, i in eimg[rows].tolist()], np.int64)
+    o_rank = np.array([obj_first[tuple(k)] for k in ekey[rows].tolist()], np.int64)
+    proc = np.lexsort((rows, line[rows], -score[rows], o_rank, i_rank, s_rank)) \
+        if len(rows) else np.zeros(0, np.int64)
+    processed = rows[proc]
+    final = processed[np.lexsort((np.arange(len(processed)), -score[processed]))] \
+        if len(processed) else processed
+    rank_key = np.zeros(E, np.int64)
+    rank_key[processed] = np.arange(len(processed))
+    pairs = _pairs(gt_key, ekey, processed, rank_key[processed], gt_rows)
+    return Detection(pairs=pairs, est_order=final, gt_rows=gt_rows)
+
+
+def detection_ap(tables, det: Detection, err_norm: np.ndarray, threshold: float,
+                 n_est: int) -> tuple[dict[int, float], dict[int, int]]:
+    """Per object AP and target count at one threshold (calc_pose_detection_scores)."""
+    gt = tables.gt
+    p = det.pairs
+    ok = err_norm < threshold
+    gt_est, est_gt = greedy_match(p, ok, err_norm, len(gt["obj_id"]), n_est)
+    visible = gt["visib_fract"] >= BOP24_VISIB_MIN
+    order = det.est_order
+    matched = est_gt[order]
+    ignored = (matched >= 0) & ~visible[np.maximum(matched, 0)]
+    tp = (matched >= 0) & ~ignored
+    aps, counts = {}, {}
+    obj_e = gt["obj_id"][det.gt_rows]
+    est_obj = np.asarray(_est_obj(det, gt), np.int64)
+    for oid in tables.obj_ids:
+        n = int((visible[det.gt_rows] & (obj_e == oid)).sum())
+        counts[oid] = n
+        sel = (est_obj == oid) & ~ignored
+        aps[oid] = calc_ap(tp[sel], n) if n > 0 else 0.0
+    return aps, counts
+
+
+def _est_obj(det: Detection, gt) -> np.ndarray:
+    # the object of each evaluated estimate, from its pairs (every one has at least one)
+    obj = {}
+    for e, g in zip(det.pairs.pair_est.tolist(), det.pairs.pair_gt.tolist()):
+        obj.setdefault(e, int(gt["obj_id"][g]))
+    return np.array([obj[int(e)] for e in det.est_order.tolist()], np.int64).reshape(-1)
+
+
+def mean_ap(tables, det: Detection, err_norm: np.ndarray, thresholds, n_est: int) -> dict:
+    """eval_bop24_pose.py's mAP of one error: mean over thresholds, then over objects."""
+    per_obj: dict[int, list[float]] = {}
+    counts: dict[int, int] = {}
+    for th in thresholds:
+        aps, counts = detection_ap(tables, det, err_norm, float(th), n_est)
+        for oid, ap in aps.items():
+            per_obj.setdefault(oid, []).append(ap if counts[oid] > 0 else 0)
+    means = {oid: float(np.mean(v)) for oid, v in per_obj.items() if counts[oid] > 0}
+    return {"mAP": float(np.mean(list(means.values()))) if means else float("nan"),
+            "per_object": {str(k): v for k, v in means.items()},
+            "targets_per_object": {str(k): v for k, v in counts.items()},
+            "thresholds": list(thresholds)}
+
+
+def bop24(bundle, results) -> dict:
+    """BOP24 as ``scripts/eval_bop24_pose.py``: bop24_mAP_mssd, _mssd_mm, _mspd, bop24_mAP,
+    bop25_mAP, bop25_mAP_mm (fractions in [0, 1]), with per-object APs and provenance."""
+    tables = tables_of(bundle)
+    det = detection(tables, results)
+    n_est = len(results)
+    per = {}
+    e_mssd = pair_errors(tables, results, det.pairs, "mssd")
+    per["mssd"] = mean_ap(tables, det, normalise(tables, det.pairs, "mssd", e_mssd),
+                          MSSD_THRESHOLDS, n_est)
+    per["mssd_mm"] = mean_ap(tables, det, e_mssd, MSSD_MM_THRESHOLDS, n_est)
+    e_mspd = pair_errors(tables, results, det.pairs, "mspd")
+    per["mspd"] = mean_ap(tables, det, normalise(tables, det.pairs, "mspd", e_mspd),
+                          MSPD_THRESHOLDS, n_est)
+    out = {"protocol": "bop24", "script": "scripts/eval_bop24_pose.py",
+           "toolkit_commit": TOOLKIT_COMMIT}
+    for k in ("mssd", "mssd_mm", "mspd"):
+        out[f"bop24_mAP_{k}"] = per[k]["mAP"]
+    out["bop24_mAP"] = float(np.mean([per["mssd"]["mAP"], per["mspd"]["mAP"]]))
+    out["bop25_mAP"] = float(np.mean([per["mssd"]["mAP"]]))
+    out["bop25_mAP_mm"] = float(np.mean([per["mssd_mm"]["mAP"]]))
+    cap = BOP24_MAX_PER_IMAGE.get(tables.dataset, BOP24_MAX_PER_IMAGE_DEFAULT)
+    out["bop24_average_time_per_image"] = _average_time(results, _capped_order(results, cap))
+    out["per_error"] = per
+    out["visib_gt_min"] = BOP24_VISIB_MIN
+    out["max_estimates_per_image"] = cap
+    out["targets"] = tables.sources.get("bop24")
+    out["estimates_evaluated"] = int(len(det.est_order))
+    return out
+
+
+def _capped_order(results, cap: int) -> np.ndarray:
+    """load_bop_results' order after its cap: images by first appearance, then score."""
+    E = len(results)
+    if E == 0:
+        return np.zeros(0, np.int64)
+    score = np.asarray(results.score, np.float64)
+    img = np.stack([results.scene_id, results.im_id], 1).astype(np.int64)
+    _, first, code = np.unique(img, axis=0, return_index=True, return_inverse=True)
+    code = code.reshape(-1)
+    img_rank = np.argsort(np.argsort(first, kind="stable"), kind="stable")[code]
+    order = np.lexsort((np.arange(E), -score, img_rank))
+    _, rank = _rank_in_group(code, -score, np.arange(E))
+    return order[rank[order] < cap]
