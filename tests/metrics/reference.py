@@ -109,7 +109,7 @@ def bop_get_symmetry_transformations(model_info, max_sym_disc_step):
         offset = np.array(sym["offset"]).reshape((3, 1))
         discrete_steps_count = int(np.ceil(np.pi / max_sym_disc_step))
         discrete_step = 2.0 * np.pi / discrete_steps_count
-        for i in range(1, discrete_steps_count):
+        for i in range(0, discrete_steps_count):  # toolkit cea62d6: the identity included
             R = bop_rotation_matrix(i * discrete_step, axis)
             t = -R.dot(offset) + offset
             trans_cont.append({"R": R, "t": t})

@@ -46,6 +46,6 @@ def test_lmo_discrete_symmetries(name, entry, request):
 def test_continuous_axis_with_offset(can):
     info = {"symmetries_continuous": [{"axis": [0, 0, 1], "offset": [-9.3, 84.2, 0.0]}]}
     ours, bop, ours_p, bop_p, n_syms = _both(info, can[::4], 21, n=3)
-    assert n_syms == 314  # ceil(pi / 0.01) - 1: BOP drops the angle 0
+    assert n_syms == 315  # ceil(pi / 0.01): the current toolkit keeps the angle 0
     np.testing.assert_allclose(ours, bop, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(ours_p, bop_p, rtol=1e-9, atol=1e-7)

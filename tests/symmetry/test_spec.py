@@ -116,11 +116,11 @@ def test_elements_match_bop_discretisation(bop_compat):
     step = 2.0 * np.pi / count
     disc = [(np.eye(3), np.zeros(3)), (spec.R[1], spec.t[1])]
     cont = []
-    for i in range(1 if bop_compat else 0, count):
+    for i in range(0, count):  # the toolkit (cea62d6) includes the angle 0 too
         Rc = rotation_about_axis(axis, i * step)
         cont.append((Rc, -Rc @ spec.axis_point + spec.axis_point))
     ref = [(Rc @ Rd, Rc @ td + tc) for Rd, td in disc for Rc, tc in cont]
-    assert len(R) == len(ref) == (count - 1 if bop_compat else count) * 2
+    assert len(R) == len(ref) == count * 2
     np.testing.assert_allclose(R, np.array([r for r, _ in ref]), atol=1e-12)
     np.testing.assert_allclose(t, np.array([x for _, x in ref]), atol=1e-12)
 

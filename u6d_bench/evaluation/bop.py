@@ -308,44 +308,32 @@ def localization(tables, results) -> Localization:
     """Targets, valid GT and kept estimates of BOP19 (steps 1-3 of the module docstring)."""
     gt, t19 = tables.gt, tables.targets19
     G = len(gt["obj_id"])
-    gt_img = np.stack([gt["scene_id"], gt["im_id"]], 1)
     gt_key = np.stack([gt["scene_id"], gt["im_id"], gt["obj_id"]], 1)
     t_key = np.stack([t19["scene_id"], t19["im_id"], t19["obj_id"]], 1)
-    # The toolkit keys targets by (scene, image, object): a repeated entry overrides.
-    tk_code, gk_code = _codes(t_key, gt_key)
-    inst = {}
-    for c, n in zip(tk_code.tolist(), t19["inst_count"].tolist()):
-        inst[c] = n
-    inst_of_code = np.zeros(int(max(tk_code.max(initial=-1), gk_code.max(initial=-1))) + 1,
-                            np.int64)
-    is_target_code = np.zeros(len(inst_of_code), bool)
-    for c, n in inst.items():
-        inst_of_code[c] = n
-        is_target_code[c] = True
-    timg_code, gimg_code = _codes(t_key[:, :2], gt_img)
-    in_target_image = np.isin(gimg_code, timg_code)
-    gt_target = is_target_code[gk_code] if G else np.zeros(0, bool)
-    _require_visibility(tables, np.flatnonzero(gt_target))
-    # Valid: the inst_count most visible of each target (image, object).
-    vis = np.nan_to_num(gt["visib_fract"], nan=-np.inf)
-    _, rank = _rank_in_group(gk_code, -vis, gt["gt_id"])
-    valid = gt_target & (rank < inst_of_code[gk_code]) & in_target_image
-    # Estimates: those of a target, top inst_count by score (file order on ties).
     E = len(results)
     ekey = np.stack([results.scene_id, results.im_id, results.obj_id], 1).astype(np.int64)
-    _, ek_code = _codes(t_key, ekey)
-    tk_set = np.zeros(int(max(ek_code.max(initial=-1), tk_code.max(initial=-1))) + 1, bool)
-    tk_set[list(inst)] = True
-    inst_full = np.zeros(len(tk_set), np.int64)
-    for c, n in inst.items():
-        inst_full[c] = n
-    is_t = tk_set[ek_code] if E else np.zeros(0, bool)
-    rows = np.flatnonzero(is_t)
+    # One coding of (scene, image, object) for targets, GT and estimates.
+    tk_code, gk_code, ek_code = _codes(t_key, gt_key, ekey)
+    M = int(max(c.max(initial=-1) for c in (tk_code, gk_code, ek_code))) + 1
+    # The toolkit keys targets by (scene, image, object): a repeated entry overrides.
+    inst_count = np.zeros(M, np.int64)
+    is_target = np.zeros(M, bool)
+    inst_count[tk_code] = t19["inst_count"]  # numpy: the last of repeated indices wins
+    is_target[tk_code] = True
+    gt_target = is_target[gk_code] if G else np.zeros(0, bool)
+    _require_visibility(tables, np.flatnonzero(gt_target))
+    # Valid: the inst_count most visible of each target (image, object), scene_gt order on
+    # equal visibility, however little visible (visib_gt_min = -1).
+    vis = np.nan_to_num(gt["visib_fract"], nan=-np.inf)
+    _, rank = _rank_in_group(gk_code, -vis, gt["gt_id"])
+    valid = gt_target & (rank < inst_count[gk_code])
+    # Estimates: those of a target, top inst_count by score (file order on ties).
+    rows = np.flatnonzero(is_target[ek_code]) if E else np.zeros(0, np.int64)
     score = np.asarray(results.score, np.float64)
     line = np.asarray(results.line, np.int64)
     _, erank = _rank_in_group(ek_code[rows], -score[rows], line[rows], rows)
-    kept = rows[erank < inst_full[ek_code[rows]]]
-    kept_rank = np.empty(E, np.int64)
+    kept = rows[erank < inst_count[ek_code[rows]]]
+    kept_rank = np.zeros(E, np.int64)
     kept_rank[rows] = erank
     gt_rows = np.flatnonzero(gt_target)
     pairs = _pairs(gt_key, ekey, kept, kept_rank[kept], gt_rows)

@@ -7,7 +7,7 @@
     Identical to the BOP toolkit (``pose_error.mssd`` / ``mspd`` over
     ``misc.get_symmetry_transformations(info, max_sym_disc_step=0.01)``): the set is
     ``spec.elements(bop_compat=True)``, i.e. each continuous axis sampled at
-    ``ceil(pi / 0.01) = 315`` angles *without* the angle 0, combined with every discrete
+    ``ceil(pi / 0.01) = 315`` angles, the angle 0 included, combined with every discrete
     element. Sampling can only overestimate the continuous minimum.
 ``mode="exact"``
     The minimum over the whole continuous set. MSSD: exact (branch and bound over the axis

@@ -257,9 +257,12 @@ class SymmetrySpec:
         max_sym_disc_step : float
             BOP's step parameter (radians-like; BOP scales it by the diameter away).
         bop_compat : bool
-            Reproduce BOP's ``get_symmetry_transformations`` exactly: the angle 0 of each
-            continuous axis is omitted (so the identity is not in the set) and several
-            continuous axes are concatenated, not composed.
+            Reproduce BOP's ``get_symmetry_transformations`` (toolkit commit cea62d6):
+            angles ``i * 2 pi / n`` for ``i = 0..n-1`` (the identity included, as the
+            toolkit samples since 2023), several continuous axes concatenated, not
+            composed, duplicates kept. (The BOP modes sample the raw ``models_info.json``
+            entry instead: :func:`~u6d_bench.symmetry.formats.bop_symmetry_transformations`,
+            which also keeps discrete elements that this spec folds into its axis.)
 
         Returns
         -------
@@ -276,8 +279,7 @@ class SymmetrySpec:
         n = int(continuous_steps) if continuous_steps else int(np.ceil(np.pi / max_sym_disc_step))
         if n < 1:
             raise U6DError(f"continuous_steps must be >= 1, got {n}")
-        first = 1 if bop_compat else 0
-        angles = 2.0 * np.pi * np.arange(first, n) / n
+        angles = 2.0 * np.pi * np.arange(n) / n
         Rc, tc = [], []
         for a, p in axes:
             R, t = rotation_about_line(a, p, angles)
