@@ -126,3 +126,16 @@ def test_large_jobs_without_numba_get_a_note(files, lmo_bundle, monkeypatch, tmp
     assert r.exit_code == 0 and 'u6d-bench[fast]' in r.output
     monkeypatch.setenv(jit.ENV_VAR, "numpy")  # chosen on purpose: no note
     assert "u6d-bench[fast]" not in run(*args).output
+
+
+def test_bop_modes_print_and_store_the_toolkits_figures(files, lmo_bundle, tmp_path):
+    r = run(files / "good.csv", files / "shifted.csv.gz", "--bundle", lmo_bundle.path,
+            "--metrics", "ADD", "--bop19", "--bop24", "--no-plots", "--out", tmp_path / "o")
+    assert r.exit_code == 0, r.output
+    for label in ("AR_MSSD (BOP19)", "AR_MSPD (BOP19)", "mAP (BOP24)", "mAP_mm (BOP25)"):
+        assert label in r.output
+    s = json.loads((tmp_path / "o" / "comparison.json").read_text())
+    good = s[next(k for k in s if "good" in k)]
+    assert good["bop19"]["protocol"] == "bop19" and len(good["bop19"]["toolkit_commit"]) == 40
+    assert good["bop19"]["bop19_average_recall_mssd"] == 1.0
+    assert good["bop24"]["bop24_mAP"] == 1.0 and good["options"]["bop24"] is True

@@ -1,0 +1,212 @@
+"""BOP24 6D detection as ``scripts/eval_bop24_pose.py`` (toolkit commit cea62d6).
+
+The steps are listed in :mod:`u6d_bench.evaluation.bop` (BOP24 part); the target lists,
+pairs, errors and matching are that module's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from u6d_bench.evaluation.bop import (
+    BOP24_MAX_PER_IMAGE,
+    BOP24_MAX_PER_IMAGE_DEFAULT,
+    BOP24_VISIB_MIN,
+    MSPD_THRESHOLDS,
+    MSSD_MM_THRESHOLDS,
+    MSSD_THRESHOLDS,
+    TOOLKIT_COMMIT,
+    Pairs,
+    _average_time,
+    _codes,
+    _pairs,
+    _rank_in_group,
+    _require_visibility,
+    greedy_match,
+    normalise,
+    pair_errors,
+    tables_of,
+)
+
+
+def calc_ap(tp_in_order: np.ndarray, n_gt: int) -> float:
+    """score.calc_ap with COCO's 101 recall points, on TP flags in score order."""
+    tp = np.cumsum(tp_in_order.astype(bool))
+    fp = np.cumsum(~tp_in_order.astype(bool))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rec = tp / float(n_gt)
+        pre = tp / (tp + fp)
+    pre = np.where(np.isfinite(pre), pre, 0.0)
+    mrec = np.concatenate(([0], np.sort(rec), [1]))
+    # The toolkit sorts rec (not stably) and takes max(mpre[mrec >= rt]): a set maximum,
+    # so any order of equal recalls gives the same value.
+    mpre = np.concatenate(([0], pre[np.argsort(rec, kind="stable")], [0]))
+    rts = np.linspace(0.0, 1.00, 101, endpoint=True)
+    suffix = np.maximum.accumulate(mpre[::-1])[::-1]
+    # first index with mrec >= rt; mrec is sorted
+    idx = np.searchsorted(mrec, rts, side="left")
+    vals = np.where(idx < len(mrec), suffix[np.minimum(idx, len(mrec) - 1)], 0.0)
+    return float(np.mean(vals))
+
+
+@dataclass(frozen=True, eq=False)
+class Detection:
+    """BOP24's threshold-free part.
+
+    Attributes
+    ----------
+    pairs : Pairs
+    est_order : (E',) int
+        Evaluated result rows in the toolkit's final order (score, then processing order).
+    gt_rows : (G',) int
+        BOP-GT rows of the target images.
+    """
+
+    pairs: Pairs
+    est_order: np.ndarray
+    gt_rows: np.ndarray
+
+
+def detection(tables, results) -> Detection:
+    """Cap per image, target images, evaluated estimates and pairs (steps 1-3)."""
+    gt, t24 = tables.gt, tables.targets24
+    cap = BOP24_MAX_PER_IMAGE.get(tables.dataset, BOP24_MAX_PER_IMAGE_DEFAULT)
+    E = len(results)
+    score = np.asarray(results.score, np.float64)
+    line = np.asarray(results.line, np.int64)
+    eimg = np.stack([results.scene_id, results.im_id], 1).astype(np.int64)
+    ekey = np.stack([results.scene_id, results.im_id, results.obj_id], 1).astype(np.int64)
+    # 1. cap: per image the `cap` highest scores (file order on ties).
+    img_code, = _codes(eimg)
+    _, rank_img = _rank_in_group(img_code, -score, line, np.arange(E))
+    capped = rank_img < cap
+    # 2. target images in file order (first appearance); the toolkit's scene order is the
+    #    first appearance of each scene, then of each image within it.
+    t_img = np.stack([t24["scene_id"], t24["im_id"]], 1)
+    scene_first = {}
+    im_first = {}
+    for k, (s, i) in enumerate(t_img.tolist()):
+        scene_first.setdefault(s, k)
+        im_first.setdefault((s, i), k)
+    gt_img = np.stack([gt["scene_id"], gt["im_id"]], 1)
+    gt_in = np.array([(s, i) in im_first for s, i in gt_img.tolist()], dtype=bool).reshape(-1)
+    gt_rows = np.flatnonzero(gt_in)
+    _require_visibility(tables, gt_rows)
+    # 3. every object with GT in a target image; its estimates, all of them.
+    gt_key = np.stack([gt["scene_id"], gt["im_id"], gt["obj_id"]], 1)
+    gk_code, ek_code = _codes(gt_key[gt_rows], ekey)
+    has_gt = np.zeros(int(max(gk_code.max(initial=-1), ek_code.max(initial=-1))) + 1, bool)
+    has_gt[gk_code] = True
+    rows = np.flatnonzero(capped & has_gt[ek_code]) if E else np.zeros(0, np.int64)
+    # processing order: scene, image (targets-file order), object (first GT in the image),
+    # then score (file order on ties)
+    obj_first = {}
+    for r in gt_rows.tolist():
+        obj_first.setdefault((int(gt["scene_id"][r]), int(gt["im_id"][r]),
+                              int(gt["obj_id"][r])), int(gt["gt_id"][r]))
+    s_rank = np.array([scene_first[int(s)] for s in results.scene_id[rows]], np.int64)
+    i_rank = np.array([im_first[(int(s), int(i))] for s, i in eimg[rows].tolist()], np.int64)
+    o_rank = np.array([obj_first[tuple(k)] for k in ekey[rows].tolist()], np.int64)
+    proc = np.lexsort((rows, line[rows], -score[rows], o_rank, i_rank, s_rank)) \
+        if len(rows) else np.zeros(0, np.int64)
+    processed = rows[proc]
+    final = processed[np.lexsort((np.arange(len(processed)), -score[processed]))] \
+        if len(processed) else processed
+    rank_key = np.zeros(E, np.int64)
+    rank_key[processed] = np.arange(len(processed))
+    pairs = _pairs(gt_key, ekey, processed, rank_key[processed], gt_rows)
+    return Detection(pairs=pairs, est_order=final, gt_rows=gt_rows)
+
+
+def detection_ap(tables, det: Detection, err_norm: np.ndarray, threshold: float,
+                 n_est: int) -> tuple[dict[int, float], dict[int, int]]:
+    """Per object AP and target count at one threshold (calc_pose_detection_scores)."""
+    gt = tables.gt
+    p = det.pairs
+    ok = err_norm < threshold
+    gt_est, est_gt = greedy_match(p, ok, err_norm, len(gt["obj_id"]), n_est)
+    visible = gt["visib_fract"] >= BOP24_VISIB_MIN
+    order = det.est_order
+    matched = est_gt[order]
+    ignored = (matched >= 0) & ~visible[np.maximum(matched, 0)]
+    tp = (matched >= 0) & ~ignored
+    aps, counts = {}, {}
+    obj_e = gt["obj_id"][det.gt_rows]
+    est_obj = np.asarray(_est_obj(det, gt), np.int64)
+    for oid in tables.obj_ids:
+        n = int((visible[det.gt_rows] & (obj_e == oid)).sum())
+        counts[oid] = n
+        sel = (est_obj == oid) & ~ignored
+        aps[oid] = calc_ap(tp[sel], n) if n > 0 else 0.0
+    return aps, counts
+
+
+def _est_obj(det: Detection, gt) -> np.ndarray:
+    # the object of each evaluated estimate, from its pairs (every one has at least one)
+    obj = {}
+    for e, g in zip(det.pairs.pair_est.tolist(), det.pairs.pair_gt.tolist()):
+        obj.setdefault(e, int(gt["obj_id"][g]))
+    return np.array([obj[int(e)] for e in det.est_order.tolist()], np.int64).reshape(-1)
+
+
+def mean_ap(tables, det: Detection, err_norm: np.ndarray, thresholds, n_est: int) -> dict:
+    """eval_bop24_pose.py's mAP of one error: mean over thresholds, then over objects."""
+    per_obj: dict[int, list[float]] = {}
+    counts: dict[int, int] = {}
+    for th in thresholds:
+        aps, counts = detection_ap(tables, det, err_norm, float(th), n_est)
+        for oid, ap in aps.items():
+            per_obj.setdefault(oid, []).append(ap if counts[oid] > 0 else 0)
+    means = {oid: float(np.mean(v)) for oid, v in per_obj.items() if counts[oid] > 0}
+    return {"mAP": float(np.mean(list(means.values()))) if means else float("nan"),
+            "per_object": {str(k): v for k, v in means.items()},
+            "targets_per_object": {str(k): v for k, v in counts.items()},
+            "thresholds": list(thresholds)}
+
+
+def bop24(bundle, results) -> dict:
+    """BOP24 as ``scripts/eval_bop24_pose.py``: bop24_mAP_mssd, _mssd_mm, _mspd, bop24_mAP,
+    bop25_mAP, bop25_mAP_mm (fractions in [0, 1]), with per-object APs and provenance."""
+    tables = tables_of(bundle)
+    det = detection(tables, results)
+    n_est = len(results)
+    per = {}
+    e_mssd = pair_errors(tables, results, det.pairs, "mssd")
+    per["mssd"] = mean_ap(tables, det, normalise(tables, det.pairs, "mssd", e_mssd),
+                          MSSD_THRESHOLDS, n_est)
+    per["mssd_mm"] = mean_ap(tables, det, e_mssd, MSSD_MM_THRESHOLDS, n_est)
+    e_mspd = pair_errors(tables, results, det.pairs, "mspd")
+    per["mspd"] = mean_ap(tables, det, normalise(tables, det.pairs, "mspd", e_mspd),
+                          MSPD_THRESHOLDS, n_est)
+    out = {"protocol": "bop24", "script": "scripts/eval_bop24_pose.py",
+           "toolkit_commit": TOOLKIT_COMMIT}
+    for k in ("mssd", "mssd_mm", "mspd"):
+        out[f"bop24_mAP_{k}"] = per[k]["mAP"]
+    out["bop24_mAP"] = float(np.mean([per["mssd"]["mAP"], per["mspd"]["mAP"]]))
+    out["bop25_mAP"] = float(np.mean([per["mssd"]["mAP"]]))
+    out["bop25_mAP_mm"] = float(np.mean([per["mssd_mm"]["mAP"]]))
+    cap = BOP24_MAX_PER_IMAGE.get(tables.dataset, BOP24_MAX_PER_IMAGE_DEFAULT)
+    out["bop24_average_time_per_image"] = _average_time(results, _capped_order(results, cap))
+    out["per_error"] = per
+    out["visib_gt_min"] = BOP24_VISIB_MIN
+    out["max_estimates_per_image"] = cap
+    out["targets"] = tables.sources.get("bop24")
+    out["estimates_evaluated"] = int(len(det.est_order))
+    return out
+
+
+def _capped_order(results, cap: int) -> np.ndarray:
+    """load_bop_results' order after its cap: images by first appearance, then score."""
+    E = len(results)
+    if E == 0:
+        return np.zeros(0, np.int64)
+    score = np.asarray(results.score, np.float64)
+    img = np.stack([results.scene_id, results.im_id], 1).astype(np.int64)
+    _, first, code = np.unique(img, axis=0, return_index=True, return_inverse=True)
+    code = code.reshape(-1)
+    img_rank = np.argsort(np.argsort(first, kind="stable"), kind="stable")[code]
+    order = np.lexsort((np.arange(E), -score, img_rank))
+    _, rank = _rank_in_group(code, -score, np.arange(E))
+    return order[rank[order] < cap]
