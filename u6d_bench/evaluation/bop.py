@@ -192,8 +192,12 @@ def greedy_match(pairs: Pairs, ok: np.ndarray, err: np.ndarray, n_gt: int,
         est_gt[pairs.pair_est[win]] = pairs.pair_gt[win]
     multi = np.flatnonzero(~single & ok)
     if len(multi):
-        for g in np.unique(grp[multi]):
-            idx = np.flatnonzero(grp == g)
+        # pairs of a group are contiguous: walk the groups that have a possible match
+        starts = np.flatnonzero(np.r_[True, grp[1:] != grp[:-1]])
+        ends = np.r_[starts[1:], P]
+        which = np.unique(np.searchsorted(starts, multi, side="right") - 1)
+        for a, z in zip(starts[which].tolist(), ends[which].tolist()):
+            idx = np.arange(a, z)
             taken: set[int] = set()
             ests = pairs.pair_est[idx]
             runs = np.flatnonzero(np.r_[True, ests[1:] != ests[:-1], True])

@@ -62,11 +62,14 @@ class Detection:
         Evaluated result rows in the toolkit's final order (score, then processing order).
     gt_rows : (G',) int
         BOP-GT rows of the target images.
+    est_obj : (E',) int
+        The object of each row of ``est_order``.
     """
 
     pairs: Pairs
     est_order: np.ndarray
     gt_rows: np.ndarray
+    est_obj: np.ndarray
 
 
 def detection(tables, results) -> Detection:
@@ -117,7 +120,7 @@ def detection(tables, results) -> Detection:
     rank_key = np.zeros(E, np.int64)
     rank_key[processed] = np.arange(len(processed))
     pairs = _pairs(gt_key, ekey, processed, rank_key[processed], gt_rows)
-    return Detection(pairs=pairs, est_order=final, gt_rows=gt_rows)
+    return Detection(pairs=pairs, est_order=final, gt_rows=gt_rows, est_obj=ekey[final, 2])
 
 
 def detection_ap(tables, det: Detection, err_norm: np.ndarray, threshold: float,
@@ -134,21 +137,13 @@ def detection_ap(tables, det: Detection, err_norm: np.ndarray, threshold: float,
     tp = (matched >= 0) & ~ignored
     aps, counts = {}, {}
     obj_e = gt["obj_id"][det.gt_rows]
-    est_obj = np.asarray(_est_obj(det, gt), np.int64)
+    est_obj = det.est_obj
     for oid in tables.obj_ids:
         n = int((visible[det.gt_rows] & (obj_e == oid)).sum())
         counts[oid] = n
         sel = (est_obj == oid) & ~ignored
         aps[oid] = calc_ap(tp[sel], n) if n > 0 else 0.0
     return aps, counts
-
-
-def _est_obj(det: Detection, gt) -> np.ndarray:
-    # the object of each evaluated estimate, from its pairs (every one has at least one)
-    obj = {}
-    for e, g in zip(det.pairs.pair_est.tolist(), det.pairs.pair_gt.tolist()):
-        obj.setdefault(e, int(gt["obj_id"][g]))
-    return np.array([obj[int(e)] for e in det.est_order.tolist()], np.int64).reshape(-1)
 
 
 def mean_ap(tables, det: Detection, err_norm: np.ndarray, thresholds, n_est: int) -> dict:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from u6d_bench.errors import U6DError
+from u6d_bench.geometry.transforms import stacked_transform
 
 #: (pair x symmetry x point) triples per block: bounds memory (~8 floats each).
 BLOCK = 2_000_000
@@ -65,19 +66,21 @@ def mssd_set(R_e, t_e, R_g, t_g, pts, Rs, ts) -> np.ndarray:
     """
     R_e, t_e, R_g, t_g, pts, Rs, ts = _check(R_e, t_e, R_g, t_g, pts, Rs, ts)
     out = np.empty(len(R_e))
-    for s in _blocks(len(R_e), len(Rs) * len(pts)):
+    n_sym = len(Rs)
+    for s in _blocks(len(R_e), n_sym * len(pts)):
         # (b, K, 3, 3) and (b, K, 3): the difference map x -> M x + c of each pair/element.
         M = R_e[s, None] - R_g[s, None] @ Rs[None]
         c = t_e[s, None] - np.einsum("bij,kj->bki", R_g[s], ts) - t_g[s, None]
-        D = np.einsum("bkij,nj->bkni", M, pts) + c[:, :, None]
-        d = np.sqrt(np.einsum("bkni,bkni->bkn", D, D)).max(axis=2)
-        out[s] = d.min(axis=1)
+        D = stacked_transform(pts, M.reshape(-1, 3, 3), c.reshape(-1, 3))  # (N, b K, 3)
+        d = np.sqrt(np.einsum("nqi,nqi->nq", D, D)).max(axis=0)
+        out[s] = d.reshape(-1, n_sym).min(axis=1)
     return out
 
 
-def _project(K, X):
-    p = np.einsum("...ij,...nj->...ni", K, X)
-    return p[..., :2] / p[..., 2:3]
+def _projected(pts, P, p):
+    """Pixel coordinates (N, q, 2) of ``P_q x + p_q`` (the camera matrix folded in)."""
+    h = stacked_transform(pts, P, p)
+    return h[..., :2] / h[..., 2:3]
 
 
 def mspd_set(R_e, t_e, R_g, t_g, K, pts, Rs, ts) -> np.ndarray:
@@ -100,11 +103,17 @@ def mspd_set(R_e, t_e, R_g, t_g, K, pts, Rs, ts) -> np.ndarray:
     if len(K) != len(R_e) or not np.isfinite(K).all():
         raise U6DError(f"K must be a finite (3, 3) or ({len(R_e)}, 3, 3) array")
     out = np.empty(len(R_e))
-    for s in _blocks(len(R_e), len(Rs) * len(pts)):
-        pe = _project(K[s], np.einsum("bij,nj->bni", R_e[s], pts) + t_e[s, None])
+    n_sym = len(Rs)
+    for s in _blocks(len(R_e), n_sym * len(pts)):
+        # K (R x + t) = (K R) x + K t: BOP's project_pts with P = K [R | t].
+        Ks = K[s]
+        pe = _projected(pts, Ks @ R_e[s], np.einsum("bij,bj->bi", Ks, t_e[s]))  # (N, b, 2)
         Rg = R_g[s, None] @ Rs[None]
         tg = np.einsum("bij,kj->bki", R_g[s], ts) + t_g[s, None]
-        pg = _project(K[s, None], np.einsum("bkij,nj->bkni", Rg, pts) + tg[:, :, None])
-        d = np.linalg.norm(pg - pe[:, None], axis=-1).max(axis=-1)
+        KRg = (Ks[:, None] @ Rg).reshape(-1, 3, 3)
+        Ktg = np.einsum("bij,bkj->bki", Ks, tg).reshape(-1, 3)
+        pg = _projected(pts, KRg, Ktg).reshape(len(pts), -1, n_sym, 2)
+        diff = pg - pe[:, :, None]
+        d = np.sqrt(np.einsum("nbki,nbki->nbk", diff, diff)).max(axis=0)
         out[s] = d.min(axis=1)
     return out
