@@ -159,6 +159,9 @@ class ResultTable:
     t_m: np.ndarray  # (E, 3) float64
     time_s: np.ndarray  # (E,) float64, -1 where unknown
     line: np.ndarray  # (E,) int64, 1-based line in the file (0 if not from a file)
+    #: the file's values as written, for the BOP modes (None: same as R / t_m x 1000)
+    R_raw: np.ndarray | None = None  # (E, 3, 3) float64, never re-orthonormalised
+    t_mm: np.ndarray | None = None  # (E, 3) float64, the file's millimetres
 
     def __len__(self) -> int:
         return len(self.obj_id)

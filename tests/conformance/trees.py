@@ -9,7 +9,8 @@ from its image, BOP24 targets in a shuffled order.
 
 ``estimates``: noisy estimates spanning the thresholds, symmetric twins, duplicates,
 tied scores (within a group and across images), estimates for objects not in the image,
-missing estimates, and one image with more than 100 estimates (BOP24's cap).
+missing estimates, one image with more than 100 estimates (BOP24's cap), and half the
+rows written with 6 decimals (rotations off orthonormal by ~1e-6, as many submissions).
 """
 
 from __future__ import annotations
@@ -174,9 +175,12 @@ def estimates(root: Path, seed: int = 1, cap_image=(2, 0), n_extra: int = 110) -
                                            rng.uniform(500, 1100)]), time_s))
     rng.shuffle(rows)  # file order matters only among equal scores: make it arbitrary
     lines = ["scene_id,im_id,obj_id,score,R,t,time"]
-    for s, im, o, sc, R, t, tm in rows:
-        lines.append(f"{s},{im},{o},{sc!r},{' '.join(repr(float(x)) for x in np.ravel(R))},"
-                     f"{' '.join(repr(float(x)) for x in t)},{tm!r}")
+    for k, (s, im, o, sc, R, t, tm) in enumerate(rows):
+        # every other row as many submissions write it: 6 decimals, so R is off
+        # orthonormal by ~1e-6 (the toolkit uses it as written; so must the BOP modes)
+        fmt = (lambda x: f"{float(x):.6f}") if k % 2 else (lambda x: repr(float(x)))
+        lines.append(f"{s},{im},{o},{sc!r},{' '.join(fmt(x) for x in np.ravel(R))},"
+                     f"{' '.join(fmt(x) for x in t)},{tm!r}")
     return lines
 
 

@@ -262,3 +262,23 @@ def test_acpd_skips_continuous_objects_with_a_reason():
     s = evaluate(b2, res, metrics=["ACPD", "IADD"]).scores["metrics"]
     assert "3" in s["ACPD"]["objects_excluded"] and s["ACPD"]["gt_evaluated"] == 0
     assert s["IADD"]["auc_pooled"] == pytest.approx(100)
+
+
+def test_bop_modes_use_the_files_matrices_not_the_repaired_ones():
+    from dataclasses import replace
+
+    from u6d_bench.evaluation.bop import localization, pair_errors
+    from u6d_bench.metrics.bop_errors import mssd_set
+
+    b = with_bop_tables(toy_bundle(visib=(0.5, 0.5, 0.5, 0.5)))
+    gt = b.gt
+    res = as_results(gt)
+    R_raw = gt.R + np.random.default_rng(0).normal(scale=2e-3, size=gt.R.shape)
+    res = replace(res, R_raw=R_raw, t_mm=gt.t_m * 1000.0 + 0.25)
+    loc = localization(b.bop, res)
+    got = pair_errors(b.bop, res, loc.pairs, "mssd")
+    e, g = loc.pairs.pair_est, loc.pairs.pair_gt
+    want = mssd_set(R_raw[e], res.t_mm[e], b.bop.gt["R"][g], b.bop.gt["t_mm"][g],
+                    b.bop.vertices[3], np.eye(3)[None], np.zeros((1, 3)))
+    np.testing.assert_array_equal(got, want)
+    assert not np.allclose(got, pair_errors(b.bop, as_results(gt), loc.pairs, "mssd"))

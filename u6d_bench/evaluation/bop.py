@@ -230,7 +230,8 @@ def pair_errors(tables, results, pairs: Pairs, error: str) -> np.ndarray:
     if P == 0:
         return out
     e, g = pairs.pair_est, pairs.pair_gt
-    R_e, t_e = np.asarray(results.R, np.float64)[e], np.asarray(results.t_m, np.float64)[e] * 1000
+    R_e, t_e = raw_estimates(results)
+    R_e, t_e = R_e[e], t_e[e]
     R_g, t_g = gt["R"][g], gt["t_mm"][g]
     obj = gt["obj_id"][g]
     if error == "mspd":
@@ -252,6 +253,15 @@ def pair_errors(tables, results, pairs: Pairs, error: str) -> np.ndarray:
         else:
             raise U6DError(f"unknown BOP error {error!r}", hint="use mssd or mspd.")
     return out
+
+
+def raw_estimates(results) -> tuple[np.ndarray, np.ndarray]:
+    """The estimates as the file gives them: R (E, 3, 3) unrepaired, t (E, 3) mm."""
+    R = getattr(results, "R_raw", None)
+    t = getattr(results, "t_mm", None)
+    R = np.asarray(results.R if R is None else R, np.float64)
+    t = np.asarray(results.t_m, np.float64) * 1000.0 if t is None else np.asarray(t, np.float64)
+    return R, t
 
 
 def _image_column(tables, col, scene, im):

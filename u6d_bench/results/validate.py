@@ -266,6 +266,7 @@ def table_of(parsed: Parsed, rows: np.ndarray) -> ResultTable:
     """The ResultTable (metres, near-rotations re-orthonormalised) of the selected rows."""
     v = parsed.values
     R = v["R"][rows].reshape(-1, 3, 3)
+    R_raw = R.copy()  # the BOP modes use the file's matrices, as the toolkit does
     if len(R):
         err = parsed.rotation_error
         err = orthonormality_error(R) if err is None else err[rows]
@@ -281,6 +282,8 @@ def table_of(parsed: Parsed, rows: np.ndarray) -> ResultTable:
         t_m=v["t"][rows] / 1000.0,
         time_s=v["time"][rows].astype(np.float64),
         line=parsed.line[rows].astype(np.int64),
+        R_raw=R_raw,
+        t_mm=np.asarray(v["t"][rows], dtype=np.float64),
     )
 
 
