@@ -121,3 +121,22 @@ def test_ply_vertices_ascii_and_binary_keep_every_vertex(tmp_path):
         bad = tmp_path / "bad.ply"
         bad.write_bytes(io.BytesIO(b"solid x").getvalue())
         read_ply_vertices(bad)
+
+
+def test_models_eval_is_what_the_bop_modes_read_when_present(tmp_path):
+    import shutil
+
+    import trimesh
+
+    root = tmp_path / "tree"
+    make_bop(root)
+    ev = root / "models_eval"
+    shutil.copytree(root / "models", ev)
+    small = trimesh.creation.box((40.0, 60.0, 80.0))  # object 2's eval model: 8 vertices
+    small.export(ev / "obj_000002.ply")
+    info = json.loads((ev / "models_info.json").read_text())
+    info["2"]["diameter"] = 123.456
+    (ev / "models_info.json").write_text(json.dumps(info))
+    b = build_bundle(open_dataset("bop", root), tmp_path / "b.u6d")
+    assert len(b.bop.vertices[2]) == 8 and b.bop.models_info[2]["diameter"] == 123.456
+    assert len(b.objects[2].points) > 8  # the default modes keep their own samples

@@ -11,7 +11,9 @@ they read what the toolkit reads, unchanged (see ``docs/evaluation.md``):
   else every GT instance / every image;
 - per object the raw ``models_info.json`` entry (diameter, symmetries: the dataset's own,
   never a project spec) and the model's vertices as the toolkit's ``inout.load_ply``
-  reads them (ASCII values parsed as float64, binary floats widened);
+  reads them (ASCII values parsed as float64, binary floats widened), both from
+  ``models_eval/`` where the tree has it (the toolkit evaluates with those), else
+  ``models/``;
 - per image K and the image width.
 
 The bundle stores these under ``bop/`` (:mod:`u6d_bench.datasets.bundle`).
@@ -32,6 +34,7 @@ from u6d_bench.errors import U6DError
 TARGETS19 = "test_targets_bop19.json"
 TARGETS24 = "test_targets_bop24.json"
 PREFIX = "bop/"
+EVAL_MODELS = "models_eval"
 _GT = ("scene_id", "im_id", "obj_id", "gt_id", "R", "t_mm", "visib_fract")
 _IM = ("scene_id", "im_id", "K", "width")
 _T19 = ("scene_id", "im_id", "obj_id", "inst_count")
@@ -143,16 +146,6 @@ def read_ply_vertices(path: str | Path) -> np.ndarray:
     return np.stack([rec[c].astype(np.float64) for c in "xyz"], axis=1)
 
 
-def read_model_vertices(path: str | Path) -> np.ndarray:
-    """:func:`read_ply_vertices` for PLY; other formats through trimesh, unprocessed."""
-    path = Path(path)
-    if path.suffix.lower() == ".ply":
-        return read_ply_vertices(path)
-    from u6d_bench.geometry.mesh import load_mesh
-
-    return np.asarray(load_mesh(path, units="m").vertices, dtype=np.float64)
-
-
 # ---------------------------------------------------------------------- from a tree
 def _target_list(path: Path, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
     doc = read_json(path, "BOP test targets")
@@ -232,22 +225,36 @@ def read_bop_tables(ds, use_targets: bool = True) -> BopTables:
     gt_a["t_mm"] = gt_a["t_mm"].reshape(G, 3)
     im_a = {k: np.array(v, dtype=np.float64 if k == "K" else np.int64) for k, v in im.items()}
     im_a["K"] = im_a["K"].reshape(I, 3, 3)
-    info = ds.models_info()
-    objs = ds.all_objects()
+    # The toolkit reads models_eval/ (its model_type "eval"): models and models_info.json.
+    folder = root / EVAL_MODELS if (root / EVAL_MODELS).is_dir() else ds.models_dir
+    info_path = folder / "models_info.json"
+    info = read_json(info_path, "models_info.json") if info_path.is_file() else {}
+    if not isinstance(info, dict):
+        raise U6DError("models_info.json must be a JSON object", path=info_path)
+    try:
+        models_info = {int(k): dict(v) for k, v in info.items()}
+    except (TypeError, ValueError):
+        raise U6DError("models_info.json: keys must be object ids and entries objects",
+                       path=info_path) from None
     needed = set(gt_a["obj_id"].tolist()) | set([] if t19 is None else t19["obj_id"].tolist())
     needed = sorted(needed)
-    vertices = {}
-    for oid in needed:
-        if oid not in objs:
-            raise ds._unknown_object(oid, ds.split_dir)
-        vertices[oid] = read_model_vertices(objs[oid].mesh_path)
-    models_info = {int(k): dict(v) for k, v in info.items()} if info else {}
-    missing = [o for o in needed if o not in models_info]
+    missing = [o for o in needed if "diameter" not in models_info.get(o, {})]
     if missing:
         raise U6DError(
-            f"models_info.json has no entry for objects {missing}: the BOP modes need each "
-            "object's diameter", path=ds.models_dir / "models_info.json",
+            f"models_info.json has no diameter for objects {missing}: the BOP modes need "
+            "the dataset's own entries", path=info_path,
             hint="extract the dataset's models_info.json.")
+    vertices = {}
+    for oid in needed:
+        path = folder / f"obj_{oid:06d}.ply"
+        if not path.is_file():
+            raise U6DError(f"model of object {oid} not found", path=path, obj=oid,
+                           hint="extract the dataset's models (the toolkit reads them here).")
+        vertices[oid] = read_ply_vertices(path)
+    if ds._scene_filter is not None:  # targets of the scenes asked for only
+        keep = set(ds._scene_filter)
+        t19, t24 = ({k: v[np.isin(t["scene_id"], list(keep))] for k, v in t.items()}
+                    if t is not None else None for t in (t19, t24))
     return make_tables(ds.dataset, gt_a, im_a, models_info, vertices, t19, t24)
 
 
