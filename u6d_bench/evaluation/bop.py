@@ -29,8 +29,11 @@ BOP24 (visib_gt_min = 0.1, n_top = 0)
     5. per object: precision/recall over the estimates in score order, AP = COCO's 101-point
        interpolation; mean over thresholds, then over objects with a target.
 
-VSD (AR_VSD) plugs in through :func:`average_recall`: give it the errors of
-``Localization.pair_est`` x ``pair_gt`` (one column per tau) and the thresholds.
+VSD (AR_VSD) plugs in through ``bop19(bundle, results, vsd=fn)``: ``fn(tables, results,
+loc)`` computes the VSD errors of ``loc.pairs.pair_est`` x ``loc.pairs.pair_gt`` (rows of
+the results and of ``tables.gt``; one column per tau) and returns
+``average_recall(loc, errors, thresholds)``; ``bop19_average_recall`` is then the mean of
+the three, as the script.
 """
 
 from __future__ import annotations
@@ -58,9 +61,9 @@ def protocols(bundle, results, *, bop19: bool = False, bop24: bool = False,
     """``{"bop19": ..., "bop24": ...}`` for the protocols asked (scores.json entries)."""
     import time
 
-    out = {}
     from u6d_bench.evaluation.bop24 import bop24 as run_bop24
 
+    out = {}
     for name, on, fn in (("bop19", bop19, globals()["bop19"]), ("bop24", bop24, run_bop24)):
         if on:
             t0 = time.perf_counter()
