@@ -31,14 +31,16 @@ def test_point_estimates_are_the_reported_scores(lmo_bundle, auc):
     r = _noisy(lmo_bundle, 0.01, 0)
     drop = np.arange(len(r.score)) % 7 != 0  # some GT missing
     r = dataclasses.replace(r, **{f.name: getattr(r, f.name)[drop]
-                                  for f in dataclasses.fields(r)})
+                                  for f in dataclasses.fields(r)
+                                  if getattr(r, f.name) is not None})
     ev = evaluate(lmo_bundle, r, auc=auc, metrics=["ADD", "ADD-S", "MSSD", "MSPD"],
                   bop19=True, max_threshold_m=0.05)
     res = resample_images(lmo_bundle.gt.scene_id, lmo_bundle.gt.im_id, 50, seed=1)
     point, reps = replicates(ev, res)
     s = ev.scores
     for (group, field), v in point.items():
-        ref = (s["bop19"][field] if group == "bop19" else s["add_or_add_s"][field]
+        ref = (100 * s["bop19"][f"bop19_average_recall_{field[3:].lower()}"]
+               if group == "bop19" else s["add_or_add_s"][field]
                if group == "ADD(-S)" else s["metrics"][group][field])
         assert v == pytest.approx(ref, rel=1e-12, abs=1e-9), (group, field)
         assert reps[(group, field)].shape == (50,)

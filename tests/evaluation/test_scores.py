@@ -52,7 +52,7 @@ def demo_like():
 
 
 @pytest.mark.parametrize("opts", [
-    dict(metrics=ALL, bop19=True),
+    dict(metrics=ALL),  # the BOP modes need a bundle with BOP tables: the LM-O test below
     dict(metrics=["ADD", "ADD-S", "RE"], auc="absolute", max_threshold_m=0.05),
     dict(metrics=["ACPD", "IADD"]),
 ])
@@ -63,7 +63,7 @@ def test_demo_like_scores_round_trip(opts):
     assert s.counts.gt == 4 and s.counts.missing == 1 and s.counts.extra == 1
     assert sorted(s.objects) == [3, 5] and s.objects[5].symmetry == doc["per_object"]["5"][
         "symmetry"]
-    assert (s.bop19 is not None) == bool(opts.get("bop19"))
+    assert s.bop19 is None
     if "ACPD" in opts["metrics"]:
         assert 5 in s.metric("ACPD").objects_excluded
 
@@ -76,14 +76,17 @@ def test_lmo_scores_round_trip(tmp_path, lmo_bundle):
     rng = np.random.default_rng(1)
     t = gt.t_m + rng.normal(0, 0.003, gt.t_m.shape)
     write_results(tmp_path / "r.csv", as_results(gt, t=t))
-    ev = evaluate_file(tmp_path / "r.csv", lmo_bundle, metrics=ALL, bop19=True)
+    ev = evaluate_file(tmp_path / "r.csv", lmo_bundle, metrics=ALL, bop19=True, bop24=True)
     s = assert_round_trip(ev.scores)
     # the file u6d-eval writes is the typed scores' JSON, byte for byte
     path = write_report(ev, tmp_path / "report", plots=False)["scores"]
     assert scores_json(Scores.read(path).to_json()) == path.read_text()
     assert s.provenance.bundle_sha256 == lmo_bundle.sha256
     assert s.provenance.split == "lmo-test"
-    assert isinstance(s.bop19, BopScores) and s.bop19.ar_mssd == ev.scores["bop19"]["AR_MSSD"]
+    assert isinstance(s.bop19, BopScores) and s.bop19.protocol == "bop19"
+    assert s.bop19.figures["bop19_average_recall_mssd"] == ev.scores["bop19"][
+        "bop19_average_recall_mssd"]
+    assert s.bop24.figures["bop24_mAP"] == ev.scores["bop24"]["bop24_mAP"]
 
 
 def test_queries_match_the_dict():

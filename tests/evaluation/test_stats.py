@@ -53,10 +53,12 @@ def test_per_object_ar_is_the_mean_of_per_threshold_recalls(lmo_bundle):
     rng = np.random.default_rng(2)
     r = dataclasses.replace(r, t_m=r.t_m + rng.normal(size=r.t_m.shape) * 0.01)
     b = evaluate(lmo_bundle, r, metrics=["ADD"], bop19=True).scores["bop19"]
-    per = b["per_object_AR_MSSD"]
+    per = b["per_error"]["mssd"]["per_object"]
     n = {o: int((lmo_bundle.gt.obj_id == o).sum()) for o in (1, 11)}
     pooled = sum(per[str(o)] * n[o] for o in n) / sum(n.values())
-    assert pooled == pytest.approx(b["AR_MSSD"])  # no visibility filter: all are targets
+    # every GT instance is a target here: the pooled AR is the count-weighted mean
+    assert pooled == pytest.approx(b["bop19_average_recall_mssd"])
+    assert set(per) == {"1", "11"} and all(0.0 <= v <= 1.0 for v in per.values())
     hits = np.array([1.0, 0.5, 0.0, 1.0])
     got = per_object_ar(hits, np.array([True, True, True, False]), np.array([1, 1, 2, 2]))
     assert got == {"1": 75.0, "2": 0.0}

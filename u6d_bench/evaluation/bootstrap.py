@@ -274,12 +274,34 @@ def score_statistics(ev) -> dict:
     for name, (hit, counted) in recall_hits(scores, errors).items():
         group = ADD_OR_ADD_S if name == ADD_OR_ADD_S else name
         out[(group, key)] = Statistic(hit, counted.astype(np.float64))
-    bop = getattr(ev, "per_gt", {}) or {}
-    if "bop19_valid" in bop:
-        valid = np.asarray(bop["bop19_valid"], np.float64)
-        for mode in ("MSSD", "MSPD"):
-            out[("bop19", f"AR_{mode}")] = Statistic(bop[f"bop19_hits_{mode}"] * valid, valid)
     return out
+
+
+def bop_statistics(ev) -> tuple[dict, np.ndarray, np.ndarray]:
+    """BOP19's ARs as statistics over its valid GT rows (the BOP tables', not the bundle's
+    GT table): ``{("bop19", "AR_MSSD"): Statistic, ...}``, and the rows' scene and image ids.
+    """
+    bop = (getattr(ev, "per_gt", {}) or {}).get("bop19")
+    if not bop:
+        return {}, np.zeros(0, np.int64), np.zeros(0, np.int64)
+    stats = {}
+    for error, hits in bop["hits"].items():
+        h = np.asarray(hits, np.float64)
+        stats[("bop19", f"AR_{error.upper()}")] = Statistic(h, np.ones(len(h)))
+    return stats, np.asarray(bop["scene_id"], np.int64), np.asarray(bop["im_id"], np.int64)
+
+
+def _bop_images(ev, resampling, scene_id, im_id) -> np.ndarray | None:
+    """The resampling's image index of each BOP row (None if an image has no bundle GT)."""
+    e = ev.errors
+    key = e["scene_id"].to_numpy().astype(np.int64) * (1 << 32) + e["im_id"].to_numpy()
+    order = np.argsort(key, kind="stable")
+    want = scene_id * (1 << 32) + im_id
+    pos = np.searchsorted(key[order], want)
+    pos = np.minimum(pos, max(len(key) - 1, 0))
+    if len(key) == 0 or not np.array_equal(key[order][pos], want):
+        return None
+    return resampling.image[order][pos]
 
 
 def replicates(ev, resampling: Resampling) -> tuple[dict, dict]:
@@ -288,11 +310,19 @@ def replicates(ev, resampling: Resampling) -> tuple[dict, dict]:
     if len(ev.errors) != len(resampling.image):
         raise U6DError("the resamples were drawn for another split",
                        hint="draw them from this evaluation's GT (resample_images).")
-    prep = prepare_statistics(stats, resampling.image, resampling.n_images)
-    point = {k: float(v[0]) for k, v in
-             apply_weights(prep, np.ones((1, resampling.n_images)), exact=True).items()}
-    parts = [apply_weights(prep, block) for block in resampling.blocks()]
-    reps = {k: np.concatenate([p[k] for p in parts]) for k in stats}
+    groups = [(stats, resampling.image)]
+    bop, scene, im = bop_statistics(ev)
+    if bop:
+        image = _bop_images(ev, resampling, scene, im)
+        if image is not None:  # else a BOP target image has no bundle GT: no BOP intervals
+            groups.append((bop, image))
+    point, reps = {}, {}
+    for group, image in groups:
+        prep = prepare_statistics(group, image, resampling.n_images)
+        point.update({k: float(v[0]) for k, v in apply_weights(
+            prep, np.ones((1, resampling.n_images)), exact=True).items()})
+        parts = [apply_weights(prep, block) for block in resampling.blocks()]
+        reps.update({k: np.concatenate([p[k] for p in parts]) for k in group})
     return point, reps
 
 

@@ -128,9 +128,7 @@ def comparison_rows(all_scores: Mapping[str, dict]) -> list[list[str]]:
     adds = [all_scores[lab].get("add_or_add_s", {}).get("recall_0.1d") for lab in labels]
     if any(v is not None for v in adds):
         rows.append(["ADD(-S) <0.1d"] + [_fmt(v) for v in adds])
-    if all("bop19" in s for s in all_scores.values()):
-        for k in ("AR_MSSD", "AR_MSPD"):
-            rows.append([k] + [_fmt(all_scores[lab]["bop19"][k]) for lab in labels])
+    rows.extend(bop_rows(all_scores))
     for k in ("matched", "missing", "extra"):
         rows.append([k] + [str(all_scores[lab]["counts"][k]) for lab in labels])
     return rows
@@ -186,3 +184,27 @@ def format_paired(tests: Mapping[str, dict]) -> str:
         out += fit_table(rows)
     out.append("significant: the interval excludes 0 (at this level); tie: it does not")
     return "\n".join(out)
+
+
+#: The BOP toolkit's figures (fractions, its own names) and how tables label them.
+BOP_ROWS = (
+    ("bop19", "bop19_average_recall_vsd", "AR_VSD (BOP19)"),
+    ("bop19", "bop19_average_recall_mssd", "AR_MSSD (BOP19)"),
+    ("bop19", "bop19_average_recall_mspd", "AR_MSPD (BOP19)"),
+    ("bop19", "bop19_average_recall", "AR (BOP19)"),
+    ("bop24", "bop24_mAP_mssd", "mAP_MSSD (BOP24)"),
+    ("bop24", "bop24_mAP_mssd_mm", "mAP_MSSD_mm (BOP24)"),
+    ("bop24", "bop24_mAP_mspd", "mAP_MSPD (BOP24)"),
+    ("bop24", "bop24_mAP", "mAP (BOP24)"),
+    ("bop24", "bop25_mAP", "mAP (BOP25)"),
+    ("bop24", "bop25_mAP_mm", "mAP_mm (BOP25)"),
+)
+
+
+def bop_rows(all_scores: Mapping[str, dict]) -> list[list[str]]:
+    rows = []
+    for entry, key, label in BOP_ROWS:
+        vals = [s.get(entry, {}).get(key) for s in all_scores.values()]
+        if any(v is not None for v in vals):
+            rows.append([label] + [_fmt(v, 4) for v in vals])
+    return rows

@@ -218,6 +218,7 @@ def _err(v, unit: str, nd: int = 1) -> str:
     return "-" if v is None else f"{v:.{nd}f}"
 
 
+#: The BOP figures shown (scores.json entry, key, label); values are fractions, as the toolkit's.
 def format_table(scores: dict) -> str:
     """A compact terminal table of one scores dict (fits 100 columns).
 
@@ -277,10 +278,10 @@ def format_table(scores: dict) -> str:
     adds = scores.get("add_or_add_s") or {}
     if adds.get("recall_0.1d") is not None:
         rows.append(("ADD(-S)", "", "", _fmt(adds["recall_0.1d"], 1), "", "", "", "", ""))
-    if "bop19" in scores:
-        b = scores["bop19"]
-        rows.append(("AR_MSSD (BOP19)", _fmt(b["AR_MSSD"]), "", "", "", "", "", "", ""))
-        rows.append(("AR_MSPD (BOP19)", _fmt(b["AR_MSPD"]), "", "", "", "", "", "", ""))
+    from u6d_bench.evaluation.compare import bop_rows
+
+    for label, value in bop_rows({"": scores}):
+        rows.append((label, value, "", "", "", "", "", "", ""))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     lines = ["  ".join(c.ljust(w) if i in (0, 8) else c.rjust(w) for i, (c, w) in
                        enumerate(zip(r, widths))).rstrip() for r in rows]

@@ -213,54 +213,56 @@ class MetricScore:
 
 @dataclass(frozen=True)
 class BopScores:
-    """BOP19's average recalls (percent) and the settings behind them (``scores.json`` ``bop19``).
+    """A BOP protocol's figures (``scores.json`` ``bop19`` or ``bop24``), as the toolkit names them.
 
     Attributes
     ----------
-    ar_mssd, ar_mspd, ar_mean : float
-        AR_MSSD, AR_MSPD and their mean (BOP19 also averages AR_VSD, not computed here).
-    recalls_mssd, recalls_mspd : dict[str, float]
-        Recall at each threshold (keys as written: ``"0.05"``, ``"5"``...).
-    mssd_thresholds, mspd_thresholds : list
-        MSSD thresholds x diameter; MSPD thresholds in px x image width / 640.
-    visib_gt_min : float
-    visibility_filter_applied : bool
-    visibility_known_for, valid_gt : int
-    note : str
+    protocol : str
+        ``bop19`` or ``bop24``.
+    script : str
+        The toolkit script it equals (``scripts/eval_bop19_pose.py``, ...).
+    toolkit_commit : str
+        The toolkit commit the conformance suite checks against.
+    figures : dict[str, float | None]
+        The script's headline numbers, fractions in [0, 1]: BOP19
+        ``bop19_average_recall_{vsd,mssd,mspd}``, ``bop19_average_recall``; BOP24
+        ``bop24_mAP_mssd``, ``bop24_mAP_mssd_mm``, ``bop24_mAP_mspd``, ``bop24_mAP``,
+        ``bop25_mAP``, ``bop25_mAP_mm``.
+    per_error : dict
+        Per error (``vsd``, ``mssd``, ...): recalls or APs per threshold, match counts,
+        ``per_object``.
+    other : dict
+        Everything else the protocol wrote (times, targets, ``valid_gt``, notes), kept.
     """
 
-    ar_mssd: float
-    ar_mspd: float
-    ar_mean: float
-    recalls_mssd: dict[str, float]
-    recalls_mspd: dict[str, float]
-    mssd_thresholds: list
-    mspd_thresholds: list
-    visib_gt_min: float
-    visibility_filter_applied: bool
-    visibility_known_for: int
-    valid_gt: int
-    note: str
+    protocol: str
+    script: str
+    toolkit_commit: str
+    figures: dict
+    per_error: dict
     other: dict = field(default_factory=dict)
 
-    #: JSON key -> field name, in the order written.
-    _FIELDS = (("AR_MSSD", "ar_mssd"), ("AR_MSPD", "ar_mspd"),
-               ("AR_mean_MSSD_MSPD", "ar_mean"), ("recalls_MSSD", "recalls_mssd"),
-               ("recalls_MSPD", "recalls_mspd"),
-               ("mssd_thresholds_x_diameter", "mssd_thresholds"),
-               ("mspd_thresholds_px_x_width_over_640", "mspd_thresholds"),
-               ("visib_gt_min", "visib_gt_min"),
-               ("visibility_filter_applied", "visibility_filter_applied"),
-               ("visibility_known_for", "visibility_known_for"), ("valid_gt", "valid_gt"),
-               ("note", "note"))
+    _HEAD = ("protocol", "script", "toolkit_commit")
 
     @classmethod
     def from_json(cls, d: Mapping) -> BopScores:
-        known, other = _split(d, tuple(k for k, _ in cls._FIELDS), "bop19")
-        return cls(**{f: known[k] for k, f in cls._FIELDS}, other=other)
+        known, rest = _split(d, cls._HEAD, "bop")
+        figures = {k: v for k, v in rest.items()
+                   if (k.startswith("bop19_average_recall") or "_mAP" in k)
+                   and not k.endswith("_time_per_image")}
+        return cls(**known, figures=figures, per_error=dict(rest.get("per_error", {})),
+                   other={k: v for k, v in rest.items() if k not in figures})
 
     def to_json(self) -> dict:
-        return {**{k: getattr(self, f) for k, f in self._FIELDS}, **self.other}
+        out = {k: getattr(self, k) for k in self._HEAD}
+        out.update(self.figures)
+        out.update(self.other)
+        return out
+
+    @property
+    def average_recall(self) -> float | None:
+        """BOP19's AR (the mean of AR_VSD, AR_MSSD and AR_MSPD; None without VSD)."""
+        return self.figures.get("bop19_average_recall")
 
 
 @dataclass(frozen=True)
@@ -321,8 +323,8 @@ class Scores:
         Per object of the split (``per_object`` in the JSON).
     metrics : dict[str, MetricScore]
         Per metric, by display name, in the order evaluated.
-    bop19 : BopScores or None
-        Present when BOP19's recalls were asked for.
+    bop19, bop24 : BopScores or None
+        Present when ``--bop19`` / ``--bop24`` was asked for.
     other : dict
         Top-level keys this version does not know.
 
@@ -363,6 +365,7 @@ class Scores:
     objects: dict[int, ObjectSummary]
     metrics: dict[str, MetricScore]
     bop19: BopScores | None = None
+    bop24: BopScores | None = None
     other: dict = field(default_factory=dict)
     #: Top-level key order of the dict this was read from (kept when writing it back).
     key_order: tuple[str, ...] = ()
@@ -381,6 +384,7 @@ class Scores:
                 raise U6DError(f"scores: not JSON ({e})") from None
         known, other = _split(data, cls._KEYS, "scores")
         bop = other.pop("bop19", None)
+        bop24 = other.pop("bop24", None)
         return cls(
             provenance=Provenance(**{k: known[k] for k in Provenance._KEYS}),
             counts=Counts.from_json(known["counts"]),
@@ -389,6 +393,7 @@ class Scores:
                      for o, v in known["per_object"].items()},
             metrics={m: MetricScore.from_json(m, v) for m, v in known["metrics"].items()},
             bop19=None if bop is None else BopScores.from_json(bop),
+            bop24=None if bop24 is None else BopScores.from_json(bop24),
             other=other,
             key_order=tuple(data),
         )
@@ -404,6 +409,8 @@ class Scores:
         }
         if self.bop19 is not None:
             out["bop19"] = self.bop19.to_json()
+        if self.bop24 is not None:
+            out["bop24"] = self.bop24.to_json()
         out.update(self.other)
         first = [k for k in self.key_order if k in out]
         return {**{k: out[k] for k in first}, **out}
