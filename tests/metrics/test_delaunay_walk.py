@@ -110,10 +110,10 @@ def test_walk_matches_brute_force_and_tree(shape, monkeypatch):
 def test_flat_point_sets_have_no_walk_graph():
     rng = np.random.default_rng(0)
     assert model_index(_flat(rng)).walk_graph is None
-    graph = model_index(_sphere(rng)).walk_graph
-    sites, ptr, nb, nbxyz = graph
-    assert len(ptr) == len(sites) + 1 and ptr[-1] == len(nb)
-    np.testing.assert_array_equal(nbxyz, sites[nb])
+    g = model_index(_sphere(rng)).walk_graph
+    assert g.n_walks == 1 and len(g.brute) == 0
+    assert len(g.ptr) == len(g.sites) + 1 and g.ptr[-1] == len(g.nb)
+    np.testing.assert_array_equal(g.nbxyz, g.sites[g.nb])
 
 
 @settings(max_examples=25, deadline=None)

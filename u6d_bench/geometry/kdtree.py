@@ -21,16 +21,13 @@ Two exact mechanisms answer a query:
 3. A *Delaunay walk* (:meth:`mean_nearest_distance`, ADD-S's default when numba is
    installed, see :mod:`u6d_bench.geometry.jit`). The distinct model points are
    tetrahedralised once (qhull). A point ``p`` is the nearest point to a query ``q``
-   exactly when no Delaunay neighbour of ``p`` is closer to ``q``: if ``q`` lies outside
-   ``p``'s Voronoi cell, the segment from ``p`` to ``q`` leaves the cell through a facet
-   shared with a neighbour ``p'``, and beyond that facet every point is closer to ``p'``.
-   So a walk that moves to a closer neighbour until none is closer ends at the exact
-   nearest point. ADD-S's queries (a rigidly moved copy of the model, in a spatially
-   coherent order) start each walk at the previous query's answer and need ~1.3 moves and
-   ~30 distance evaluations each: ~5x faster than the tree. Points that qhull sets aside
-   as near-duplicates get edges to their nearest neighbours (extra edges never change
-   the result); flat or collinear point sets, where no tetrahedralisation exists, use
-   the tree.
+   exactly when no Delaunay neighbour of ``p`` is closer to ``q``, so a walk that moves
+   to a closer neighbour until none is closer ends at the exact nearest point. ADD-S's
+   queries (a rigidly moved copy of the model, in a spatially coherent order) start each
+   walk at the previous query's answer and need ~1.3 moves and ~30 distance evaluations
+   each: ~5x faster than the tree. Near-duplicate points, which qhull cannot resolve,
+   are split into separate layers walked one after the other, and flat or collinear
+   point sets use the tree: see :mod:`u6d_bench.geometry.walk`.
 
 All give the exact Euclidean nearest distance (ties give the same distance); nothing is
 approximated. Distances are computed in float64.
@@ -47,6 +44,7 @@ import numpy as np
 
 from u6d_bench.errors import U6DError
 from u6d_bench.geometry.transforms import stacked_transform
+from u6d_bench.geometry.walk import WalkGraph, build_walk_graph
 
 #: Number of model indices kept (LRU); a test set has at most a few dozen objects.
 CACHE_SIZE = 128
@@ -54,8 +52,6 @@ CACHE_SIZE = 128
 GRID_CORNERS = 400_000
 #: The grid covers the bounding box grown by this fraction of its diagonal on each side.
 GRID_MARGIN = 0.15
-#: Extra Delaunay-walk edges of a point qhull left out (to its nearest neighbours).
-WALK_EXTRA_NEIGHBOURS = 4
 #: Tree queries are issued in batches of about this many points (bounded memory).
 QUERY_CHUNK = 2_000_000
 
@@ -125,17 +121,15 @@ class ModelIndex:
 
     # -------------------------------------------------------------- Delaunay walk
     @property
-    def walk_graph(self) -> tuple | None:
-        """(sites (S,3), ptr (S+1,), nb (E,), nbxyz (E,3)), or None.
+    def walk_graph(self) -> WalkGraph | None:
+        """The Delaunay walk's graph (:class:`~u6d_bench.geometry.walk.WalkGraph`), or None.
 
-        ``sites`` are the distinct points, ``ptr``/``nb`` their CSR adjacency and ``nbxyz``
-        ``sites[nb]``.
-
-        None when the points span no volume (flat or collinear), where walks cannot run.
+        None where walks cannot run (flat or collinear points, too many near-duplicate
+        layers; see :func:`~u6d_bench.geometry.walk.build_walk_graph`): the tree answers.
         """
         if self._walk is None:
-            self._walk = _walk_graph(self.points) or ()
-        return self._walk or None
+            self._walk = (build_walk_graph(self.points),)
+        return self._walk[0]
 
     def mean_nearest_distance(self, points: np.ndarray, A: np.ndarray, c: np.ndarray,
                               ) -> np.ndarray:
@@ -171,10 +165,10 @@ class ModelIndex:
         if graph is not None:
             from u6d_bench.geometry._walk_numba import mean_nearest_distance
 
-            sites, ptr, nb, nbxyz = graph
-            start = int(np.argmin(np.linalg.norm(sites - pts[0], axis=1)))  # any site is exact
+            g = graph
             with KERNEL_LOCK:
-                mean_nearest_distance(sites, ptr, nb, nbxyz, start, pts, A, c, out)
+                mean_nearest_distance(g.sites, g.ptr, g.nb, g.nbxyz, g.starts(pts[0]),
+                                      g.brute, pts, A, c, out)
             return out
         step = max(1, QUERY_CHUNK // len(pts))
         for s in range(0, len(A), step):
@@ -283,48 +277,6 @@ class ModelIndex:
         origin, cell = self.grid[0], self.grid[1]
         g = (np.asarray(queries, dtype=np.float64) - origin) / cell
         return self.nearest_distance_grid(g)
-
-
-def _walk_graph(points: np.ndarray) -> tuple | None:
-    """The Delaunay walk's graph of a point set (see :attr:`ModelIndex.walk_graph`)."""
-    from scipy.spatial import Delaunay, QhullError
-
-    sites = np.unique(points, axis=0)
-    n = len(sites)
-    if n < 5:
-        return None
-    centred = sites - sites.mean(axis=0)
-    sv = np.linalg.svd(centred, compute_uv=False)
-    if sv[-1] <= 1e-9 * sv[0]:
-        return None
-    try:
-        tri = Delaunay(sites)
-    except (QhullError, ValueError):
-        return None
-    indptr, nbrs = tri.vertex_neighbor_vertices
-    own = np.repeat(np.arange(n), np.diff(indptr))
-    src, dst = [own, nbrs], [nbrs, own]
-    # qhull leaves out points within its precision of another ("coplanar"); link them to
-    # their nearest neighbours so that walks can reach them.
-    left_out = np.unique(np.asarray(tri.coplanar, dtype=np.int64).reshape(-1, 3)[:, 0])
-    k = min(WALK_EXTRA_NEIGHBOURS, n - 1)
-    if len(left_out) and k:
-        from scipy.spatial import cKDTree
-
-        _, knn = cKDTree(sites).query(sites[left_out], k=k + 1)
-        knn = np.asarray(knn).reshape(-1)
-        lo = np.repeat(left_out, k + 1)
-        src += [lo, knn]
-        dst += [knn, lo]
-    src, dst = np.concatenate(src).astype(np.int64), np.concatenate(dst).astype(np.int64)
-    keep = src != dst
-    edge = np.unique(src[keep] * n + dst[keep])
-    src, dst = edge // n, edge % n
-    ptr = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(src, minlength=n), out=ptr[1:])
-    nb = dst.astype(np.int32)
-    nbxyz = np.ascontiguousarray(sites[nb])
-    return sites, ptr, nb, nbxyz
 
 
 def model_index(points: np.ndarray) -> ModelIndex:
