@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from u6d_bench.errors import U6DError
+from u6d_bench.geometry.transforms import ROTATION_MAX_DEVIATION
 
 _REDOWNLOAD = "re-download or re-extract that part of the dataset."
 
@@ -152,8 +153,9 @@ def png_size(path: Path) -> tuple[int, int] | None:
 
 
 #: GT rotations off by more than this (max |R^T R - I|) are rejected, not repaired; LM-O's
-#: own annotations reach 0.0094.
-ROTATION_REPAIR_TOL = 0.02
+#: own annotations reach 0.0094. The rule (shared with the result validator) is
+#: :func:`u6d_bench.geometry.transforms.read_rotation_rule`.
+ROTATION_REPAIR_TOL = ROTATION_MAX_DEVIATION
 #: below this a rotation is kept exactly as the file gives it (float32 storage is ~1e-7)
 ROTATION_EXACT_TOL = 1e-6
 
@@ -164,9 +166,11 @@ def as_rotations(
     """(N, 3, 3) float64 rotations and their orthonormality errors max |R^T R - I|, (N,).
 
     Errors up to :data:`ROTATION_REPAIR_TOL` are repaired (nearest rotation, SVD); beyond
-    that, or with det < 0 or non-finite entries: U6DError naming the file and object.
+    that, or with det <= 0 or non-finite entries (the shared rule,
+    :func:`~u6d_bench.geometry.transforms.read_rotation_rule`): U6DError naming the file
+    and object.
     """
-    from u6d_bench.geometry.transforms import orthonormalize
+    from u6d_bench.geometry.transforms import orthonormalize, read_rotation_rule
 
     R = np.asarray(R, dtype=np.float64)
     if R.ndim != 3 or R.shape[1:] != (3, 3):
@@ -174,7 +178,7 @@ def as_rotations(
     finite = np.isfinite(R).all(axis=(1, 2))
     err = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max(axis=(1, 2))
     det = np.linalg.det(R)
-    bad = ~finite | (err > ROTATION_REPAIR_TOL) | (det < 0)
+    bad = ~finite | read_rotation_rule(err, det)[0]
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
         raise U6DError(

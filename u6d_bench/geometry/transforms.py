@@ -150,6 +150,59 @@ def is_rotation(R: np.ndarray, tol: float = 1e-6) -> np.ndarray:
     return ok & finite
 
 
+#: The rule for rotations read from files (result files and dataset GT), in one place.
+#: Up to this deviation (max |R^T R - I|) a matrix is a rotation written with rounding
+#: (6 decimals, float32): accepted without a word.
+ROTATION_ROUNDING_TOL = 1e-5
+#: Up to this deviation a matrix is still a rotation by BOP's reading (BOP's own GT-derived
+#: files and LM-O's GT are off by up to ~1e-2): accepted with a warning that names the line
+#: and the deviation, and projected to the nearest rotation (SVD) for our metrics.
+#: Beyond it, or with det <= 0 (a reflection), it is not a rotation by any reading: refused.
+ROTATION_MAX_DEVIATION = 0.05
+
+
+def rotation_deviation(R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``max |R^T R - I|`` and ``det R`` of (n, 3, 3) matrices, by explicit formulas.
+
+    Elementwise over all rows (several times faster than batched matmul / det on the
+    10^6-row result files). Non-finite matrices give non-finite values.
+    """
+    R = np.asarray(R, dtype=np.float64)
+    c = [R[:, :, j] for j in range(3)]  # columns, each (n, 3)
+    err = np.zeros(len(R))
+    for i in range(3):
+        for j in range(i, 3):
+            d = np.einsum("ni,ni->n", c[i], c[j]) - (1.0 if i == j else 0.0)
+            np.maximum(err, np.abs(d), out=err)
+    bad = ~np.isfinite(R).all(axis=(1, 2))
+    err[bad] = np.inf
+    det = np.einsum("ni,ni->n", c[0], np.cross(c[1], c[2]))
+    return err, det
+
+
+def read_rotation_rule(deviation: np.ndarray, det: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Which read matrices are refused and which are accepted with a warning.
+
+    Parameters
+    ----------
+    deviation, det : (n,) float
+        From :func:`rotation_deviation`.
+
+    Returns
+    -------
+    refused : (n,) bool
+        Not a rotation by any reading: non-finite, ``deviation > ROTATION_MAX_DEVIATION``
+        or ``det <= 0``.
+    warned : (n,) bool
+        Accepted, but off by more than rounding (``ROTATION_ROUNDING_TOL``): say the line
+        and the deviation, and use :func:`orthonormalize`'d matrices.
+    """
+    with np.errstate(invalid="ignore"):
+        refused = ~np.isfinite(deviation) | (deviation > ROTATION_MAX_DEVIATION) | ~(det > 0)
+        warned = ~refused & (deviation > ROTATION_ROUNDING_TOL)
+    return refused, warned
+
+
 def orthonormalize(R: np.ndarray) -> np.ndarray:
     """Nearest proper rotation (Frobenius norm) via SVD, for (..., 3, 3)."""
     U, _, Vt = np.linalg.svd(np.asarray(R, dtype=np.float64))

@@ -36,6 +36,7 @@ def read_results(
         The file is invalid (first problem named, with its line).
     """
     report = validate_file(path, bundle=bundle)
+    _say_projected_rotations(path, report)
     if report.ok:
         return report.table
     first = report.errors[0]
@@ -57,3 +58,15 @@ def read_results(
         stacklevel=2,
     )
     return report.table
+
+
+def _say_projected_rotations(path, report) -> None:
+    """A repaired rotation is never silent: one warning with the count and the first line."""
+    hits = [w for w in report.warnings if w.kind == "rotation_projected"]
+    if hits:
+        warnings.warn(
+            f"{path}: {len(hits)} rotation(s) off orthonormal by more than rounding; "
+            f"first: line {hits[0].line}: {hits[0].message}",
+            U6DWarning,
+            stacklevel=3,
+        )

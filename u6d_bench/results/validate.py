@@ -11,13 +11,21 @@ from pathlib import Path
 
 import numpy as np
 
-from u6d_bench.geometry.transforms import orthonormality_error, orthonormalize
+from u6d_bench.geometry.transforms import (
+    ROTATION_MAX_DEVIATION,
+    ROTATION_ROUNDING_TOL,
+    orthonormality_error,
+    orthonormalize,
+    read_rotation_rule,
+    rotation_deviation,
+)
 from u6d_bench.records import ResultTable
 from u6d_bench.results.parse import HEADER, Parsed, parse_file
 from u6d_bench.results.problems import ERROR, WARNING, Problem, ValidationReport, shorten
 
-#: R is accepted as a rotation if ``max |R^T R - I| <= ROTATION_TOL`` and det > 0.
-ROTATION_TOL = 1e-3
+#: R is refused beyond this ``max |R^T R - I|`` (and with det <= 0); the rule and its
+#: warning threshold live in :mod:`u6d_bench.geometry.transforms`.
+ROTATION_TOL = ROTATION_MAX_DEVIATION
 #: Translations (mm) all below this look like metres.
 METRES_MAX_MM = 5.0
 #: ...when the split's objects are typically at least this far away (mm).
@@ -28,17 +36,9 @@ _MAX_ID = 2**53
 
 
 def rotation_checks(R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``max |R^T R - I|`` and ``det R`` of (n, 3, 3) matrices by explicit formulas
-    (elementwise over all rows: several times faster than batched matmul/det)."""
-    c = [R[:, :, j] for j in range(3)]  # columns, each (n, 3)
-    err = np.zeros(len(R))
-    for i in range(3):
-        for j in range(i, 3):
-            d = np.einsum("ni,ni->n", c[i], c[j]) - (1.0 if i == j else 0.0)
-            np.maximum(err, np.abs(d), out=err)
-    cross = np.cross(c[1], c[2])
-    det = np.einsum("ni,ni->n", c[0], cross)
-    return err, det
+    """``max |R^T R - I|`` and ``det R`` of (n, 3, 3) matrices
+    (:func:`~u6d_bench.geometry.transforms.rotation_deviation`)."""
+    return rotation_deviation(R)
 
 
 def _fmt(v: np.ndarray) -> str:
@@ -145,16 +145,23 @@ def check_rows(parsed: Parsed, bundle=None) -> tuple[np.ndarray, list[Problem], 
     Rz = np.where(finR[:, None, None], R, 0.0)
     with np.errstate(invalid="ignore", over="ignore"):
         err, det = rotation_checks(Rz)
-    not_rot = finR & (err > ROTATION_TOL)
+    refused, warned = read_rotation_rule(err, det)
+    not_rot = finR & refused & (err > ROTATION_TOL)
     _rows(p, not_rot, line, "R", v["R"],
           lambda i: f"R is not a rotation: |R^T R - I| reaches {err[i]:.3g} "
-          f"(at most {ROTATION_TOL:g} allowed)",
+          f"(at most {ROTATION_TOL:g} is read as a rounded rotation)",
           "write the 3x3 rotation row-major; orthonormalise it (SVD: U V^T) before writing.",
           "not_rotation")
-    refl = finR & ~not_rot & (det < 0)
-    _rows(p, refl, line, "R", v["R"], "R has determinant -1: a reflection, not a rotation",
+    refl = finR & refused & ~not_rot
+    _rows(p, refl, line, "R", v["R"],
+          lambda i: f"R has determinant {det[i]:+.3g}: a reflection, not a rotation",
           "fix the handedness (det must be +1); check for a transposed or mirrored axis.",
           "reflection")
+    _rows(p, finR & warned, line, "R", v["R"],
+          lambda i: f"R is off orthonormal by {err[i]:.2g} (|R^T R - I|; rounding stays "
+          f"below {ROTATION_ROUNDING_TOL:g}): scored as the nearest rotation (SVD)",
+          "write rotations with more digits, or orthonormalise them before writing.",
+          "rotation_projected", WARNING)
     valid &= finR & ~not_rot & ~refl
     t = v["t"]
     bad = ~np.isfinite(t).all(axis=1)

@@ -2,7 +2,9 @@
 
 Run from the repository root: ``python tests/data/bad_results/make_corpus.py``. Each file
 is a valid LM-O result file (scene 2, images 3 and 8, objects 1 and 11, GT poses from
-``tests/data/evaluation/scene_gt.json``) with one thing broken; EXPECTED.json names the
+``tests/data/evaluation/scene_gt.json``, rotations orthonormalised: LM-O's own are off by
+~3e-4, which the validator accepts with a warning, see ``lmo_gt_rotations.csv``) with one
+thing broken; EXPECTED.json names the
 finding it must produce (kind, line, severity, a piece of the message) and whether the
 file is accepted (no errors). ``bundle: true`` entries are checked against the LM-O test
 bundle (ids in the split).
@@ -16,14 +18,21 @@ import zipfile
 from io import BytesIO
 from pathlib import Path
 
+import numpy as np
+
 HERE = Path(__file__).resolve().parent
 GT = json.loads((HERE.parent / "evaluation" / "scene_gt.json").read_text())
 HEADER = "scene_id,im_id,obj_id,score,R,t,time"
 
 
+def nearest_rotation(R):
+    U, _, Vt = np.linalg.svd(np.reshape(R, (3, 3)))
+    return (U @ np.diag([1, 1, np.linalg.det(U @ Vt)]) @ Vt).ravel().tolist()
+
+
 def row(im, obj, score=0.9, time=0.25, R=None, t=None):
     g = next(g for g in GT[str(im)] if g["obj_id"] == obj)
-    R = g["cam_R_m2c"] if R is None else R
+    R = gt_R(im, obj) if R is None else R
     t = g["cam_t_m2c"] if t is None else t
     rs = R if isinstance(R, str) else " ".join(repr(float(x)) for x in R)
     ts = t if isinstance(t, str) else " ".join(repr(float(x)) for x in t)
@@ -38,8 +47,9 @@ def text(rows, header=HEADER):
     return "\n".join(([header] if header is not None else []) + rows) + "\n"
 
 
-def gt_R(im, obj):
-    return next(g for g in GT[str(im)] if g["obj_id"] == obj)["cam_R_m2c"]
+def gt_R(im, obj, raw=False):
+    R = next(g for g in GT[str(im)] if g["obj_id"] == obj)["cam_R_m2c"]
+    return R if raw else nearest_rotation(R)
 
 
 def gt_t(im, obj):
@@ -92,8 +102,16 @@ def build():
     case("rotation_8_numbers.csv", text(r), "R_count", 4,
          "R must be 9 space-separated numbers")
     r = b.copy()
-    r[2] = row(8, 1, R=[1.01 * x for x in gt_R(8, 1)])
+    r[2] = row(8, 1, R=[1.03 * x for x in gt_R(8, 1)])  # |R^T R - I| = 0.061 > 0.05
     case("not_a_rotation.csv", text(r), "not_rotation", 4, "R is not a rotation")
+    r = b.copy()
+    r[1] = row(3, 11, R=[1.004 * x for x in gt_R(3, 11)])  # 0.008: a rounded rotation
+    case("rotation_off_8e-3.csv", text(r), "rotation_projected", 3,
+         "R is off orthonormal by 0.008", severity="warning")
+    r = [row(im, o, s, R=gt_R(im, o, raw=True))
+         for im, o, s in ((3, 1, 0.9), (3, 11, 0.8), (8, 1, 0.7), (8, 11, 0.6))]
+    case("lmo_gt_rotations.csv", text(r), "rotation_projected", 2,
+         "R is off orthonormal by 0.00029", severity="warning")
     r = b.copy()
     r[0] = row(3, 1, R=[-x for x in gt_R(3, 1)])
     case("reflection.csv", text(r), "reflection", 2, "determinant -1")
