@@ -76,6 +76,15 @@ def _near_dups(eps):
     return make
 
 
+def _clusters(rng, n, k):
+    return np.repeat(_rand(rng, n), k, 0) + rng.normal(size=(n * k, 3)) * 1e-11
+
+
+def _twins(rng, k):
+    s = _rand(rng)
+    return np.concatenate([s, s[:k] + 1e-12])
+
+
 def _lattice(rng, n=7, size=0.1):
     ax = np.linspace(-size / 2, size / 2, n)
     return np.stack(np.meshgrid(ax, ax, ax, indexing="ij"), -1).reshape(-1, 3)
@@ -91,10 +100,13 @@ POINT_SETS = {
     "LM-O glue": lambda rng: load_points("lmo_obj_000011_glue")[::3],
     "exact duplicates": lambda rng: np.repeat(_rand(rng, 150), 3, axis=0),
     "issue 12 (1 ulp twins)": _issue_12,
+    "near duplicates 1e-15 m": _near_dups(1e-15),
     "near duplicates 1e-12 m": _near_dups(1e-12),
     "near duplicates 1e-9 m": _near_dups(1e-9),
     "near duplicates 1e-6 m": _near_dups(1e-6),
-    "clusters of 3": lambda rng: np.repeat(_rand(rng, 100), 3, 0) + rng.normal(size=(300, 3)) * 1e-11,
+    "clusters of 3": lambda rng: _clusters(rng, 100, 3),
+    "clusters of 8 (tree)": lambda rng: _clusters(rng, 40, 8),
+    "three near twins (brute layer)": lambda rng: _twins(rng, 3),
     "coplanar": lambda rng: np.c_[_rand(rng)[:, :2], np.zeros(300)],
     "collinear": lambda rng: np.outer(rng.uniform(-0.05, 0.05, 200), [0.6, 0.0, 0.8]),
     "plate and apex": lambda rng: np.vstack([np.c_[_rand(rng)[:, :2], np.zeros(300)],
@@ -227,18 +239,18 @@ def check_point_metrics(pts, P, spec_names=("none", "C2", "C-inf", "D-inf", "sph
     rows = np.arange(len(R_e)) if brute_rows is None else brute_rows
     Q = tuple(p[rows] for p in P)
 
-    def agree(name, got_c, got_n, brute=None, brute_tol=None, upper=False):
-        np.testing.assert_allclose(got_c, got_n, rtol=RTOL, atol=atol, err_msg=f"{name}: numba/numpy")
-        if brute is None:
-            return
+    def agree(name, got_c, got_n, brute, brute_tol=None, upper=False):
+        np.testing.assert_allclose(got_c, got_n, rtol=RTOL, atol=atol,
+                                   err_msg=f"{name}: numba/numpy")
         tol = atol + RTOL * np.abs(brute) if brute_tol is None else brute_tol
         for label, got in (("numba", got_c[rows]), ("numpy", got_n[rows])):
             if upper:  # brute is a sampled / local-search upper bound of an exact minimum
                 assert (got <= brute + tol).all(), f"{name} {label}: above the brute force"
-                assert (got >= brute - brute_tol_low(brute, scale)).all(), f"{name} {label}: far below"
+                low = brute - brute_tol_low(brute, scale)
+                assert (got >= low).all(), f"{name} {label}: far below the brute force"
             else:
-                np.testing.assert_allclose(got, brute, rtol=0, atol=tol.max() if np.ndim(tol) else tol,
-                                           err_msg=f"{name} {label}: vs brute force")
+                err = np.abs(got - brute)
+                assert (err <= tol).all(), f"{name} {label}: off the brute force by {err.max()}"
 
     agree("add", *both(add, *P, pts), b_add(*Q, pts))
     agree("add_s", *both(add_s, *P, pts), b_add_s(*Q, pts))
@@ -269,9 +281,9 @@ def check_point_metrics(pts, P, spec_names=("none", "C2", "C-inf", "D-inf", "sph
         # The continuous cases' brute forces are slow: two poses.
         rows, Q = rows[:2], tuple(q[:2] for q in Q)
         if spec.case == 3:
-            ref_mean = np.array([ref_axis_min(*(q[i] for q in Q), pts, spec) for i in range(len(rows))])
-            ref_max = np.array([ref_axis_min(*(q[i] for q in Q), pts, spec, reduce=np.max)
-                                for i in range(len(rows))])
+            one = [tuple(q[i] for q in Q) for i in range(len(rows))]
+            ref_mean = np.array([ref_axis_min(*p, pts, spec) for p in one])
+            ref_max = np.array([ref_axis_min(*p, pts, spec, reduce=np.max) for p in one])
             tol = 1e-9 * float(np.linalg.norm(pts - pts.mean(0), axis=1).max()) + atol
             agree(f"iadd {sname}", *both(iadd, *P, pts, spec), ref_mean, brute_tol=tol, upper=True)
             agree(f"mssd exact {sname}", *both(mssd, *P, pts, spec, mode="exact"), ref_max,
@@ -368,3 +380,25 @@ def test_auto_mode_at_compiled_sizes(spec_name, glue):
             assert (auto[rows] >= brute - 1e-9 * 0.1).all()
         else:
             np.testing.assert_allclose(auto[rows], brute, rtol=RTOL, atol=ATOL, err_msg=name)
+
+
+def test_walk_graph_layers_cover_every_distinct_point():
+    """The layered graph's walked sites and brute-force points are the distinct points."""
+    from u6d_bench.geometry.walk import build_walk_graph
+
+    rng = np.random.default_rng(5)
+    for name in ("issue 12 (1 ulp twins)", "clusters of 3", "three near twins (brute layer)",
+                 "near duplicates 1e-9 m", "random"):
+        pts = POINT_SETS[name](rng)
+        g = build_walk_graph(pts)
+        assert g is not None, name
+        got = np.concatenate([g.sites, g.brute])
+        np.testing.assert_array_equal(np.unique(got, axis=0), np.unique(pts, axis=0))
+        assert len(got) == len(np.unique(pts, axis=0))
+        layer = np.repeat(np.arange(g.n_walks), np.diff(g.layer_ptr))
+        src = np.repeat(np.arange(len(g.sites)), np.diff(g.ptr))
+        assert (layer[src] == layer[g.nb]).all()  # edges stay inside a layer
+    assert build_walk_graph(POINT_SETS["clusters of 8 (tree)"](rng)) is None
+    assert build_walk_graph(POINT_SETS["three near twins (brute layer)"](rng)).brute.shape == (3, 3)
+    for flat in ("coplanar", "collinear", "single point"):
+        assert build_walk_graph(POINT_SETS[flat](rng)) is None

@@ -67,24 +67,18 @@ def mean_nearest_distance(sites, ptr, nb, nbxyz, starts, brute, pts, A, c,
     N = pts.shape[0]
     W = starts.shape[0]
     M = brute.shape[0]
-    single = W == 1 and M == 0
     for b in prange(B):
         a00, a01, a02 = A[b, 0, 0], A[b, 0, 1], A[b, 0, 2]
         a10, a11, a12 = A[b, 1, 0], A[b, 1, 1], A[b, 1, 2]
         a20, a21, a22 = A[b, 2, 0], A[b, 2, 1], A[b, 2, 2]
         c0, c1, c2 = c[b, 0], c[b, 1], c[b, 2]
         cur = starts.copy()
-        s0 = starts[0]
         total = 0.0
         for i in range(N):
             x0, x1, x2 = pts[i, 0], pts[i, 1], pts[i, 2]
             q0 = a00 * x0 + a01 * x1 + a02 * x2 + c0
             q1 = a10 * x0 + a11 * x1 + a12 * x2 + c1
             q2 = a20 * x0 + a21 * x1 + a22 * x2 + c2
-            if single:  # one separated layer (the usual case): no bookkeeping
-                s0, nearest = _walk(sites, ptr, nb, nbxyz, s0, q0, q1, q2)
-                total += np.sqrt(nearest)
-                continue
             nearest = np.inf
             for w in range(W):
                 s, best = _walk(sites, ptr, nb, nbxyz, cur[w], q0, q1, q2)
@@ -99,4 +93,30 @@ def mean_nearest_distance(sites, ptr, nb, nbxyz, starts, brute, pts, A, c,
                 if dd < nearest:
                     nearest = dd
             total += np.sqrt(nearest)
+        out[b] = total / N
+
+
+@njit_cached(parallel=True)
+def mean_nearest_distance_one_layer(sites, ptr, nb, nbxyz, start, pts, A, c,
+                                    out):  # pragma: no cover
+    """:func:`mean_nearest_distance` for the usual graph: one layer, no brute-force points.
+
+    ``start`` is that layer's first site (an int); no per-pose bookkeeping.
+    """
+    B = A.shape[0]
+    N = pts.shape[0]
+    for b in prange(B):
+        a00, a01, a02 = A[b, 0, 0], A[b, 0, 1], A[b, 0, 2]
+        a10, a11, a12 = A[b, 1, 0], A[b, 1, 1], A[b, 1, 2]
+        a20, a21, a22 = A[b, 2, 0], A[b, 2, 1], A[b, 2, 2]
+        c0, c1, c2 = c[b, 0], c[b, 1], c[b, 2]
+        cur = start
+        total = 0.0
+        for i in range(N):
+            x0, x1, x2 = pts[i, 0], pts[i, 1], pts[i, 2]
+            q0 = a00 * x0 + a01 * x1 + a02 * x2 + c0
+            q1 = a10 * x0 + a11 * x1 + a12 * x2 + c1
+            q2 = a20 * x0 + a21 * x1 + a22 * x2 + c2
+            cur, best = _walk(sites, ptr, nb, nbxyz, cur, q0, q1, q2)
+            total += np.sqrt(best)
         out[b] = total / N

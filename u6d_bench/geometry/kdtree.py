@@ -163,12 +163,17 @@ class ModelIndex:
             return out
         graph = self.walk_graph if use_numba(len(A) * len(pts)) else None
         if graph is not None:
-            from u6d_bench.geometry._walk_numba import mean_nearest_distance
+            from u6d_bench.geometry import _walk_numba as kern
 
             g = graph
+            starts = g.starts(pts[0])  # any site is exact; this one is close
             with KERNEL_LOCK:
-                mean_nearest_distance(g.sites, g.ptr, g.nb, g.nbxyz, g.starts(pts[0]),
-                                      g.brute, pts, A, c, out)
+                if g.n_walks == 1 and len(g.brute) == 0:  # the usual graph
+                    kern.mean_nearest_distance_one_layer(g.sites, g.ptr, g.nb, g.nbxyz,
+                                                         int(starts[0]), pts, A, c, out)
+                else:
+                    kern.mean_nearest_distance(g.sites, g.ptr, g.nb, g.nbxyz, starts,
+                                               g.brute, pts, A, c, out)
             return out
         step = max(1, QUERY_CHUNK // len(pts))
         for s in range(0, len(A), step):

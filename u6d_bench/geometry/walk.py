@@ -193,7 +193,7 @@ def build_walk_graph(points: np.ndarray) -> WalkGraph | None:
                 todo.insert(0, ids[left_out])
         if sum(len(b) for b in brute) > BRUTE_MAX:
             return None
-    return _assemble(sites, walks, brute)
+    return _assemble(sites, walks, brute) if walks else None
 
 
 def _assemble(sites, walks, brute) -> WalkGraph:
