@@ -71,7 +71,8 @@ def stack(settings, bundle_path):
     migrate.upgrade(engine, lock_dir=settings.data_dir)
     sm = make_sessionmaker(engine)
     with sm() as s:
-        repo.add_split(s, settings.bundle_dir, bundle_path)
+        # the tests submit freely: lift the hidden-GT quota (test_lb_attacks tests it)
+        repo.add_split(s, settings.bundle_dir, bundle_path).quota_per_day = 10**6
         s.commit()
     app = app_module.create_app(settings, engine=engine)
     yield app, engine, sm
@@ -129,7 +130,7 @@ def live(request, tmp_path_factory, bundle_path):
     migrate.upgrade(engine, lock_dir=st.data_dir)
     sm = make_sessionmaker(engine)
     with sm() as s:
-        repo.add_split(s, st.bundle_dir, bundle_path)
+        repo.add_split(s, st.bundle_dir, bundle_path).quota_per_day = 10**6
         s.commit()
 
     def team(name):

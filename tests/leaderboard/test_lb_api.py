@@ -26,7 +26,7 @@ def upload(client, headers, path, *, split="tiny", method="m", **fields):
         )
 
 
-def test_submit_score_rank(client, make_team, run_worker, bundle, tmp_path, settings):
+def test_submit_score_rank(client, make_team, run_worker, bundle, tmp_path, settings, stack):
     h, _ = make_team("alpha")
     good = lb_helpers.results_csv(bundle, tmp_path / "good.csv", noise_mm=1.0)
     bad = lb_helpers.results_csv(bundle, tmp_path / "worse.csv", noise_mm=15.0, seed=1)
@@ -58,16 +58,24 @@ def test_submit_score_rank(client, make_team, run_worker, bundle, tmp_path, sett
     assert client.get("/api/v1/splits/tiny/leaderboard?sort=nope").status_code == 422
     # the stored scores are exactly what u6d-eval computes (server paths replaced by names)
     from u6d_bench.evaluation import score_results
-    from u6d_bench.leaderboard.scoring import redact
+    from u6d_bench.leaderboard.scoring import coarsen, redact
+    from u6d_bench.leaderboard.storage.models import Split
     from u6d_bench.leaderboard.worker import _json_default, _sanitize
 
     full = client.get(f"/api/v1/submissions/{s1['id']}/scores").json()
     expected = _sanitize(json.loads(json.dumps(redact(score_results(stored, bundle),
                                                       "good.csv"), default=_json_default)))
+    # the split's GT is hidden (the default): AUCs rounded, counts, no errors
+    assert full == coarsen(expected) and "median_error" not in json.dumps(full)
+    with stack[2]() as s:  # a split whose GT is public shows u6d-eval's numbers unchanged
+        s.query(Split).update({"gt_hidden": False})
+        s.commit()
+    full = client.get(f"/api/v1/submissions/{s1['id']}/scores").json()
     assert full == expected
     assert full["results"]["path"] == "good.csv" and str(settings.data_dir) not in json.dumps(full)
-    assert a["scores"]["iadd"] == pytest.approx(full["metrics"]["IADD"]["auc_pooled"])
-    assert a["scores"]["adds"] == pytest.approx(full["metrics"]["ADD-S"]["auc_pooled"])
+    # `a` was read while the GT was hidden: rounded to 0.01
+    assert a["scores"]["iadd"] == round(full["metrics"]["IADD"]["auc_pooled"], 2)
+    assert a["scores"]["adds"] == round(full["metrics"]["ADD-S"]["auc_pooled"], 2)
     # HTML pages
     page = client.get("/splits/tiny").text
     assert page.index("precise") < page.index("sloppy")
@@ -80,7 +88,7 @@ def test_submit_score_rank(client, make_team, run_worker, bundle, tmp_path, sett
     assert png.content[:8] == b"\x89PNG\r\n\x1a\n"
     cmp_ = client.get(f"/api/v1/compare?a={s1['id']}&b={b['id']}").json()
     assert cmp_["metrics"]["iadd"]["diff"] == pytest.approx(
-        b["scores"]["iadd"] - a["scores"]["iadd"])
+        b["scores"]["iadd"] - a["scores"]["iadd"], abs=0.011)
     assert {r["obj_id"] for r in cmp_["per_object"]} == {1, 2}
     cp = client.get(f"/compare?a={s1['id']}&b={b['id']}")
     assert cp.status_code == 200 and "precise" in cp.text and "sloppy" in cp.text
@@ -326,6 +334,13 @@ def test_web_forms_need_csrf_and_login(client, make_team, bundle, tmp_path):
         r = client.post("/submit", data={"split": "tiny", "method": "web", "csrf": "x"},
                         files=files)
     assert r.status_code == 403
+    # the field of the login form (before the session existed) is refused: CSRF is bound
+    # to the session
+    with open(f, "rb") as fh:
+        r = client.post("/submit", data={"split": "tiny", "method": "web", "csrf": csrf},
+                        files={"file": ("a.csv", fh, "text/csv")}, follow_redirects=False)
+    assert r.status_code == 403
+    csrf = re.search(r'name="csrf" value="([^"]+)"', client.get("/submit").text).group(1)
     with open(f, "rb") as fh:
         r = client.post("/submit", data={"split": "tiny", "method": "web", "csrf": csrf},
                         files={"file": ("a.csv", fh, "text/csv")}, follow_redirects=False)
@@ -404,7 +419,7 @@ def test_migrations_match_models(stack):
     from u6d_bench.leaderboard.storage.models import Base
 
     engine = stack[1]
-    assert migrate.current_revision(engine) == "0002"
+    assert migrate.current_revision(engine) == "0003"
     with engine.connect() as conn:
         diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)
     assert diff == []

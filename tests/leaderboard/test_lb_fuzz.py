@@ -29,6 +29,7 @@ def fuzz_app(tmp_path_factory, bundle_path, bundle):
 
     tmp = tmp_path_factory.mktemp("fuzz")
     st = make_settings(tmp / "data", None, secret=b"fuzz", rate_per_minute=10**6,
+                       anon_rate_per_minute=10**6, anon_burst=10**6,
                        rate_burst=10**6)
     engine = make_engine(st.database_url)
     app = app_module.create_app(st, engine=engine)

@@ -122,11 +122,30 @@ def serve(data_dir, db_url, host, port, max_upload_mb, rate_per_minute, public_u
             os.environ["U6D_LEADERBOARD_PUBLIC_URL"] = public_url
         uvicorn.run("u6d_bench.leaderboard.app:app_from_env", factory=True, host=host,
                     port=port, workers=web_workers, proxy_headers=proxy_headers,
-                    forwarded_allow_ips=forwarded_allow_ips, log_level="info")
+                    forwarded_allow_ips=forwarded_allow_ips, log_level="info",
+                    timeout_graceful_shutdown=GRACEFUL_S)
         return
     app = app_module.create_app(settings, engine=engine, migrate_db=False)
     uvicorn.run(app, host=host, port=port, proxy_headers=proxy_headers,
-                forwarded_allow_ips=forwarded_allow_ips, log_level="info")
+                forwarded_allow_ips=forwarded_allow_ips, log_level="info",
+                timeout_graceful_shutdown=GRACEFUL_S)
+    _exit_now()
+
+
+#: seconds uvicorn waits for requests in flight after SIGTERM before cancelling them
+GRACEFUL_S = 10
+
+
+def _exit_now() -> None:
+    """Leave at once once uvicorn has shut down: a request handler still running in a
+    worker thread (validating a large upload) must not keep a stopped server alive. The
+    database is transactional and uploads are written atomically, so nothing is lost."""
+    import os
+    import sys
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 @main.command()
@@ -177,9 +196,17 @@ def worker(data_dir, db_url, once, max_jobs, poll_s, lease_s, max_attempts, scor
 @click.argument("bundle", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.option("--name", default=None, help="Split name (default: the bundle's own).")
 @click.option("--replace", is_flag=True, help="Replace the bundle of an existing split.")
+@click.option("--quota-per-day", type=click.IntRange(min=0), default=None,
+              help="Submissions per team per 24 h on this split (default: 5).")
+@click.option("--public-gt", is_flag=True,
+              help="The split's GT is public: no quota, scores at full precision.")
 @friendly_errors
-def add_split(data_dir, db_url, bundle, name, replace):
-    """Register a bundle (its GT stays on the server and is never served)."""
+def add_split(data_dir, db_url, bundle, name, replace, quota_per_day, public_gt):
+    """Register a bundle (its GT stays on the server and is never served).
+
+    Its GT counts as hidden (unless --public-gt): each team gets --quota-per-day scored
+    submissions per 24 h and the scores API gives AUCs rounded to 0.01 and counts only.
+    """
     _need_stack()
     from u6d_bench.leaderboard.storage import make_sessionmaker
     from u6d_bench.leaderboard.storage import repository as repo
@@ -188,6 +215,9 @@ def add_split(data_dir, db_url, bundle, name, replace):
     engine = _engine(settings)
     with make_sessionmaker(engine)() as session:
         split = repo.add_split(session, settings.bundle_dir, bundle, name=name, replace=replace)
+        split.gt_hidden = not public_gt
+        if quota_per_day is not None:
+            split.quota_per_day = quota_per_day
         session.commit()
         click.echo(f"split {split.name!r} -> bundle {split.bundle_sha256[:12]}")
 
@@ -195,9 +225,11 @@ def add_split(data_dir, db_url, bundle, name, replace):
 @main.command("add-team")
 @common
 @click.argument("name")
-@click.option("--new-token", is_flag=True, help="Issue another token for an existing team.")
+@click.option("--new-token", is_flag=True,
+              help="Issue a new token for an existing team; its old tokens are revoked.")
+@click.option("--keep-old", is_flag=True, help="With --new-token: keep the old tokens.")
 @friendly_errors
-def add_team(data_dir, db_url, name, new_token):
+def add_team(data_dir, db_url, name, new_token, keep_old):
     """Create a team and print its API token (shown once; only its hash is stored)."""
     _need_stack()
     from u6d_bench.leaderboard.storage import make_sessionmaker
@@ -211,10 +243,40 @@ def add_team(data_dir, db_url, name, new_token):
             if team is None:
                 raise U6DError(f"no team {name!r}", hint="create it without --new-token")
             token = repo.issue_token(session, team)
+            if not keep_old:
+                keep = repo.authenticate(session, token)
+                n = repo.revoke_tokens(session, team, keep_id=keep.id)
+                click.echo(f"revoked {n} old token(s) of {name!r}", err=True)
         else:
             team, token = repo.create_team(session, name)
         session.commit()
     click.echo(token)
+
+
+@main.command("revoke-token")
+@common
+@click.argument("team_name")
+@click.option("--prefix", default=None,
+              help="Revoke only the token starting with this (e.g. u6d_AbCdEf); default all.")
+@friendly_errors
+def revoke_token(data_dir, db_url, team_name, prefix):
+    """Revoke a team's API tokens (and end the web sessions logged in with them)."""
+    _need_stack()
+    from u6d_bench.leaderboard.storage import make_sessionmaker
+    from u6d_bench.leaderboard.storage import repository as repo
+
+    settings = _settings(data_dir, db_url)
+    engine = _engine(settings)
+    with make_sessionmaker(engine)() as session:
+        team = repo.get_team(session, team_name)
+        if team is None:
+            raise U6DError(f"no team {team_name!r}", hint="check the name (add-team made it)")
+        n = repo.revoke_tokens(session, team, prefix=prefix)
+        session.commit()
+    if n == 0:
+        raise U6DError(f"no active token of {team_name!r}"
+                       + (f" starts with {prefix!r}" if prefix else ""))
+    click.echo(f"revoked {n} token(s) of {team_name!r}")
 
 
 if __name__ == "__main__":

@@ -39,7 +39,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from u6d_bench import __version__
 from u6d_bench.errors import U6DError
-from u6d_bench.leaderboard import charts, migrate, scoring, security
+from u6d_bench.leaderboard import charts, migrate, scoring, security, service
 from u6d_bench.leaderboard.config import Settings
 from u6d_bench.leaderboard.storage import BlobStore, make_engine, make_sessionmaker
 from u6d_bench.leaderboard.storage import repository as repo
@@ -97,6 +97,8 @@ class SubmissionOut(BaseModel):
     rank: int | None = Field(None, description="public rank on the split (by IADD AUC)")
     own: bool = Field(description="the caller's team owns it")
     duplicate: bool = Field(False, description="this exact file was already submitted")
+    old_bundle: bool = Field(False, description="scored against a bundle the split has since "
+                             "replaced (add-split --replace): not ranked")
     url: str
 
 
@@ -239,6 +241,40 @@ async def _too_large(send, max_bytes):
     await send({"type": "http.response.body", "body": body})
 
 
+class GateMiddleware:
+    """Decide what may be refused before a single byte of the body is read.
+
+    ``gate(method, path, query, headers, client)`` runs in a worker thread (it queries the
+    database) and returns None to let the request through or ``(status, detail, headers)``
+    to answer at once: an upload without a valid token, over its rate limit or over the
+    split's quota (``?split=`` in the URL), or a request without a token over its client
+    address's budget.
+    """
+
+    def __init__(self, app, gate) -> None:
+        self.app, self.gate = app, gate
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        import anyio
+
+        client = (scope.get("client") or ("", 0))[0]
+        verdict = await anyio.to_thread.run_sync(
+            self.gate, scope["method"], scope.get("path", ""),
+            scope.get("query_string", b"").decode("latin-1"), scope.get("headers", []),
+            client)
+        if verdict is None:
+            return await self.app(scope, receive, send)
+        status, detail, extra = verdict
+        body = json.dumps({"detail": detail}).encode()
+        headers = [(b"content-type", b"application/json"),
+                   (b"content-length", str(len(body)).encode()), (b"connection", b"close")]
+        headers += [(k.lower().encode(), str(v).encode()) for k, v in (extra or {}).items()]
+        await send({"type": "http.response.start", "status": status, "headers": headers})
+        await send({"type": "http.response.body", "body": body})
+
+
 class SecurityHeadersMiddleware:
     """Headers that keep pages from being framed, sniffed or running injected script."""
 
@@ -262,10 +298,7 @@ class SecurityHeadersMiddleware:
             if msg["type"] == "http.response.start":
                 headers = list(msg.get("headers", []))
                 ctype = next((v for k, v in headers if k == b"content-type"), b"")
-                path = scope.get("path", "")
-                if path in ("/docs", "/redoc"):
-                    pass  # the Swagger UI loads its own CDN assets
-                elif ctype.startswith(b"text/html"):
+                if ctype.startswith(b"text/html"):
                     headers.append((b"content-security-policy", self.CSP_HTML))
                 else:
                     headers.append((b"content-security-policy", self.CSP_OTHER))
@@ -282,7 +315,7 @@ _CTRL = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]")
 def clean_text(s: str | None, max_len: int, *, one_line: bool = True) -> str:
     """Strip control characters (and newlines for one-line fields); cap the length."""
     s = unicodedata.normalize("NFC", s or "")
-    s = _CTRL.sub("", s)
+    s = security.strip_bidi(_CTRL.sub("", s))
     if one_line:
         s = " ".join(s.split())
     return s.strip()[:max_len]
@@ -325,8 +358,10 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
         migrate.upgrade(engine, lock_dir=settings.data_dir)
     SessionLocal = make_sessionmaker(engine)
     blobs = BlobStore(settings.blob_dir)
-    _clean_spool(settings.tmp_dir)
+    # an upload takes at most upload_timeout_s: anything older is a crashed request's
+    _clean_spool(settings.tmp_dir, max_age_s=2 * settings.upload_timeout_s + 60)
     limiter = security.RateLimiter(settings.rate_per_minute, settings.rate_burst)
+    anon_limiter = security.RateLimiter(settings.anon_rate_per_minute, settings.anon_burst)
     templates = jinja2.Environment(
         loader=jinja2.FileSystemLoader(str(HERE / "templates")),
         autoescape=True,  # every user string is escaped in HTML
@@ -345,10 +380,14 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
             "`u6d-eval` scores them, and browse the ranking. Authenticate with "
             "`Authorization: Bearer <token>` (`u6d-leaderboard add-team` prints one)."
         ),
+        # no interactive /docs or /redoc: they load JavaScript from a CDN, which neither the
+        # strict CSP nor an offline deployment allows; /openapi.json is the reference
+        docs_url=None, redoc_url=None,
     )
     app.state.settings = settings
     app.state.engine = engine
     app.state.sessionmaker = SessionLocal
+    app.add_middleware(GateMiddleware, gate=lambda *a: gate(*a))
     app.add_middleware(SecurityHeadersMiddleware)
     # the multipart overhead is small; allow 1 MB on top of the file limit for form fields
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_upload_bytes + (1 << 20))
@@ -370,8 +409,60 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
                 headers={"Retry-After": str(max(1, math.ceil(wait)))},
             )
 
+    def gate(method: str, path: str, query: str, headers, client: str):
+        """See :class:`GateMiddleware`."""
+        from urllib.parse import parse_qs
+
+        from starlette.requests import cookie_parser
+
+        auth = cookie = ""
+        for k, v in headers:
+            if k == b"authorization":
+                auth = v.decode("latin-1")
+            elif k == b"cookie":
+                cookie = v.decode("latin-1")
+        session_cookie = cookie_parser(cookie).get(SESSION_COOKIE) if cookie else None
+        upload = method == "POST" and path in ("/api/v1/submissions", "/submit")
+        if not upload:
+            if auth or session_cookie:
+                return None  # per-token limits apply in the routes
+            cost = settings.chart_cost if path.endswith((".svg", ".png")) else 1.0
+            wait = anon_limiter.hit(("addr", client), cost)
+            if wait:
+                return (429, "rate limit: too many requests from this address without a "
+                        "token; log in or wait", {"Retry-After": max(1, math.ceil(wait))})
+            return None
+        with SessionLocal() as session:
+            rec = None
+            if path == "/submit":
+                rec = repo.token_of_web_session(
+                    session, security.session_id(settings.secret, session_cookie),
+                    SESSION_MAX_AGE_S)
+                if rec is None:
+                    return (401, "log in first (with your team's API token)", None)
+            else:
+                scheme, _, cred = auth.partition(" ")
+                rec = repo.authenticate(session, cred.strip()) if scheme.lower() == "bearer" \
+                    else None
+                if rec is None:
+                    return (401, "this needs a valid API token: Authorization: Bearer <token>",
+                            {"WWW-Authenticate": "Bearer"})
+            wait = limiter.hit(rec.id)
+            if wait:
+                return (429, f"rate limit: at most {settings.rate_per_minute} requests a "
+                        "minute per token", {"Retry-After": max(1, math.ceil(wait))})
+            name = (parse_qs(query).get("split") or [""])[0]
+            split = repo.get_split(session, name) if name else None
+            if split is not None:
+                try:
+                    service.check_quota(session, split, rec.team_id, settings.quota_per_day)
+                except service.QuotaExceeded as e:
+                    return (429, str(e), {"Retry-After": math.ceil(e.retry_after_s)})
+        return None
+
     def api_viewer(
-        session: DB, creds: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]
+        request: Request, session: DB,
+        creds: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]
     ) -> ApiToken | None:
         if creds is None:
             return None
@@ -379,7 +470,8 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
         if rec is None:
             raise HTTPException(401, "invalid or revoked token",
                                 headers={"WWW-Authenticate": "Bearer"})
-        _rate(rec)
+        if not _gated(request):
+            _rate(rec)
         return rec
 
     def api_token(rec: Annotated[ApiToken | None, Depends(api_viewer)]) -> ApiToken:
@@ -391,11 +483,16 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
     Viewer = Annotated[ApiToken | None, Depends(api_viewer)]
     Token = Annotated[ApiToken, Depends(api_token)]
 
+    def _gated(request: Request) -> bool:
+        """The gate already spent this upload's rate limit."""
+        return request.method == "POST" and request.url.path in ("/api/v1/submissions",
+                                                                 "/submit")
+
+    def web_session_id(request: Request) -> str | None:
+        return security.session_id(settings.secret, request.cookies.get(SESSION_COOKIE))
+
     def web_viewer(request: Request, session: DB) -> ApiToken | None:
-        tid = security.session_token_id(
-            settings.secret, request.cookies.get(SESSION_COOKIE), SESSION_MAX_AGE_S
-        )
-        return None if tid is None else repo.token_by_id(session, tid)
+        return repo.token_of_web_session(session, web_session_id(request), SESSION_MAX_AGE_S)
 
     WebViewer = Annotated[ApiToken | None, Depends(web_viewer)]
 
@@ -415,11 +512,18 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
             description=s.description, link=s.link, public=s.public, status=s.status,
             error=s.error, sha256=s.sha256, filename=s.filename, size_bytes=s.size_bytes,
             n_rows=s.n_rows, created_at=s.created_at, scored_at=s.scored_at,
-            scores=Headline(iadd=s.iadd_auc, add=s.add_auc, adds=s.adds_auc, acpd=s.acpd_auc),
-            warnings=warnings[:50], queue_position=repo.queued_position(session, s),
+            scores=headline_of(s), warnings=warnings[:50],
+            queue_position=repo.queued_position(session, s),
             rank=rank, own=viewer_team == s.team_id, duplicate=duplicate,
+            old_bundle=bool(s.bundle_sha256) and s.bundle_sha256 != s.split.bundle_sha256,
             url=f"{base_url(request)}/submissions/{s.id}",
         )
+
+    def headline_of(s: Submission) -> Headline:
+        vals = {"iadd": s.iadd_auc, "add": s.add_auc, "adds": s.adds_auc, "acpd": s.acpd_auc}
+        if s.split.gt_hidden:  # see scoring.coarsen
+            vals = {k: None if v is None else round(v, 2) for k, v in vals.items()}
+        return Headline(**vals)
 
     def visible_or_404(session: Session, sub_id: int, team_id: int | None) -> Submission:
         s = repo.visible_submission(session, sub_id, team_id)
@@ -440,6 +544,20 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
             raise HTTPException(404, f"no split {name!r} (known: {known})")
         return split
 
+    def quotas_of(session: Session, team_id: int) -> list[tuple[str, dict]]:
+        out = []
+        for sp, _ in repo.list_splits(session):
+            q = service.quota_status(session, sp, team_id, settings.quota_per_day)
+            if q is not None:
+                out.append((sp.name, q))
+        return out
+
+    def quota_or_429(session: Session, split: Split, team_id: int) -> None:
+        try:
+            service.check_quota(session, split, team_id, settings.quota_per_day)
+        except service.QuotaExceeded as e:
+            raise _quota_http(e) from None
+
     def scores_of(s: Submission) -> dict:
         if s.status != "scored" or not s.scores_json:
             raise HTTPException(409, f"submission {s.id} is {s.status}, not scored")
@@ -458,10 +576,12 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
             raise Rejected(None, "a method name is required")
         description = clean_text(description, 5000, one_line=False)
         link = clean_link(link)
+        quota_or_429(session, split, team_id)
         try:
             up = scoring.spool_upload(upload.file, settings.tmp_dir,
                                       max_bytes=settings.max_upload_bytes,
-                                      max_csv_bytes=settings.max_csv_bytes)
+                                      max_csv_bytes=settings.max_csv_bytes,
+                                      deadline=time.monotonic() + settings.upload_timeout_s)
         except scoring.UploadTooLarge as e:
             raise HTTPException(413, str(e)) from None
         except U6DError as e:
@@ -478,16 +598,22 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
             if not v.ok:
                 n = len(v.errors)
                 raise Rejected(v, f"the file has {n} error{'s' * (n != 1)}; nothing was stored")
-            blobs.put_file(up.path, up.sha256)  # on disk (fsynced) before the row exists
-            sub, created = repo.create_submission(
-                session, team_id=team_id, split_id=split.id, method=method,
-                description=description, link=link, public=public, sha256=up.sha256,
-                filename=clean_filename(upload.filename), size_bytes=up.size_bytes,
-                n_rows=v.n_rows, error="", warnings_json=json.dumps(v.warnings[:200]),
-                bundle_sha256="",
-            )
-            session.commit()
-            return sub, created
+            if v.n_rows == 0:
+                raise Rejected(v, "the file has no estimates (empty or a header only); "
+                               "nothing was stored")
+            try:
+                sid, created = service.store_submission(
+                    SessionLocal, blobs, spooled=up.path, sha256=up.sha256, team_id=team_id,
+                    split_id=split.id, default_quota=settings.quota_per_day, method=method,
+                    description=description, link=link, public=public,
+                    filename=clean_filename(upload.filename), size_bytes=up.size_bytes,
+                    n_rows=v.n_rows, error="", warnings_json=json.dumps(v.warnings[:200]),
+                    bundle_sha256="", rows_sha256=v.rows_sha256,
+                )
+            except service.QuotaExceeded as e:
+                raise _quota_http(e) from None
+            session.commit()  # ends this session's read snapshot: the new row is visible
+            return repo.visible_submission(session, sid, team_id), created
         finally:
             up.path.unlink(missing_ok=True)
 
@@ -535,7 +661,8 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
         if not cookie or len(cookie) > 200:
             cookie = new_cookie = security.new_csrf_cookie()
         ctx = {
-            "viewer": viewer, "csrf": security.csrf_field(settings.secret, cookie),
+            "viewer": viewer,
+            "csrf": security.csrf_field(settings.secret, cookie, web_session_id(request)),
             "version": __version__, "request_path": request.url.path, **ctx,
         }
         html = templates.get_template(name).render(**ctx)
@@ -547,7 +674,8 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
         return resp
 
     def check_csrf(request: Request, field: str | None) -> None:
-        if not security.csrf_ok(settings.secret, request.cookies.get(CSRF_COOKIE), field):
+        if not security.csrf_ok(settings.secret, request.cookies.get(CSRF_COOKIE), field,
+                                web_session_id(request)):
             raise HTTPException(403, "the form has expired or did not come from this site: "
                                 "reload the page and submit again")
 
@@ -594,8 +722,7 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
             LeaderboardEntry(
                 rank=r, id=x.id, team=x.team.name, method=x.method, description=x.description,
                 link=x.link, public=x.public, created_at=x.created_at,
-                scores=Headline(iadd=x.iadd_auc, add=x.add_auc, adds=x.adds_auc,
-                                acpd=x.acpd_auc),
+                scores=headline_of(x),
                 url=f"{base_url(request)}/submissions/{x.id}",
             ) for r, x in rows
         ])
@@ -643,7 +770,8 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
     def api_scores(sub_id: IdParam, session: DB, viewer: Viewer) -> dict:
         """The full scores (the ``scores.json`` that ``u6d-eval`` writes)."""
         s = visible_or_404(session, sub_id, viewer.team_id if viewer else None)
-        return scores_of(s)
+        scores = scores_of(s)
+        return scoring.coarsen(scores) if s.split.gt_hidden else scores
 
     @app.patch("/api/v1/submissions/{sub_id}", response_model=SubmissionOut,
                tags=["submissions"])
@@ -667,10 +795,9 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
     def api_delete(sub_id: IdParam, session: DB, rec: Token) -> Response:
         """Delete one of the caller's submissions (and its stored file)."""
         s = own_or_404(session, sub_id, rec.team_id)
-        orphan = repo.delete_submission(session, s)
-        session.commit()
-        if orphan:
-            blobs.delete(orphan)
+        sid, sha = s.id, s.sha256
+        session.commit()  # end the read; the delete runs in its own transaction
+        service.delete_submission(SessionLocal, blobs, sid, sha)
         return Response(status_code=204)
 
     @app.get("/api/v1/compare", response_model=CompareOut, tags=["submissions"])
@@ -688,6 +815,10 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
     def compare_data(sa: Submission, sb: Submission):
         da = json.loads(sa.scores_json) if sa.scores_json else {}
         db_ = json.loads(sb.scores_json) if sb.scores_json else {}
+        if sa.split.gt_hidden:
+            da = scoring.coarsen(da)
+        if sb.split.gt_hidden:
+            db_ = scoring.coarsen(db_)
         ha, hb = scoring.headline(da), scoring.headline(db_)
         metrics = {k: {"a": ha[k], "b": hb[k],
                        "diff": None if ha[k] is None or hb[k] is None else hb[k] - ha[k]}
@@ -790,7 +921,7 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
     def split_csv(split: SplitParam, session: DB):
         s = split_or_404(session, split)
         buf = io.StringIO()
-        w = csv.writer(buf)
+        w = csv.writer(buf, quoting=csv.QUOTE_ALL)  # and every cell defused
         w.writerow(["rank", "id", "team", "method", "iadd_auc", "add_auc", "adds_auc",
                     "acpd_auc", "link", "submitted_utc"])
         for r, x in board_rows(session, s, None, "iadd", "desc"):
@@ -849,15 +980,21 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
             return page(request, "login.html", {"error": "unknown or revoked token"},
                         status=401)
         _rate(rec)
+        sid = repo.create_web_session(session, rec.id)
+        session.commit()
         resp = RedirectResponse("/me", status_code=303)
-        resp.set_cookie(SESSION_COOKIE, security.make_session(settings.secret, rec.id),
+        resp.set_cookie(SESSION_COOKIE, security.make_session(settings.secret, sid),
                         max_age=SESSION_MAX_AGE_S, httponly=True, samesite="lax",
                         secure=settings.secure_cookies, path="/")
         return resp
 
     @app.post("/logout", include_in_schema=False)
-    def logout(request: Request, csrf: Annotated[str, Form(max_length=200)] = ""):
+    def logout(request: Request, session: DB, csrf: Annotated[str, Form(max_length=200)] = ""):
         check_csrf(request, csrf)
+        sid = web_session_id(request)
+        if sid:  # the cookie stops working everywhere, not only in this browser
+            repo.end_web_session(session, sid)
+            session.commit()
         resp = RedirectResponse("/", status_code=303)
         resp.delete_cookie(SESSION_COOKIE, path="/")
         return resp
@@ -878,6 +1015,7 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
         return page(request, "submit.html", {
             "splits": [s for s, _ in repo.list_splits(session)], "selected": split,
             "rejected": None, "form": {}, "max_mb": settings.max_upload_bytes / 1e6,
+            "quotas": quotas_of(session, viewer.team_id),
         }, viewer=viewer)
 
     @app.post("/submit", include_in_schema=False)
@@ -893,7 +1031,6 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
     ):
         check_csrf(request, csrf)
         rec = web_login_required(viewer)
-        _rate(rec)
         try:
             sub, _ = accept(session, rec.team_id, split, file, method=method,
                             description=description, link=link, public=not private)
@@ -901,6 +1038,7 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
             return page(request, "submit.html", {
                 "splits": [s for s, _ in repo.list_splits(session)], "selected": split,
                 "rejected": e, "max_mb": settings.max_upload_bytes / 1e6,
+                "quotas": quotas_of(session, rec.team_id),
                 "form": {"method": method, "description": description, "link": link,
                          "private": bool(private)},
             }, viewer=viewer, status=422)
@@ -923,10 +1061,9 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
         check_csrf(request, csrf)
         rec = web_login_required(viewer)
         s = own_or_404(session, sub_id, rec.team_id)
-        orphan = repo.delete_submission(session, s)
-        session.commit()
-        if orphan:
-            blobs.delete(orphan)
+        sid, sha = s.id, s.sha256
+        session.commit()  # end the read; the delete runs in its own transaction
+        service.delete_submission(SessionLocal, blobs, sid, sha)
         return RedirectResponse("/me", status_code=303)
 
     @app.get("/healthz", include_in_schema=False)
@@ -939,12 +1076,16 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
 def _clean_spool(tmp_dir: Path, max_age_s: float = 24 * 3600) -> None:
     """Remove uploads a crashed server left half-received (nothing refers to them)."""
     now = time.time()
-    for f in tmp_dir.glob("*.csv"):
+    for f in [*tmp_dir.glob("*.csv"), *tmp_dir.glob("*.part")]:
         try:
             if now - f.stat().st_mtime > max_age_s:
                 f.unlink()
         except OSError:
             pass
+
+
+def _quota_http(e) -> HTTPException:
+    return HTTPException(429, str(e), headers={"Retry-After": str(math.ceil(e.retry_after_s))})
 
 
 def _problem_str(p: dict) -> dict:

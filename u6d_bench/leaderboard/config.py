@@ -34,6 +34,14 @@ class Settings:
         claimed again.
     max_attempts : int
         A job interrupted this many times is marked failed instead of retried forever.
+    quota_per_day : int
+        Default submissions per team per split per 24 h on splits whose GT is hidden
+        (private and deleted ones included; ``Split.quota_per_day`` overrides it).
+    anon_rate_per_minute, anon_burst : int
+        Per-client-address budget of requests without a token (pages, charts); a chart
+        drawn afresh costs ``chart_cost`` of it.
+    upload_timeout_s : float
+        Most seconds spent receiving and inflating one upload.
     public_url : str or None
         The URL users see (behind a reverse proxy), used in the links the API returns.
     secure_cookies : bool
@@ -48,6 +56,11 @@ class Settings:
     rate_burst: int = 60
     lease_s: float = 60.0
     max_attempts: int = 3
+    quota_per_day: int = 5
+    anon_rate_per_minute: int = 600
+    anon_burst: int = 300
+    chart_cost: float = 10.0
+    upload_timeout_s: float = 300.0
     public_url: str | None = None
     secure_cookies: bool = False
     secret: bytes = field(default=b"", repr=False)
@@ -99,6 +112,25 @@ def load_secret(data_dir: Path) -> bytes:
     return path.read_bytes().strip()
 
 
+def _private(data_dir: Path, *, sqlite: bool) -> None:
+    """Owner-only modes on what the service writes (the bundles hold the GT, the database
+    the token hashes): 0700 folders; the SQLite file is made 0600 before SQLite opens it
+    (its -wal and -shm files take the same mode); uploads are made 0600 by mkstemp."""
+    db = data_dir / "leaderboard.sqlite"
+    if sqlite and not db.exists():
+        os.close(os.open(db, os.O_WRONLY | os.O_CREAT, 0o600))
+    for p in (data_dir, data_dir / "submissions", data_dir / "bundles", data_dir / "tmp"):
+        try:
+            os.chmod(p, 0o700)
+        except OSError:
+            pass
+    for f in data_dir.glob("leaderboard.sqlite*"):
+        try:
+            os.chmod(f, 0o600)
+        except OSError:
+            pass
+
+
 def make_settings(data_dir: str | Path | None = None, db_url: str | None = None, **kw) -> Settings:
     """Settings with the data directory created and the secret loaded.
 
@@ -108,8 +140,9 @@ def make_settings(data_dir: str | Path | None = None, db_url: str | None = None,
         base = Path(os.environ.get("U6D_DATA", Path.home() / ".u6d"))
         data_dir = base / "leaderboard"
     data_dir = Path(data_dir).expanduser()
-    data_dir.mkdir(parents=True, exist_ok=True)
+    data_dir.mkdir(parents=True, exist_ok=True, mode=0o700)
     for sub in ("submissions", "bundles", "tmp"):
-        (data_dir / sub).mkdir(exist_ok=True)
+        (data_dir / sub).mkdir(exist_ok=True, mode=0o700)
+    _private(data_dir, sqlite=db_url is None)
     secret = kw.pop("secret", None) or load_secret(data_dir)
     return Settings(data_dir=data_dir, db_url=db_url, secret=secret, **kw)

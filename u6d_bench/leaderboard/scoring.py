@@ -43,54 +43,109 @@ class UploadTooLarge(U6DError):
     pass
 
 
-def spool_upload(stream, tmp_dir: Path, *, max_bytes: int, max_csv_bytes: int) -> Upload:
+GZIP_MAGIC = b"\x1f\x8b"
+
+
+class Gunzip:
+    """Incremental gunzip of every member of a gzip stream, in bounded output chunks.
+
+    ``feed(data)`` yields the inflated bytes ``CHUNK`` at a time (the rest of the input
+    waits in ``unconsumed_tail``), so memory stays at a few chunks whatever the
+    compression ratio (a gzip bomb costs CPU up to the byte limit, never RAM). Members
+    are read one after another as Python's :mod:`gzip` does (``cat a.gz b.gz``, pigz -i,
+    bgzip); zero padding after the last member is ignored, anything else is refused.
+    """
+
+    def __init__(self, out_chunk: int = CHUNK) -> None:
+        self.out_chunk = out_chunk
+        self.dec = zlib.decompressobj(16 + zlib.MAX_WBITS)
+        self.between = b""  # bytes after a member's end not yet known to start another
+        self.members = 0
+
+    def feed(self, data: bytes):
+        while True:
+            if self.dec is None:
+                data = (self.between + data).lstrip(b"\x00")
+                self.between = b""
+                if len(data) < 2:
+                    self.between = data
+                    return
+                if data[:2] != GZIP_MAGIC:
+                    raise U6DError(
+                        f"trailing garbage after gzip member {self.members}: the bytes after "
+                        "the end of the compressed data are not another gzip member",
+                        hint="upload the .csv.gz exactly as gzip wrote it (or the plain .csv)",
+                    )
+                self.dec = zlib.decompressobj(16 + zlib.MAX_WBITS)
+            try:
+                out = self.dec.decompress(data, self.out_chunk)
+                if out:
+                    yield out
+                while self.dec.unconsumed_tail and not self.dec.eof:
+                    out = self.dec.decompress(self.dec.unconsumed_tail, self.out_chunk)
+                    if out:
+                        yield out
+            except zlib.error as e:
+                raise U6DError(f"the gzip stream is corrupt: {e}",
+                               hint="re-create the .csv.gz or upload the plain .csv") from None
+            if not self.dec.eof:
+                return
+            self.members += 1
+            data = self.dec.unused_data
+            self.dec = None
+            if not data:
+                return
+
+    def finish(self) -> None:
+        """Raise if the stream ended inside a member (a cut-off file is an error)."""
+        if self.dec is not None or self.between:
+            raise U6DError("the gzip file is truncated", hint="upload the complete .csv.gz file")
+
+
+def spool_upload(stream, tmp_dir: Path, *, max_bytes: int, max_csv_bytes: int,
+                 deadline: float | None = None) -> Upload:
     """Copy an uploaded file object to ``tmp_dir`` as CSV, hashing as it goes.
 
-    A gzip stream (by its magic bytes, not by its name) is decompressed on the fly; the
-    SHA-256 is of the CSV bytes, so the same results gzipped or not are one submission.
-    The file is fsynced before this returns.
+    A gzip stream (by its magic bytes, not by its name) is decompressed on the fly, every
+    member of it, in bounded chunks (:class:`Gunzip`); the SHA-256 is of the CSV bytes, so
+    the same results gzipped or not are one submission. ``deadline`` (``time.monotonic``)
+    bounds the time spent. The file is created 0600 and fsynced before this returns.
     """
+    import time
+
     tmp_dir.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(dir=tmp_dir, suffix=".csv")
+    fd, name = tempfile.mkstemp(dir=tmp_dir, suffix=".csv")  # mode 0600
     path = Path(name)
     h = hashlib.sha256()
     raw = out = 0
     try:
         with os.fdopen(fd, "wb") as f:
             head = stream.read(2)
-            compressed = head == b"\x1f\x8b"
-            dec = zlib.decompressobj(16 + zlib.MAX_WBITS) if compressed else None
+            compressed = head == GZIP_MAGIC
+            gun = Gunzip() if compressed else None
             chunk = head
-            while True:
+            while chunk:
                 raw += len(chunk)
                 if raw > max_bytes:
                     raise UploadTooLarge(
                         f"upload is larger than the limit of {max_bytes / 1e6:.0f} MB",
                         hint="gzip the CSV (.csv.gz) or ask the operator to raise --max-upload-mb",
                     )
-                data = chunk
-                if dec is not None:
-                    try:
-                        data = dec.decompress(chunk, max_csv_bytes + 1 - out)
-                    except zlib.error as e:
-                        raise U6DError(f"the gzip stream is corrupt: {e}") from None
-                out += len(data)
-                if out > max_csv_bytes:
-                    raise UploadTooLarge(
-                        f"the CSV is larger than the limit of {max_csv_bytes / 1e6:.0f} MB "
-                        "after decompression"
-                    )
-                h.update(data)
-                f.write(data)
+                for data in (gun.feed(chunk) if gun is not None else (chunk,)):
+                    out += len(data)
+                    if out > max_csv_bytes:
+                        raise UploadTooLarge(
+                            f"the CSV is larger than the limit of {max_csv_bytes / 1e6:.0f} MB "
+                            "after decompression"
+                        )
+                    if deadline is not None and time.monotonic() > deadline:
+                        raise U6DError("the upload took too long to process",
+                                       hint="upload a smaller file")
+                    h.update(data)
+                    f.write(data)
                 chunk = stream.read(CHUNK)
-                if not chunk:
-                    break
-            if dec is not None:
-                # everything must have been consumed: a cut-off gzip is an error, not data
-                if not dec.eof or dec.unconsumed_tail:
-                    raise U6DError(
-                        "the gzip file is truncated", hint="upload the complete .csv.gz file"
-                    )
+            if gun is not None:
+                gun.finish()
             f.flush()
             os.fsync(f.fileno())
     except BaseException:
@@ -106,6 +161,22 @@ class Validation:
     errors: list[dict] = field(default_factory=list)
     warnings: list[dict] = field(default_factory=list)
     text: str = ""
+    #: SHA-256 of the parsed rows (:func:`rows_digest`); "" if the file did not parse
+    rows_sha256: str = ""
+
+
+def rows_digest(table) -> str:
+    """SHA-256 of a result table's numbers, in file order: the same results written with
+    CRLF, a BOM, no header, gzipped (once or twice) or with other spacing are one digest."""
+    import numpy as np
+
+    h = hashlib.sha256(b"u6d-rows-v1")
+    for name in ("scene_id", "im_id", "obj_id", "score", "R", "t_m", "time_s"):
+        a = np.ascontiguousarray(getattr(table, name))
+        a = a.astype(np.int64 if a.dtype.kind in "iu" else np.float64, copy=False)
+        h.update(name.encode() + str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
 
 
 def _problem(p) -> dict:
@@ -144,6 +215,7 @@ def validate_upload(path: Path, bundle, *, max_problems: int = 200) -> Validatio
         errors=[_problem(p) for p in errors[:max_problems]],
         warnings=[_problem(p) for p in warnings[:max_problems]],
         text=text.replace(str(path), "results.csv"),
+        rows_sha256="" if table is None else rows_digest(table),
     )
 
 
@@ -199,6 +271,56 @@ def redact(scores: dict, filename: str) -> dict:
             block["path"] = name or f"{block.get('split', 'split')}.u6d"
             scores[key] = block
     return scores
+
+
+#: what a per-object entry of a hidden-GT split keeps: names, object facts, counts
+_OBJECT_KEEP = ("name", "gt", "matched", "missing", "extra", "symmetry", "diameter_m",
+                "box_diagonal_m", "auc_threshold_m")
+_COUNT_KEYS = ("gt", "estimates", "matched", "missing", "extra", "extra_beyond_top_n",
+               "extra_without_gt", "images_in_split", "images_with_estimates")
+
+
+def _round_auc(v):
+    f = _num(v)
+    return None if f is None else round(f, 2)
+
+
+def coarsen(scores: dict) -> dict:
+    """The scores of a split whose GT is hidden, as the API may show them.
+
+    Errors are never given (no median or mean error, no per-object error): a team could
+    otherwise place a few one-row probes and trilaterate a GT translation from the exact
+    distances. What remains: AUCs rounded to 0.01 (percent), counts, names and options.
+    """
+    out = {k: scores.get(k) for k in ("format", "format_version", "package_version",
+                                      "results", "bundle", "options",
+                                      "mean_time_per_image_s") if k in scores}
+    counts = scores.get("counts")
+    if isinstance(counts, dict):
+        out["counts"] = {k: counts[k] for k in _COUNT_KEYS if k in counts}
+    per = scores.get("per_object")
+    if isinstance(per, dict):
+        out["per_object"] = {str(o): {k: v[k] for k in _OBJECT_KEEP if k in v}
+                             for o, v in per.items() if isinstance(v, dict)}
+    metrics = {}
+    for name, e in (scores.get("metrics") or {}).items():
+        if not isinstance(e, dict):
+            continue
+        po = e.get("per_object") if isinstance(e.get("per_object"), dict) else {}
+        metrics[name] = {
+            "key": e.get("key"), "unit": e.get("unit"), "auc_kind": e.get("auc_kind"),
+            "gt_evaluated": e.get("gt_evaluated"),
+            "objects_excluded": e.get("objects_excluded", {}),
+            "auc_pooled": _round_auc(e.get("auc_pooled")),
+            "auc_mean_per_object": _round_auc(e.get("auc_mean_per_object")),
+            "per_object": {str(o): {"name": (v or {}).get("name", ""),
+                                    "auc": _round_auc((v or {}).get("auc")),
+                                    "gt": (v or {}).get("gt")}
+                           for o, v in po.items() if isinstance(v, dict)},
+        }
+    out["metrics"] = metrics
+    out["gt_hidden"] = True
+    return out
 
 
 @functools.lru_cache(maxsize=8)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import base64
 import hashlib
 import hmac
+import re
 import secrets
 import threading
 import time
@@ -57,36 +58,47 @@ def unsign(secret: bytes, signed: str | None, purpose: str, max_age_s: float | N
     return value
 
 
-def make_session(secret: bytes, token_id: int) -> str:
-    return sign(secret, f"{token_id}:{time.time():.0f}", "session")
+def make_session(secret: bytes, session_id: str) -> str:
+    """The session cookie: a server-side session's id (``web_sessions``), signed."""
+    return sign(secret, session_id, "session")
 
 
-def session_token_id(secret: bytes, cookie: str | None, max_age_s: float) -> int | None:
-    value = unsign(secret, cookie, "session", max_age_s)
-    if value is None:
-        return None
-    try:
-        return int(value.split(":", 1)[0])
-    except ValueError:
-        return None
+def session_id(secret: bytes, cookie: str | None) -> str | None:
+    """The server-side session id a cookie names (None if the signature is wrong)."""
+    return unsign(secret, cookie, "session")
 
 
 def new_csrf_cookie() -> str:
     return secrets.token_urlsafe(24)
 
 
-def csrf_field(secret: bytes, cookie: str) -> str:
-    """The hidden form value that goes with a CSRF cookie (signed double submit)."""
-    return sign(secret, cookie, "csrf").rsplit(".", 1)[1]
+def csrf_field(secret: bytes, cookie: str, session: str | None = None) -> str:
+    """The hidden form value that goes with a CSRF cookie (signed double submit), bound
+    to the login session (a form rendered before login, or for another session, fails)."""
+    return sign(secret, f"{cookie}|{session or ''}", "csrf").rsplit(".", 1)[1]
 
 
-def csrf_ok(secret: bytes, cookie: str | None, field: str | None) -> bool:
+def csrf_ok(secret: bytes, cookie: str | None, field: str | None,
+            session: str | None = None) -> bool:
     if not cookie or not field or len(cookie) > 200:
         return False
-    return tokens_equal(csrf_field(secret, cookie), field)
+    return tokens_equal(csrf_field(secret, cookie, session), field)
 
 
 _FORMULA_START = ("=", "+", "-", "@", "\t", "\r", "|", "%")
+#: a formula start right after a delimiter a spreadsheet may split on (, ; tab)
+_FORMULA_AFTER_DELIM = re.compile(r"([,;\t])(?=[=+\-@|%])")
+#: bidirectional controls (embedding, override, isolate): they reorder displayed text
+BIDI = re.compile("[\u202a-\u202e\u2066-\u2069\u200e\u200f\u061c]")
+#: look-alikes of Latin letters and digits (Cyrillic, Greek, a few symbols): a small part
+#: of Unicode's confusables table, enough for team names
+_HOMOGLYPHS = str.maketrans({
+    "а": "a", "в": "b", "е": "e", "ё": "e", "к": "k", "м": "m", "н": "h", "о": "o",
+    "р": "p", "с": "c", "т": "t", "у": "y", "х": "x", "і": "i", "ї": "i", "ј": "j",
+    "ѕ": "s", "ԁ": "d", "ɡ": "g", "ո": "n", "ս": "u", "α": "a", "β": "b", "ε": "e",
+    "ι": "i", "κ": "k", "ν": "v", "ο": "o", "ρ": "p", "τ": "t", "υ": "u", "χ": "x",
+    "0": "o", "1": "l", "|": "l", "5": "s", "ı": "i", "ℓ": "l", "ⅰ": "i",
+})
 
 
 def csv_cell(value) -> str:
@@ -103,9 +115,30 @@ def csv_cell(value) -> str:
     if isinstance(value, int | float):
         return repr(value) if isinstance(value, float) else str(value)
     text = str(value)
+    text = _FORMULA_AFTER_DELIM.sub(r"\1'", text)
     if text.startswith(_FORMULA_START):
         return "'" + text
     return text
+
+
+def strip_bidi(text: str) -> str:
+    """``text`` without bidirectional control characters (U+202A-E, U+2066-9, marks)."""
+    return BIDI.sub("", text)
+
+
+def skeleton(name: str) -> str:
+    """A name reduced to what it looks like (after Unicode TR39's idea of a skeleton):
+    compatibility forms folded, accents and invisible characters dropped, case folded,
+    common look-alike letters mapped to Latin, separators ignored. Two names with equal
+    skeletons are confusable ("alpha", "ALPHA", "аlpha" with a Cyrillic a, "a l p h a")."""
+    import unicodedata
+
+    s = unicodedata.normalize("NFKD", name)
+    s = "".join(c for c in s if not unicodedata.combining(c)
+                and unicodedata.category(c) not in ("Cf", "Zs", "Pd", "Pc", "Po"))
+    s = s.casefold().translate(_HOMOGLYPHS)
+    s = s.replace("rn", "m").replace("vv", "w")
+    return s
 
 
 class RateLimiter:

@@ -85,8 +85,16 @@ def decode(path: Path, raw: bytes, problems: list[Problem]) -> str | None:
                 out.append(d.decompress(data))
                 if not d.eof:
                     break
-                data = d.unused_data  # another gzip member follows (appended writes)
-                if data:
+                data = d.unused_data.lstrip(b"\x00")  # zero padding is allowed (gzip)
+                if data and data[:2] != b"\x1f\x8b":
+                    got = b"".join(out)
+                    return _fatal(
+                        problems, got.count(b"\n") + 1, "gzip_trailing",
+                        f"trailing garbage after gzip member {len(out)}: {len(data)} bytes "
+                        "that are not another gzip member",
+                        "re-create the .csv.gz (gzip results.csv) or submit the plain .csv.",
+                    )
+                if data:  # another gzip member follows (cat a.gz b.gz, pigz -i, bgzip)
                     d = zlib.decompressobj(wbits=47)
         except zlib.error as e:
             got = b"".join(out)
@@ -241,13 +249,22 @@ def _bulk(body: str, widths: list[int]) -> np.ndarray | None:
 
     n_tok = sum(widths)
     n_all = n_tok + len(widths) - 1
+    # A first line of exactly ``n_all`` tokens: pandas infers an implicit (Multi)Index
+    # from a first line with more fields than names, which on a row of 10^6 tokens costs
+    # minutes and gigabytes; after a well-shaped first line, any longer line makes the C
+    # reader stop at once ("Expected n fields in line k"), and the slow path says why.
+    guard = " ".join(["0"] * n_all) + "\n"
     try:
         df = pd.read_csv(
-            io.StringIO(body.replace(",", f" {_COMMA} ")), sep=r"\s+", header=None,
+            io.StringIO(guard + body.replace(",", f" {_COMMA} ")), sep=r"\s+", header=None,
             engine="c", quoting=csv.QUOTE_NONE, names=range(n_all), skip_blank_lines=False,
+            index_col=None,
         )
     except Exception:  # too many tokens on a line, or any other surprise: slow path
         return None
+    if df.index.nlevels != 1 or len(df.columns) != n_all:  # never expected; be safe
+        return None
+    df = df.iloc[1:]
     if all(dt.kind in "iuf" for dt in df.dtypes):
         a = df.to_numpy(dtype=np.float64)
     else:  # a non-number somewhere: coerce column by column (NaN marks the bad lines)

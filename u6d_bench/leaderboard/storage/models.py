@@ -18,6 +18,7 @@ from sqlalchemy import (
     String,
     Text,
     UniqueConstraint,
+    true,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
@@ -65,6 +66,45 @@ class Split(Base):
     #: public description: source, package version, counts (no GT)
     info_json: Mapped[str] = mapped_column(Text, default="{}")
     created_at: Mapped[float] = mapped_column(Float)
+    #: the GT stays on the server: scores are coarsened and submissions are rationed
+    #: (migration 0003)
+    gt_hidden: Mapped[bool] = mapped_column(Boolean, default=True, server_default=true())
+    #: scored submissions per team per 24 h; None: the deployment's default
+    quota_per_day: Mapped[int | None] = mapped_column(Integer, nullable=True)
+
+
+class Blob(Base):
+    """One stored file; its row is the lock that orders uploads and deletes of the same
+    bytes (migration 0003). The file's references are the submissions with its sha256."""
+
+    __tablename__ = "blobs"
+
+    sha256: Mapped[str] = mapped_column(String(64), primary_key=True)
+    touched_at: Mapped[float] = mapped_column(Float)
+
+
+class WebSession(Base):
+    """A logged-in browser: the cookie names this row (signed); logout deletes it."""
+
+    __tablename__ = "web_sessions"
+
+    id: Mapped[str] = mapped_column(String(64), primary_key=True)
+    token_id: Mapped[int] = mapped_column(ForeignKey("api_tokens.id", ondelete="CASCADE"),
+                                          index=True)
+    created_at: Mapped[float] = mapped_column(Float)
+
+
+class QuotaLog(Base):
+    """One line per accepted submission, kept when the submission is deleted (so that a
+    delete does not give a probe back)."""
+
+    __tablename__ = "quota_log"
+    __table_args__ = (Index("ix_quota_log_team_split", "team_id", "split_id", "created_at"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    team_id: Mapped[int] = mapped_column(ForeignKey("teams.id", ondelete="CASCADE"))
+    split_id: Mapped[int] = mapped_column(ForeignKey("splits.id", ondelete="CASCADE"))
+    created_at: Mapped[float] = mapped_column(Float)
 
 
 class Submission(Base):
@@ -73,6 +113,7 @@ class Submission(Base):
         # the same file from the same team for the same split is one submission
         UniqueConstraint("team_id", "split_id", "sha256", name="uq_submission_content"),
         Index("ix_submissions_board", "split_id", "status", "public"),
+        Index("ix_submissions_rows", "team_id", "split_id", "rows_sha256"),
     )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
@@ -84,6 +125,9 @@ class Submission(Base):
     public: Mapped[bool] = mapped_column(Boolean, default=True)
     #: SHA-256 of the CSV (after gunzip); the file is ``submissions/sha256/<2>/<sha>.csv``
     sha256: Mapped[str] = mapped_column(String(64), index=True)
+    #: SHA-256 of the parsed rows: byte variants of the same results are one submission
+    #: (migration 0003)
+    rows_sha256: Mapped[str] = mapped_column(String(64), default="", server_default="")
     filename: Mapped[str] = mapped_column(String(255), default="")
     size_bytes: Mapped[int] = mapped_column(BigInteger, default=0)
     n_rows: Mapped[int] = mapped_column(BigInteger, default=0)

@@ -7,6 +7,7 @@ or the viewer's team owns it. Anything else behaves exactly as if it did not exi
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import time
 from pathlib import Path
@@ -16,8 +17,23 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, joinedload
 
 from u6d_bench.errors import U6DError
-from u6d_bench.leaderboard.security import hash_token, new_token, tokens_equal
-from u6d_bench.leaderboard.storage.models import ApiToken, Job, Split, Submission, Team
+from u6d_bench.leaderboard.security import (
+    hash_token,
+    new_token,
+    skeleton,
+    strip_bidi,
+    tokens_equal,
+)
+from u6d_bench.leaderboard.storage.models import (
+    ApiToken,
+    Blob,
+    Job,
+    QuotaLog,
+    Split,
+    Submission,
+    Team,
+    WebSession,
+)
 
 #: sort keys of the leaderboard -> column
 SORT_COLUMNS = {
@@ -31,7 +47,7 @@ SORT_COLUMNS = {
 
 
 def _clean_name(name: str, what: str) -> str:
-    name = (name or "").strip()
+    name = strip_bidi(name or "").strip()
     if not name or len(name) > 100 or any(ord(c) < 32 for c in name):
         raise U6DError(f"invalid {what} name {name[:100]!r}", hint="use 1-100 printable characters")
     return name
@@ -46,6 +62,13 @@ def create_team(session: Session, name: str) -> tuple[Team, str]:
             f"team {name!r} already exists",
             hint="use `add-team NAME --new-token` for another token",
         )
+    look = skeleton(name)
+    for other in session.scalars(select(Team.name)):
+        if skeleton(other) == look:
+            raise U6DError(
+                f"team name {name!r} looks like the existing team {other!r}",
+                hint="choose a name that cannot be mistaken for another team's",
+            )
     team = Team(name=name, created_at=time.time())
     session.add(team)
     session.flush()
@@ -84,6 +107,45 @@ def authenticate(session: Session, token: str | None) -> ApiToken | None:
     if rec is None or rec.revoked or not tokens_equal(rec.token_hash, h):
         return None
     return rec
+
+
+def revoke_tokens(session: Session, team: Team, prefix: str | None = None,
+                  keep_id: int | None = None) -> int:
+    """Revoke a team's tokens (those starting with ``prefix``, or all but ``keep_id``);
+    their web sessions end with them. Returns how many were revoked."""
+    q = select(ApiToken).where(ApiToken.team_id == team.id, ApiToken.revoked.is_(False))
+    n = 0
+    for rec in session.scalars(q):
+        if rec.id == keep_id or (prefix and not rec.prefix.startswith(prefix[:10])):
+            continue
+        rec.revoked = True
+        session.execute(delete(WebSession).where(WebSession.token_id == rec.id))
+        n += 1
+    session.flush()
+    return n
+
+
+def create_web_session(session: Session, token_id: int) -> str:
+    import secrets
+
+    sid = secrets.token_urlsafe(32)
+    session.add(WebSession(id=sid, token_id=token_id, created_at=time.time()))
+    session.flush()
+    return sid
+
+
+def end_web_session(session: Session, sid: str) -> None:
+    session.execute(delete(WebSession).where(WebSession.id == sid))
+
+
+def token_of_web_session(session: Session, sid: str | None, max_age_s: float
+                         ) -> ApiToken | None:
+    if not sid or len(sid) > 64:
+        return None
+    ws = session.get(WebSession, sid)
+    if ws is None or time.time() - ws.created_at > max_age_s:
+        return None
+    return token_by_id(session, ws.token_id)
 
 
 def token_by_id(session: Session, token_id: int) -> ApiToken | None:
@@ -125,6 +187,7 @@ def add_split(
     if not dst.exists():
         tmp = dst.with_suffix(".part")
         shutil.copyfile(bundle_path, tmp)
+        os.chmod(tmp, 0o600)  # it holds the GT
         tmp.replace(dst)
     info = json.dumps(public_split_info(bundle), sort_keys=True)
     split = session.scalar(select(Split).where(Split.name == name))
@@ -185,14 +248,16 @@ def visible_submission(
     )
 
 
-def find_duplicate(session: Session, team_id: int, split_id: int, sha256: str) -> Submission | None:
+def find_duplicate(session: Session, team_id: int, split_id: int, sha256: str,
+                   rows_sha256: str = "") -> Submission | None:
+    """The team's submission to the split with these bytes (or these parsed rows)."""
+    same = Submission.sha256 == sha256
+    if rows_sha256:
+        same = or_(same, Submission.rows_sha256 == rows_sha256)
     return session.scalar(
         select(Submission).options(joinedload(Submission.team), joinedload(Submission.split))
-        .where(
-            Submission.team_id == team_id,
-            Submission.split_id == split_id,
-            Submission.sha256 == sha256,
-        )
+        .where(Submission.team_id == team_id, Submission.split_id == split_id, same)
+        .order_by(Submission.id).limit(1)
     )
 
 
@@ -237,6 +302,9 @@ def leaderboard(
             .where(
                 Submission.split_id == split.id,
                 Submission.status == "scored",
+                # scores against a bundle the split no longer has are not ranked with the
+                # new ones (add-split --replace)
+                Submission.bundle_sha256 == split.bundle_sha256,
                 _visible(viewer_team_id),
             )
             .order_by(col.is_(None), order, Submission.created_at, Submission.id)
@@ -249,7 +317,8 @@ def ranks(session: Session, split: Split) -> dict[int, int]:
     """Public rank (1-based, by IADD AUC) of every public scored submission of a split."""
     ids = session.scalars(
         select(Submission.id)
-        .where(Submission.split_id == split.id, Submission.status == "scored", Submission.public)
+        .where(Submission.split_id == split.id, Submission.status == "scored", Submission.public,
+               Submission.bundle_sha256 == split.bundle_sha256)
         .order_by(Submission.iadd_auc.is_(None), Submission.iadd_auc.desc(),
                   Submission.created_at, Submission.id)
     ).all()
@@ -267,18 +336,63 @@ def team_submissions(session: Session, team_id: int) -> list[Submission]:
     )
 
 
-def delete_submission(session: Session, sub: Submission) -> str | None:
-    """Delete a submission and its job; returns its sha256 if no other submission uses it."""
-    sha = sub.sha256
-    session.execute(delete(Job).where(Job.submission_id == sub.id))
-    session.delete(sub)
+def lock_blob(session: Session, sha256: str) -> None:
+    """Insert or touch the row of a stored file, taking its lock until the transaction ends.
+
+    Uploads and deletes of the same bytes both start here, so they run one after the other:
+    on PostgreSQL the upsert holds the row lock, on SQLite any write holds the database's
+    write lock. A delete that finds no submission left removes the file while it holds
+    the lock; an upload puts the file and inserts its submission while it holds it.
+    """
+    now = time.time()
+    if session.get_bind().dialect.name == "postgresql":
+        from sqlalchemy.dialects.postgresql import insert
+    else:
+        from sqlalchemy.dialects.sqlite import insert
+    stmt = insert(Blob).values(sha256=sha256, touched_at=now)
+    session.execute(stmt.on_conflict_do_update(index_elements=["sha256"],
+                                               set_={"touched_at": now}))
+
+
+def lock_team(session: Session, team_id: int) -> None:
+    """Serialise one team's uploads (PostgreSQL row lock; SQLite has one writer anyway)."""
+    session.execute(select(Team.id).where(Team.id == team_id).with_for_update())
+
+
+def delete_submission(session: Session, sub_id: int, sha256: str) -> bool:
+    """Delete a submission and its job under the lock of its file (:func:`lock_blob`).
+
+    Returns True if no submission refers to the file any more: the caller removes the file
+    (and :func:`forget_blob`) *before* committing, still under the lock.
+    """
+    lock_blob(session, sha256)
+    session.execute(delete(Job).where(Job.submission_id == sub_id))
+    session.execute(delete(Submission).where(Submission.id == sub_id))
     session.flush()
-    still = session.scalar(select(func.count()).where(Submission.sha256 == sha))
-    return sha if not still else None
+    still = session.scalar(select(func.count()).where(Submission.sha256 == sha256))
+    return not still
+
+
+def forget_blob(session: Session, sha256: str) -> None:
+    session.execute(delete(Blob).where(Blob.sha256 == sha256))
+
+
+def quota_used(session: Session, team_id: int, split_id: int, since: float) -> int:
+    """Submissions a team made to a split since ``since`` (deleted ones included)."""
+    return int(session.scalar(
+        select(func.count()).select_from(QuotaLog).where(
+            QuotaLog.team_id == team_id, QuotaLog.split_id == split_id,
+            QuotaLog.created_at >= since)) or 0)
+
+
+def log_quota(session: Session, team_id: int, split_id: int) -> None:
+    session.add(QuotaLog(team_id=team_id, split_id=split_id, created_at=time.time()))
 
 
 def count_by_status(session: Session) -> dict[str, int]:
-    rows = session.execute(select(Submission.status, func.count()).group_by(Submission.status))
+    """Public submissions per status (private ones are nobody else's business)."""
+    rows = session.execute(select(Submission.status, func.count()).where(Submission.public)
+                           .group_by(Submission.status))
     return {s: int(n) for s, n in rows}
 
 
@@ -292,3 +406,10 @@ def queued_position(session: Session, sub: Submission) -> int | None:
     )
     return int(n or 0) or None
 
+
+
+def oldest_quota_entry(session: Session, team_id: int, split_id: int, since: float):
+    return session.scalar(
+        select(func.min(QuotaLog.created_at)).where(
+            QuotaLog.team_id == team_id, QuotaLog.split_id == split_id,
+            QuotaLog.created_at >= since))

@@ -1,0 +1,93 @@
+"""Storing and deleting submissions: the steps that must happen in one order, under locks.
+
+An acknowledged submission always has its file: an upload puts the file and inserts its
+row while it holds the lock of the file's row in ``blobs``; a delete that leaves no
+submission with those bytes removes the file while it holds the same lock
+(:func:`~u6d_bench.leaderboard.storage.repository.lock_blob`). Each step runs in a
+fresh session whose first statement is that write, so that on SQLite no transaction
+starts from a stale read snapshot.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from u6d_bench.errors import U6DError
+from u6d_bench.leaderboard.storage import repository as repo
+from u6d_bench.leaderboard.storage.models import Split
+
+DAY_S = 24 * 3600.0
+
+
+class QuotaExceeded(U6DError):
+    """The team used the split's submissions for the last 24 h."""
+
+    def __init__(self, message: str, retry_after_s: float) -> None:
+        super().__init__(message, hint="wait, or evaluate locally on a split whose GT you "
+                                       "have (u6d-eval)")
+        self.retry_after_s = retry_after_s
+
+
+def quota_limit(split: Split, default: int) -> int | None:
+    """Submissions per team per 24 h on ``split`` (None: unlimited, the GT is public)."""
+    if not split.gt_hidden:
+        return None
+    return default if split.quota_per_day is None else int(split.quota_per_day)
+
+
+def quota_status(session, split: Split, team_id: int, default: int) -> dict | None:
+    """``{"limit", "used", "left", "retry_after_s"}`` of a team on a split, or None."""
+    limit = quota_limit(split, default)
+    if limit is None:
+        return None
+    now = time.time()
+    used = repo.quota_used(session, team_id, split.id, now - DAY_S)
+    retry = 0.0
+    if used >= limit:
+        first = repo.oldest_quota_entry(session, team_id, split.id, now - DAY_S)
+        retry = max(1.0, (first or now) + DAY_S - now)
+    return {"limit": limit, "used": used, "left": max(0, limit - used),
+            "retry_after_s": retry}
+
+
+def check_quota(session, split: Split, team_id: int, default: int) -> None:
+    q = quota_status(session, split, team_id, default)
+    if q is not None and q["left"] <= 0:
+        raise QuotaExceeded(
+            f"quota: {q['limit']} submissions per 24 h on split {split.name!r} (private ones "
+            f"included); the next one is possible in {q['retry_after_s'] / 3600:.1f} h",
+            q["retry_after_s"])
+
+
+def store_submission(sessionmaker, blobs, *, spooled: Path, sha256: str, team_id: int,
+                     split_id: int, default_quota: int, **fields) -> tuple[int, bool]:
+    """Put the spooled CSV in the blob store and insert its submission and job.
+
+    Returns ``(submission id, created)``; ``created`` False: the team already submitted
+    these bytes to this split (that submission's id). Raises :class:`QuotaExceeded`.
+    """
+    with sessionmaker() as s:
+        repo.lock_blob(s, sha256)  # the first statement: a write (see the module doc)
+        repo.lock_team(s, team_id)
+        dup = repo.find_duplicate(s, team_id, split_id, sha256, fields.get("rows_sha256", ""))
+        if dup is not None:
+            return dup.id, False
+        split = s.get(Split, split_id)
+        check_quota(s, split, team_id, default_quota)
+        blobs.put_file(spooled, sha256)  # on disk (fsynced) before the row is committed
+        sub, created = repo.create_submission(s, team_id=team_id, split_id=split_id,
+                                              sha256=sha256, **fields)
+        if created:
+            repo.log_quota(s, team_id, split_id)
+        s.commit()
+        return sub.id, created
+
+
+def delete_submission(sessionmaker, blobs, sub_id: int, sha256: str) -> None:
+    """Delete a submission; its file too if nothing else refers to it (under the lock)."""
+    with sessionmaker() as s:
+        if repo.delete_submission(s, sub_id, sha256):
+            blobs.delete(sha256)
+            repo.forget_blob(s, sha256)
+        s.commit()
