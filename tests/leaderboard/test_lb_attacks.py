@@ -74,9 +74,17 @@ def test_1_long_row_refused_with_line_number(tmp_path):
     assert f"{f}:2:" in cli.stdout + cli.stderr and "found 200000" in cli.stdout + cli.stderr
 
 
-def test_1_long_row_refused_by_server(client, make_team, tmp_path):
-    h, _ = make_team("longrow")
-    r = _upload(client, h, _long_row_csv(tmp_path / "long.csv"))
+def test_1_long_row_refused_by_server(own_server, tmp_path):
+    """Against a real server: the answer comes (the old one took 146 s of CPU for this
+    file, and minutes and gigabytes for the issue's 2,000,000 tokens); 60 s is a bound for
+    a hang, not a speed test (about a second here)."""
+    import httpx
+
+    f = _long_row_csv(tmp_path / "long.csv")
+    r = httpx.post(own_server["url"] + "/api/v1/submissions",
+                   headers={"Authorization": f"Bearer {own_server['token']}"},
+                   data={"split": "tiny", "method": "m"},
+                   files={"file": ("long.csv", f.read_bytes(), "text/csv")}, timeout=60)
     assert r.status_code == 422, r.text
     assert any(e["line"] == 2 and e["column"] == "R" for e in r.json()["errors"])
 

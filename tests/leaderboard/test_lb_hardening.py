@@ -221,3 +221,18 @@ def test_files_are_private(settings, client, make_team, bundle, tmp_path):
     assert mode(settings.blob_dir / "sha256" / sha[:2] / f"{sha}.csv") == 0o600
     if settings.db_url is None:
         assert mode(settings.data_dir / "leaderboard.sqlite") == 0o600
+
+
+def test_public_ids_are_not_sequential(client, make_team, bundle, tmp_path):
+    h, _ = make_team("ids")
+    ids = []
+    for k in range(4):
+        f = lb_helpers.results_csv(bundle, tmp_path / f"{k}.csv", noise_mm=float(k + 1))
+        r = _upload(client, h, f)
+        assert r.status_code == 202
+        ids.append(r.json()["id"])
+    # sequential ids would tell anyone how many (private) submissions were made in between
+    assert sorted(ids) != list(range(min(ids), min(ids) + 4))
+    assert all(1 <= i < 2**31 for i in ids)
+    mine = [s["id"] for s in client.get("/api/v1/submissions", headers=h).json()]
+    assert mine == ids[::-1]  # still listed newest first

@@ -84,6 +84,9 @@ def main():
               help="Largest accepted upload.")
 @click.option("--rate", "rate_per_minute", default=120, show_default=True, type=int,
               help="Requests a minute per token.")
+@click.option("--quota-per-day", default=5, show_default=True, type=click.IntRange(min=0),
+              help="Submissions per team per split per 24 h where the GT is hidden "
+                   "(add-split --quota-per-day overrides it per split).")
 @click.option("--public-url", default=None, help="URL users see (behind a reverse proxy).")
 @click.option("--secure-cookies/--no-secure-cookies", default=False,
               help="Mark cookies Secure (use when served over HTTPS).")
@@ -93,8 +96,8 @@ def main():
               help="Trust X-Forwarded-* from --forwarded-allow-ips.")
 @click.option("--forwarded-allow-ips", default="127.0.0.1", show_default=True)
 @friendly_errors
-def serve(data_dir, db_url, host, port, max_upload_mb, rate_per_minute, public_url,
-          secure_cookies, web_workers, proxy_headers, forwarded_allow_ips):
+def serve(data_dir, db_url, host, port, max_upload_mb, rate_per_minute, quota_per_day,
+          public_url, secure_cookies, web_workers, proxy_headers, forwarded_allow_ips):
     """Run the web server (HTML pages and the JSON API; OpenAPI at /openapi.json)."""
     _need_stack()
     import uvicorn
@@ -103,7 +106,8 @@ def serve(data_dir, db_url, host, port, max_upload_mb, rate_per_minute, public_u
 
     settings = _settings(data_dir, db_url, max_upload_bytes=int(max_upload_mb * 1e6),
                          max_csv_bytes=int(5 * max_upload_mb * 1e6),
-                         rate_per_minute=rate_per_minute, public_url=public_url,
+                         rate_per_minute=rate_per_minute, quota_per_day=quota_per_day,
+                         public_url=public_url,
                          secure_cookies=secure_cookies)
     engine = _engine(settings)
     click.echo(f"u6d-leaderboard: data {settings.data_dir}, database {engine.dialect.name}; "
@@ -117,6 +121,7 @@ def serve(data_dir, db_url, host, port, max_upload_mb, rate_per_minute, public_u
             os.environ["U6D_LEADERBOARD_DB"] = db_url
         os.environ["U6D_LEADERBOARD_MAX_UPLOAD"] = str(settings.max_upload_bytes)
         os.environ["U6D_LEADERBOARD_RATE"] = str(rate_per_minute)
+        os.environ["U6D_LEADERBOARD_QUOTA"] = str(quota_per_day)
         os.environ["U6D_LEADERBOARD_SECURE_COOKIES"] = "1" if secure_cookies else ""
         if public_url:
             os.environ["U6D_LEADERBOARD_PUBLIC_URL"] = public_url

@@ -119,6 +119,7 @@ def main(results, split, server, token, method, description, link, private, bund
         with httpx.Client(base_url=base, headers=headers, timeout=600.0) as client:
             r = client.post(
                 "/api/v1/submissions",
+                params={"split": split},  # lets the server check the quota before the body
                 data={"split": split, "method": method, "description": description,
                       "link": link, "public": "false" if private else "true"},
                 files={"file": (results.name + ("" if results.name.endswith(".gz") else

@@ -18,12 +18,9 @@ import io
 import json
 import logging
 import math
-import re
 import threading
 import time
-import unicodedata
 from collections import OrderedDict
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -33,7 +30,6 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from fastapi.staticfiles import StaticFiles
-from pydantic import BaseModel, Field
 from sqlalchemy.orm import Session
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
@@ -44,6 +40,33 @@ from u6d_bench.leaderboard.config import Settings
 from u6d_bench.leaderboard.storage import BlobStore, make_engine, make_sessionmaker
 from u6d_bench.leaderboard.storage import repository as repo
 from u6d_bench.leaderboard.storage.models import ApiToken, Split, Submission
+from u6d_bench.leaderboard.web.middleware import (
+    BodyLimitMiddleware,
+    GateMiddleware,
+    SecurityHeadersMiddleware,
+)
+from u6d_bench.leaderboard.web.schemas import (
+    CompareOut,
+    Headline,
+    LeaderboardEntry,
+    LeaderboardOut,
+    MeOut,
+    PatchIn,
+    Problem,
+    RejectedOut,
+    SplitOut,
+    StatusOut,
+    SubmissionOut,
+)
+from u6d_bench.leaderboard.web.text import (
+    Rejected,
+    _fmt_auc,
+    _fmt_time,
+    _safe_link,
+    clean_filename,
+    clean_link,
+    clean_text,
+)
 
 log = logging.getLogger("u6d_bench.leaderboard")
 
@@ -58,294 +81,6 @@ SplitParam = Annotated[
     str, PathParam(min_length=1, max_length=100, description="split name, e.g. novel")
 ]
 
-
-# --------------------------------------------------------------------- API models
-class SplitOut(BaseModel):
-    name: str
-    bundle_sha256: str = Field(description="sha256 of the bundle the split is scored against")
-    n_submissions: int = Field(description="public scored submissions")
-    info: dict[str, Any] = Field(description="source, counts and object names (no GT)")
-    url: str
-
-
-class Headline(BaseModel):
-    iadd: float | None = Field(None, description="IADD AUC, pooled, percent")
-    add: float | None = Field(None, description="ADD AUC, pooled, percent")
-    adds: float | None = Field(None, description="ADD-S AUC, pooled, percent")
-    acpd: float | None = Field(None, description="ACPD AUC, pooled, percent")
-
-
-class SubmissionOut(BaseModel):
-    id: int
-    split: str
-    team: str
-    method: str
-    description: str
-    link: str
-    public: bool
-    status: str = Field(description="queued, scoring, scored or failed")
-    error: str = Field(description="why scoring failed (empty otherwise)")
-    sha256: str = Field(description="sha256 of the CSV (after gunzip)")
-    filename: str
-    size_bytes: int
-    n_rows: int
-    created_at: float
-    scored_at: float | None
-    scores: Headline
-    warnings: list[dict[str, Any]]
-    queue_position: int | None = None
-    rank: int | None = Field(None, description="public rank on the split (by IADD AUC)")
-    own: bool = Field(description="the caller's team owns it")
-    duplicate: bool = Field(False, description="this exact file was already submitted")
-    old_bundle: bool = Field(False, description="scored against a bundle the split has since "
-                             "replaced (add-split --replace): not ranked")
-    url: str
-
-
-class LeaderboardEntry(BaseModel):
-    rank: int | None = Field(description="public rank; None for the caller's private entries")
-    id: int
-    team: str
-    method: str
-    description: str
-    link: str
-    public: bool
-    scores: Headline
-    created_at: float
-    url: str
-
-
-class LeaderboardOut(BaseModel):
-    split: str
-    sort: str
-    order: str
-    entries: list[LeaderboardEntry]
-
-
-class CompareOut(BaseModel):
-    a: SubmissionOut
-    b: SubmissionOut
-    metrics: dict[str, dict[str, float | None]] = Field(
-        description="metric -> {a, b, diff} pooled AUC percent"
-    )
-    per_object: list[dict[str, Any]]
-
-
-class Problem(BaseModel):
-    line: int | None = None
-    column: str | None = None
-    value: str | None = None
-    message: str | None = None
-    fix: str | None = None
-    severity: str | None = None
-
-
-class RejectedOut(BaseModel):
-    detail: str
-    errors: list[Problem] = []
-    warnings: list[Problem] = []
-    report: str = ""
-
-
-class PatchIn(BaseModel):
-    public: bool | None = None
-    method: str | None = Field(None, min_length=1, max_length=200)
-    description: str | None = Field(None, max_length=5000)
-
-
-class MeOut(BaseModel):
-    team: str
-    token_prefix: str
-    submissions: list[SubmissionOut]
-
-
-class StatusOut(BaseModel):
-    version: str
-    database: str
-    submissions: dict[str, int]
-
-
-# -------------------------------------------------------------------- helpers
-class Rejected(Exception):
-    """An upload failed validation: the report goes back to the user."""
-
-    def __init__(self, validation: scoring.Validation | None, detail: str) -> None:
-        super().__init__(detail)
-        self.validation = validation
-        self.detail = detail
-
-
-class BodyTooLarge(Exception):
-    pass
-
-
-class BodyLimitMiddleware:
-    """Refuse request bodies over the limit without reading them (HTTP 413)."""
-
-    def __init__(self, app, max_bytes: int) -> None:
-        self.app, self.max_bytes = app, max_bytes
-
-    async def __call__(self, scope, receive, send):
-        if scope["type"] != "http":
-            return await self.app(scope, receive, send)
-        for k, v in scope.get("headers", []):
-            if k == b"content-length":
-                try:
-                    n = int(v)
-                except ValueError:
-                    n = -1
-                if n < 0 or n > self.max_bytes:
-                    return await _too_large(send, self.max_bytes)
-        seen = 0
-        exceeded = False
-        replaced = False
-
-        async def counting_receive():
-            nonlocal seen, exceeded
-            msg = await receive()
-            if msg["type"] == "http.request":
-                seen += len(msg.get("body", b""))
-                if seen > self.max_bytes:
-                    exceeded = True
-                    raise BodyTooLarge()
-            return msg
-
-        async def guarded_send(msg):
-            # FastAPI turns errors while reading a body into its own 400: whatever the app
-            # answers after the limit was hit becomes our 413
-            nonlocal replaced
-            if replaced:
-                return
-            if exceeded and msg["type"] == "http.response.start":
-                replaced = True
-                await _too_large(send, self.max_bytes)
-                return
-            await send(msg)
-
-        try:
-            await self.app(scope, counting_receive, guarded_send)
-        except BodyTooLarge:
-            if not replaced:
-                await _too_large(send, self.max_bytes)
-
-
-async def _too_large(send, max_bytes):
-    body = json.dumps(
-        {"detail": f"request body larger than the limit of {max_bytes / 1e6:.0f} MB; "
-                   "gzip the CSV (.csv.gz)"}
-    ).encode()
-    await send({"type": "http.response.start", "status": 413,
-                "headers": [(b"content-type", b"application/json"),
-                            (b"content-length", str(len(body)).encode()),
-                            (b"connection", b"close")]})
-    await send({"type": "http.response.body", "body": body})
-
-
-class GateMiddleware:
-    """Decide what may be refused before a single byte of the body is read.
-
-    ``gate(method, path, query, headers, client)`` runs in a worker thread (it queries the
-    database) and returns None to let the request through or ``(status, detail, headers)``
-    to answer at once: an upload without a valid token, over its rate limit or over the
-    split's quota (``?split=`` in the URL), or a request without a token over its client
-    address's budget.
-    """
-
-    def __init__(self, app, gate) -> None:
-        self.app, self.gate = app, gate
-
-    async def __call__(self, scope, receive, send):
-        if scope["type"] != "http":
-            return await self.app(scope, receive, send)
-        import anyio
-
-        client = (scope.get("client") or ("", 0))[0]
-        verdict = await anyio.to_thread.run_sync(
-            self.gate, scope["method"], scope.get("path", ""),
-            scope.get("query_string", b"").decode("latin-1"), scope.get("headers", []),
-            client)
-        if verdict is None:
-            return await self.app(scope, receive, send)
-        status, detail, extra = verdict
-        body = json.dumps({"detail": detail}).encode()
-        headers = [(b"content-type", b"application/json"),
-                   (b"content-length", str(len(body)).encode()), (b"connection", b"close")]
-        headers += [(k.lower().encode(), str(v).encode()) for k, v in (extra or {}).items()]
-        await send({"type": "http.response.start", "status": status, "headers": headers})
-        await send({"type": "http.response.body", "body": body})
-
-
-class SecurityHeadersMiddleware:
-    """Headers that keep pages from being framed, sniffed or running injected script."""
-
-    HEADERS = [
-        (b"x-content-type-options", b"nosniff"),
-        (b"x-frame-options", b"DENY"),
-        (b"referrer-policy", b"same-origin"),
-    ]
-    CSP_HTML = (b"default-src 'self'; img-src 'self' data:; style-src 'self'; script-src 'self'; "
-                b"frame-ancestors 'none'; form-action 'self'; base-uri 'none'")
-    CSP_OTHER = b"default-src 'none'; style-src 'unsafe-inline'; frame-ancestors 'none'"
-
-    def __init__(self, app) -> None:
-        self.app = app
-
-    async def __call__(self, scope, receive, send):
-        if scope["type"] != "http":
-            return await self.app(scope, receive, send)
-
-        async def send_with_headers(msg):
-            if msg["type"] == "http.response.start":
-                headers = list(msg.get("headers", []))
-                ctype = next((v for k, v in headers if k == b"content-type"), b"")
-                if ctype.startswith(b"text/html"):
-                    headers.append((b"content-security-policy", self.CSP_HTML))
-                else:
-                    headers.append((b"content-security-policy", self.CSP_OTHER))
-                headers.extend(self.HEADERS)
-                msg = dict(msg, headers=headers)
-            await send(msg)
-
-        await self.app(scope, receive, send_with_headers)
-
-
-_CTRL = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]")
-
-
-def clean_text(s: str | None, max_len: int, *, one_line: bool = True) -> str:
-    """Strip control characters (and newlines for one-line fields); cap the length."""
-    s = unicodedata.normalize("NFC", s or "")
-    s = security.strip_bidi(_CTRL.sub("", s))
-    if one_line:
-        s = " ".join(s.split())
-    return s.strip()[:max_len]
-
-
-def clean_link(s: str | None) -> str:
-    s = clean_text(s, 500)
-    if s and not re.match(r"^https?://[^\s<>\"']+$", s, flags=re.I):
-        raise Rejected(None, "the paper/code link must be an http(s):// URL")
-    return s
-
-
-def clean_filename(s: str | None) -> str:
-    # display only: never used to build a path
-    s = (s or "").replace("\\", "/").rsplit("/", 1)[-1]
-    return clean_text(s, 255) or "results.csv"
-
-
-def _fmt_time(ts: float | None) -> str:
-    if ts is None:
-        return ""
-    return datetime.fromtimestamp(ts, UTC).strftime("%Y-%m-%d %H:%M UTC")
-
-
-def _fmt_auc(v: float | None) -> str:
-    return "—" if v is None or not math.isfinite(v) else f"{v:.2f}"
-
-
-def _safe_link(s: str) -> str | None:
-    return s if re.match(r"^https?://", s or "", flags=re.I) else None
 
 
 # ------------------------------------------------------------------------ app
@@ -387,7 +122,8 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
     app.state.settings = settings
     app.state.engine = engine
     app.state.sessionmaker = SessionLocal
-    app.add_middleware(GateMiddleware, gate=lambda *a: gate(*a))
+    app.add_middleware(GateMiddleware, gate=lambda *a: gate(*a),
+                       anon_gate=lambda *a: anon_gate(*a))
     app.add_middleware(SecurityHeadersMiddleware)
     # the multipart overhead is small; allow 1 MB on top of the file limit for form fields
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_upload_bytes + (1 << 20))
@@ -409,10 +145,7 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
                 headers={"Retry-After": str(max(1, math.ceil(wait)))},
             )
 
-    def gate(method: str, path: str, query: str, headers, client: str):
-        """See :class:`GateMiddleware`."""
-        from urllib.parse import parse_qs
-
+    def _credentials(headers) -> tuple[str, str | None]:
         from starlette.requests import cookie_parser
 
         auth = cookie = ""
@@ -421,17 +154,30 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
                 auth = v.decode("latin-1")
             elif k == b"cookie":
                 cookie = v.decode("latin-1")
-        session_cookie = cookie_parser(cookie).get(SESSION_COOKIE) if cookie else None
-        upload = method == "POST" and path in ("/api/v1/submissions", "/submit")
-        if not upload:
-            if auth or session_cookie:
-                return None  # per-token limits apply in the routes
-            cost = settings.chart_cost if path.endswith((".svg", ".png")) else 1.0
-            wait = anon_limiter.hit(("addr", client), cost)
-            if wait:
-                return (429, "rate limit: too many requests from this address without a "
-                        "token; log in or wait", {"Retry-After": max(1, math.ceil(wait))})
+        return auth, (cookie_parser(cookie).get(SESSION_COOKIE) if cookie else None)
+
+    def anon_gate(method: str, path: str, query: str, headers, client: str):
+        """The per-address budget of requests without credentials; "upload" for the
+        uploads, which :func:`gate` checks."""
+        if method == "POST" and path in ("/api/v1/submissions", "/submit"):
+            return "upload"
+        if path == "/healthz" or path.startswith("/static/"):
             return None
+        auth, session_cookie = _credentials(headers)
+        if auth or session_cookie:
+            return None  # per-token limits apply in the routes
+        cost = settings.chart_cost if path.endswith((".svg", ".png")) else 1.0
+        wait = anon_limiter.hit(("addr", client), cost)
+        if wait:
+            return (429, "rate limit: too many requests from this address without a "
+                    "token; log in or wait", {"Retry-After": max(1, math.ceil(wait))})
+        return None
+
+    def gate(method: str, path: str, query: str, headers, client: str):
+        """See :class:`GateMiddleware`: the checks of an upload before its body."""
+        from urllib.parse import parse_qs
+
+        auth, session_cookie = _credentials(headers)
         with SessionLocal() as session:
             rec = None
             if path == "/submit":
@@ -1101,18 +847,4 @@ def _problem_str(p: dict) -> dict:
 
 def app_from_env() -> FastAPI:
     """App factory for ``uvicorn --factory`` (multi-process serving): settings from env."""
-    import os
-
-    from u6d_bench.leaderboard.config import make_settings
-
-    kw = {}
-    if os.environ.get("U6D_LEADERBOARD_MAX_UPLOAD"):
-        kw["max_upload_bytes"] = int(os.environ["U6D_LEADERBOARD_MAX_UPLOAD"])
-        kw["max_csv_bytes"] = 5 * kw["max_upload_bytes"]
-    if os.environ.get("U6D_LEADERBOARD_RATE"):
-        kw["rate_per_minute"] = int(os.environ["U6D_LEADERBOARD_RATE"])
-    kw["public_url"] = os.environ.get("U6D_LEADERBOARD_PUBLIC_URL") or None
-    kw["secure_cookies"] = bool(os.environ.get("U6D_LEADERBOARD_SECURE_COOKIES"))
-    settings = make_settings(os.environ.get("U6D_LEADERBOARD_DATA"),
-                             os.environ.get("U6D_LEADERBOARD_DB"), **kw)
-    return create_app(settings)
+    return create_app(Settings.from_env())

@@ -65,6 +65,26 @@ class Settings:
     secure_cookies: bool = False
     secret: bytes = field(default=b"", repr=False)
 
+    @classmethod
+    def from_env(cls, environ=None) -> Settings:
+        """Settings from ``U6D_LEADERBOARD_*`` variables (what ``serve --workers N`` sets
+        for its processes): ``_DATA``, ``_DB``, ``_MAX_UPLOAD`` (bytes; the CSV limit is 5x),
+        ``_RATE`` (per token a minute), ``_QUOTA`` (per team, split and 24 h),
+        ``_PUBLIC_URL``, ``_SECURE_COOKIES``; the secret as :func:`load_secret` says."""
+        env = os.environ if environ is None else environ
+        kw: dict = {}
+        if env.get("U6D_LEADERBOARD_MAX_UPLOAD"):
+            kw["max_upload_bytes"] = int(env["U6D_LEADERBOARD_MAX_UPLOAD"])
+            kw["max_csv_bytes"] = 5 * kw["max_upload_bytes"]
+        if env.get("U6D_LEADERBOARD_RATE"):
+            kw["rate_per_minute"] = int(env["U6D_LEADERBOARD_RATE"])
+        if env.get("U6D_LEADERBOARD_QUOTA"):
+            kw["quota_per_day"] = int(env["U6D_LEADERBOARD_QUOTA"])
+        kw["public_url"] = env.get("U6D_LEADERBOARD_PUBLIC_URL") or None
+        kw["secure_cookies"] = bool(env.get("U6D_LEADERBOARD_SECURE_COOKIES"))
+        return make_settings(env.get("U6D_LEADERBOARD_DATA"), env.get("U6D_LEADERBOARD_DB"),
+                             **kw)
+
     @property
     def database_url(self) -> str:
         if self.db_url:

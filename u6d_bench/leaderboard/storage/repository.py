@@ -257,7 +257,7 @@ def find_duplicate(session: Session, team_id: int, split_id: int, sha256: str,
     return session.scalar(
         select(Submission).options(joinedload(Submission.team), joinedload(Submission.split))
         .where(Submission.team_id == team_id, Submission.split_id == split_id, same)
-        .order_by(Submission.id).limit(1)
+        .order_by(Submission.created_at, Submission.id).limit(1)
     )
 
 
@@ -265,23 +265,32 @@ def create_submission(session: Session, **fields) -> tuple[Submission, bool]:
     """Insert a submission and its job in one transaction; (existing, False) on a duplicate.
 
     The unique (team, split, sha256) constraint makes this safe when the same file
-    arrives twice at the same moment.
+    arrives twice at the same moment. The id is random (1 .. 2^31 - 1), not sequential:
+    public URLs tell nothing about how many (private) submissions exist.
     """
+    import secrets
+
     now = time.time()
-    sub = Submission(status="queued", created_at=now, **fields)
-    try:
-        with session.begin_nested():
-            session.add(sub)
-            session.flush()
-            session.add(Job(submission_id=sub.id, status="queued", attempts=0, created_at=now,
-                            claim_token="", worker=""))
-            session.flush()
-    except IntegrityError:
-        dup = find_duplicate(session, fields["team_id"], fields["split_id"], fields["sha256"])
-        if dup is None:
-            raise
-        return dup, False
-    return sub, True
+    for _ in range(8):
+        sub = Submission(id=1 + secrets.randbelow(2**31 - 2), status="queued", created_at=now,
+                         **fields)
+        try:
+            with session.begin_nested():
+                session.add(sub)
+                session.flush()
+                session.add(Job(submission_id=sub.id, status="queued", attempts=0,
+                                created_at=now, claim_token="", worker=""))
+                session.flush()
+        except IntegrityError:
+            dup = find_duplicate(session, fields["team_id"], fields["split_id"],
+                                 fields["sha256"])
+            if dup is not None:
+                return dup, False
+            if session.get(Submission, sub.id) is None:
+                raise
+            continue  # the random id was taken: draw another
+        return sub, True
+    raise U6DError("could not draw a free submission id", hint="try again")
 
 
 def leaderboard(
@@ -400,9 +409,9 @@ def queued_position(session: Session, sub: Submission) -> int | None:
     """1-based place in the queue of a queued submission."""
     if sub.status != "queued":
         return None
+    job_id = select(Job.id).where(Job.submission_id == sub.id).scalar_subquery()
     n = session.scalar(
-        select(func.count()).select_from(Job).where(Job.status == "queued",
-                                                   Job.submission_id <= sub.id)
+        select(func.count()).select_from(Job).where(Job.status == "queued", Job.id <= job_id)
     )
     return int(n or 0) or None
 
