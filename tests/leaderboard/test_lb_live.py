@@ -77,7 +77,8 @@ def test_twenty_concurrent_uploads(live, procs, bundle):
         assert full["counts"]["missing"] == k % 3  # results_csv(drop=i % 3)
         if k % 7 == 0:  # and a few recomputed here from scratch
             ref = headline(scorer()(f, bundle)[0])
-            assert doc["scores"]["iadd"] == pytest.approx(ref["iadd"], abs=1e-9)
+            # the split's GT is hidden: headline AUCs are rounded to 0.01
+            assert doc["scores"]["iadd"] == pytest.approx(round(ref["iadd"], 2), abs=1e-9)
     for team in tok:
         mine = _get(url, tok[team], "/api/v1/submissions").json()
         assert sorted(m["method"] for m in mine) == sorted(j[2] for j in jobs if j[0] == team)

@@ -336,6 +336,9 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
             dup = repo.find_duplicate(session, team_id, split.id, up.sha256)
             if dup is not None:
                 return dup, False
+            # give the connection back while validating and storing: store_submission
+            # takes its own, and a request holding two would exhaust the pool under load
+            session.commit()
             bundle = scoring.load_bundle(settings.bundle_dir / f"{split.bundle_sha256}.u6d")
             try:
                 v = scoring.validate_upload(up.path, bundle)
