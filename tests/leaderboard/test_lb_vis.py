@@ -16,8 +16,21 @@ def _upload(client, headers, path, **fields):
                            files={"file": (path.name, f, "text/csv")})
 
 
+def _set_gt_hidden(stack, hidden: bool) -> None:
+    from u6d_bench.leaderboard.storage.models import Split
+
+    _, _, sm = stack
+    with sm() as s:
+        for split in s.query(Split).all():
+            split.gt_hidden = hidden
+        s.commit()
+
+
 def test_visibility_chart_on_the_submission_page(client, make_team, run_worker, bundle,
-                                                 tmp_path):
+                                                 tmp_path, stack):
+    # The per-bin analysis is shown for splits whose GT is public (hidden-GT splits show
+    # rounded AUCs and counts only: see test_lb_attacks).
+    _set_gt_hidden(stack, False)
     ha, _ = make_team("vis-a")
     hb, _ = make_team("vis-b")
     pub = _upload(client, ha, lb_helpers.results_csv(bundle, tmp_path / "a.csv",
