@@ -77,6 +77,13 @@ def _canonical_command(kind, root, opts: dict) -> str:
     help="graspnet: skip cross-checking annotations/*.xml against meta/*.mat.",
 )
 @click.option(
+    "--with-depth/--no-depth",
+    "with_depth",
+    default=None,
+    help="Store what BOP19's VSD needs (depth of the images with GT, meshes). "
+    "Default: on for BOP trees that have depth images.",
+)
+@click.option(
     "--register",
     "do_register",
     is_flag=True,
@@ -99,6 +106,7 @@ def build(
     objects_,
     models,
     no_xml_check,
+    with_depth,
     do_register,
 ):
     """Build a benchmark bundle from a dataset tree.
@@ -142,6 +150,8 @@ def build(
             "--objects": objects_,
             "--models": models,
             "--no-xml-check": no_xml_check,
+            "--with-depth": with_depth is True,
+            "--no-depth": with_depth is False,
         },
     )
     bundle = build_bundle(
@@ -154,6 +164,7 @@ def build(
         assume_asymmetric=assume_asymmetric,
         command=command,
         name=name,
+        with_depth=with_depth,
     )
     c = bundle.manifest["counts"]
     click.echo(

@@ -366,6 +366,7 @@ def build_bundle(
     assume_asymmetric: bool = False,
     command: str | None = None,
     name: str | None = None,
+    with_depth: bool | None = None,
 ) -> Bundle:
     """Build ``dataset``'s split into a bundle file and return it loaded.
 
@@ -391,6 +392,10 @@ def build_bundle(
         The command line, recorded in the manifest.
     name : str, optional
         The split name to register under (default ``dataset.name``, e.g. ``novel``).
+    with_depth : bool, optional
+        Also store what VSD needs (depth of the images with GT, their scale and K, the
+        meshes; :mod:`u6d_bench.datasets.depth_store`). Default: for BOP-layout trees
+        whose images have depth.
 
     Returns
     -------
@@ -436,5 +441,23 @@ def build_bundle(
         **dataset.provenance(),
         **dataset.rotation_stats(),
     }
-    path = write_bundle(out_path, objects=objects, gt=gt, images=images, manifest=manifest)
+    extra = None
+    if with_depth is None:
+        with_depth = has_depth(dataset)
+    if with_depth:
+        from u6d_bench.datasets.depth_store import vsd_members
+
+        extra = vsd_members(dataset, objects, gt,
+                            dataset_name=str(getattr(dataset, "dataset", "")))
+        manifest["depth"] = "vsd/ (depth images of the images with GT, meshes)"
+    path = write_bundle(out_path, objects=objects, gt=gt, images=images, manifest=manifest,
+                        extra_members=extra)
     return load_bundle(path)
+
+
+def has_depth(dataset: Dataset) -> bool:
+    """True for a BOP-layout tree whose first image has a depth PNG."""
+    if getattr(dataset, "kind", "") not in ("bop", "synthetic"):
+        return False
+    fr = next(iter(dataset.frames()), None)
+    return fr is not None and fr.depth_path is not None and Path(fr.depth_path).is_file()

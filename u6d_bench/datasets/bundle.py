@@ -16,6 +16,9 @@ permissions, so that building the same split twice gives identical bytes:
 ``gt/<column>.npy``, ``images/<column>.npy``
     the columns of :class:`~u6d_bench.records.GTTable` and
     :class:`~u6d_bench.records.ImageTable` (metres, model -> camera).
+``vsd/...`` (optional, ``u6d-bench build --with-depth``)
+    depth images and meshes for VSD (:mod:`u6d_bench.datasets.depth_store`); the depth
+    images are read and checksum-verified lazily, when VSD asks for them.
 
 Registered bundles live in ``<data dir>/bundles/<split>.u6d``; the data directory is
 ``$U6D_DATA``, default ``~/.u6d``.
@@ -290,9 +293,13 @@ def _sorted_tables(gt: GTTable, images: ImageTable) -> tuple[GTTable, ImageTable
 
 
 def bundle_members(
-    *, objects: dict[int, ObjectModel], gt: GTTable, images: ImageTable, manifest: dict
+    *, objects: dict[int, ObjectModel], gt: GTTable, images: ImageTable, manifest: dict,
+    extra_members: dict[str, bytes] | None = None,
 ) -> dict[str, bytes]:
-    """The bundle's members as bytes, manifest last (it holds the others' sha256)."""
+    """The bundle's members as bytes, manifest last (it holds the others' sha256).
+
+    ``extra_members``: further members (e.g. the ``vsd/`` depth members), listed in the
+    manifest's checksums like the others."""
     from u6d_bench import __version__
 
     _validate_tables(objects, gt, images)
@@ -322,6 +329,10 @@ def bundle_members(
         members[f"gt/{col}.npy"] = _npy_bytes(getattr(gt, col))
     for col in _IMAGE_COLUMNS:
         members[f"images/{col}.npy"] = _npy_bytes(getattr(images, col))
+    for name, blob in (extra_members or {}).items():
+        if name in members or name == MANIFEST:
+            raise U6DError(f"extra bundle member {name} clashes with a standard member")
+        members[name] = blob
     man = dict(manifest)
     man.setdefault("source", "")
     man.setdefault("camera", "")
@@ -351,6 +362,7 @@ def write_bundle(
     gt: GTTable,
     images: ImageTable,
     manifest: dict,
+    extra_members: dict[str, bytes] | None = None,
 ) -> Path:
     """Write a bundle atomically (temporary file + rename) with deterministic bytes.
 
@@ -374,7 +386,8 @@ def write_bundle(
         ``path``.
     """
     path = Path(path)
-    members = bundle_members(objects=objects, gt=gt, images=images, manifest=manifest)
+    members = bundle_members(objects=objects, gt=gt, images=images, manifest=manifest,
+                             extra_members=extra_members)
     order = [MANIFEST, *sorted(n for n in members if n != MANIFEST)]
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
@@ -450,7 +463,12 @@ def _read_member(zf: zipfile.ZipFile, name: str, path: Path) -> bytes:
         ) from None
 
 
-def _verify(zf: zipfile.ZipFile, path: Path) -> tuple[dict, dict[str, bytes]]:
+#: Members read (and verified) only when used: the depth images VSD needs.
+_LAZY_PREFIX = "vsd/depth/"
+
+
+def _verify(zf: zipfile.ZipFile, path: Path, *, lazy: bool = False
+            ) -> tuple[dict, dict[str, bytes]]:
     raw = _read_member(zf, MANIFEST, path)
     try:
         man = json.loads(raw.decode("utf-8"))
@@ -485,6 +503,11 @@ def _verify(zf: zipfile.ZipFile, path: Path) -> tuple[dict, dict[str, bytes]]:
         )
     data = {}
     for name in sorted(listed):
+        if lazy and name.startswith(_LAZY_PREFIX):
+            if name not in present:
+                raise U6DError(f"bundle member {name} is missing", path=path,
+                               hint="the bundle is damaged: rebuild it with `u6d-bench build`.")
+            continue
         blob = _read_member(zf, name, path)
         if _sha256_bytes(blob) != listed[name]:
             raise U6DError(
@@ -536,7 +559,7 @@ def load_bundle(path: str | Path) -> Bundle:
     """
     path = Path(path)
     with _open_zip(path) as zf:
-        man, data = _verify(zf, path)
+        man, data = _verify(zf, path, lazy=True)
     try:
         odoc = json.loads(data[OBJECTS].decode("utf-8"))["objects"]
     except (KeyError, UnicodeDecodeError, json.JSONDecodeError, TypeError) as e:
