@@ -450,8 +450,18 @@ def build_bundle(
         extra = vsd_members(dataset, objects, gt,
                             dataset_name=str(getattr(dataset, "dataset", "")))
         manifest["depth"] = "vsd/ (depth images of the images with GT, meshes)"
+    # BOP trees also keep what the toolkit reads, raw, for --bop19/--bop24 (bop_tables.py).
+    bop = None
+    if hasattr(dataset, "bop_tables"):
+        try:
+            bop = dataset.bop_tables()
+            manifest["bop_tables"] = "stored"
+        except U6DError as e:
+            manifest["bop_tables"] = f"not stored: {e.message}"
+            warnings.warn(f"the bundle will not support --bop19/--bop24: {e}", U6DWarning,
+                          stacklevel=2)
     path = write_bundle(out_path, objects=objects, gt=gt, images=images, manifest=manifest,
-                        extra_members=extra)
+                        bop=bop, extra_members=extra)
     return load_bundle(path)
 
 

@@ -15,7 +15,16 @@ permissions, so that building the same split twice gives identical bytes:
     (N, 3) float64 evaluation points in the model frame, metres.
 ``gt/<column>.npy``, ``images/<column>.npy``
     the columns of :class:`~u6d_bench.records.GTTable` and
-    :class:`~u6d_bench.records.ImageTable` (metres, model -> camera).
+    :class:`~u6d_bench.records.ImageTable` (metres, model -> camera; GT rotations
+    re-orthonormalised where the source's were off).
+``bop/...`` (format 2, bundles built from BOP trees)
+    what the BOP toolkit reads, raw, for ``--bop19`` / ``--bop24``
+    (:mod:`u6d_bench.datasets.bop_tables`): every GT instance of the evaluated images with
+    its rotation as stored and its visib_fract, the target lists, the raw
+    ``models_info.json`` entries and the model vertices (mm).
+
+Format 1 bundles (no ``bop/`` members) still load; the BOP modes refuse them with the
+command that rebuilds them.
 ``vsd/...`` (optional, ``u6d-bench build --with-depth``)
     depth images and meshes for VSD (:mod:`u6d_bench.datasets.depth_store`); the depth
     images are read and checksum-verified lazily, when VSD asks for them.
@@ -45,7 +54,7 @@ from u6d_bench.records import GTTable, ImageTable, ObjectModel
 from u6d_bench.symmetry.spec import SymmetrySpec
 
 FORMAT = "u6d-bundle"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 SUFFIX = ".u6d"
 MANIFEST = "manifest.json"
 OBJECTS = "objects.json"
@@ -83,6 +92,8 @@ class Bundle:
     images: ImageTable
     path: Path | None = None
     sha256: str = ""
+    #: the raw BOP inputs of the BOP modes (None: not a BOP tree, or a format-1 bundle)
+    bop: object = None
 
     @property
     def split(self) -> str:
@@ -294,6 +305,7 @@ def _sorted_tables(gt: GTTable, images: ImageTable) -> tuple[GTTable, ImageTable
 
 def bundle_members(
     *, objects: dict[int, ObjectModel], gt: GTTable, images: ImageTable, manifest: dict,
+    bop=None,
     extra_members: dict[str, bytes] | None = None,
 ) -> dict[str, bytes]:
     """The bundle's members as bytes, manifest last (it holds the others' sha256).
@@ -329,6 +341,10 @@ def bundle_members(
         members[f"gt/{col}.npy"] = _npy_bytes(getattr(gt, col))
     for col in _IMAGE_COLUMNS:
         members[f"images/{col}.npy"] = _npy_bytes(getattr(images, col))
+    if bop is not None:
+        from u6d_bench.datasets.bop_tables import tables_to_members
+
+        members.update(tables_to_members(bop))
     for name, blob in (extra_members or {}).items():
         if name in members or name == MANIFEST:
             raise U6DError(f"extra bundle member {name} clashes with a standard member")
@@ -363,6 +379,7 @@ def write_bundle(
     images: ImageTable,
     manifest: dict,
     extra_members: dict[str, bytes] | None = None,
+    bop=None,
 ) -> Path:
     """Write a bundle atomically (temporary file + rename) with deterministic bytes.
 
@@ -379,6 +396,9 @@ def write_bundle(
     manifest : dict
         At least ``split`` (a plain name); usually ``source``, ``source_split``,
         ``camera``, ``command``. The format fields, counts and member checksums are added.
+    bop : BopTables, optional
+        The raw BOP inputs (:func:`~u6d_bench.datasets.bop_tables.read_bop_tables`),
+        stored under ``bop/`` for the BOP modes.
 
     Returns
     -------
@@ -386,7 +406,7 @@ def write_bundle(
         ``path``.
     """
     path = Path(path)
-    members = bundle_members(objects=objects, gt=gt, images=images, manifest=manifest,
+    members = bundle_members(objects=objects, gt=gt, images=images, manifest=manifest, bop=bop,
                              extra_members=extra_members)
     order = [MANIFEST, *sorted(n for n in members if n != MANIFEST)]
     parent = path.parent if str(path.parent) else Path(".")
@@ -597,6 +617,8 @@ def load_bundle(path: str | Path) -> Bundle:
 
     gt = GTTable(**{c: col("gt", c) for c in _GT_COLUMNS})
     images = ImageTable(**{c: col("images", c) for c in _IMAGE_COLUMNS})
+    from u6d_bench.datasets.bop_tables import tables_from_members
+
     return Bundle(
         manifest=man,
         objects=objects,
@@ -604,6 +626,7 @@ def load_bundle(path: str | Path) -> Bundle:
         images=images,
         path=path,
         sha256=sha256_file(path),
+        bop=tables_from_members(data, path),
     )
 
 

@@ -38,7 +38,8 @@ INDEX = "vsd/index.json"
 DEPTH_PREFIX = "vsd/depth/"
 NO_DEPTH_HINT = (
     "rebuild the bundle with depth (`u6d-bench build bop ROOT --with-depth -o X.u6d`), or "
-    "read it from the dataset tree (`u6d-eval ... --data ROOT`)."
+    "read it from the dataset tree (`u6d-eval ... --bop19 --data ROOT`); `--no-vsd` scores "
+    "BOP19 without AR_VSD."
 )
 
 
