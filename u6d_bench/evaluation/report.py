@@ -88,6 +88,8 @@ def write_report(evaluation, out_dir, plots: bool = True) -> dict[str, Path]:
     if plots and evaluation.aucs:
         paths["curves"] = plot_curves({"": evaluation}, out / "curves.png")
         paths["per_object"] = plot_per_object(evaluation, out / "per_object.png")
+    if plots and (evaluation.scores.get("bop19") or {}).get("per_error"):
+        paths["bop19_recalls"] = plot_bop19_recalls({"": evaluation.scores}, out / "bop19.png")
     return paths
 
 
@@ -243,4 +245,40 @@ def write_comparison(evaluations: Mapping[str, object], out_dir, plots: bool = T
     _atomic_write(paths["comparison"], scores_json(doc).encode())
     if plots and any(ev.aucs for ev in evaluations.values()):
         paths["curves"] = plot_curves(evaluations, out / "comparison_curves.png")
+    if plots and any((ev.scores.get("bop19") or {}).get("per_error")
+                     for ev in evaluations.values()):
+        paths["bop19_recalls"] = plot_bop19_recalls(doc, out / "comparison_bop19.png")
     return paths
+
+
+def plot_bop19_recalls(all_scores: Mapping[str, dict], path) -> Path:
+    """BOP19 recall against threshold for each error (VSD: the mean over the ten taus,
+    with their range shaded); several score sets overlaid (label -> scores.json)."""
+    errors = [e for e in ("vsd", "mssd", "mspd")
+              if any(e in ((sc.get("bop19") or {}).get("per_error") or {})
+                     for sc in all_scores.values())]
+    fig, axes = _figure(max(1, len(errors)))
+    units = {"vsd": "theta (VSD error)", "mssd": "threshold (x diameter)",
+             "mspd": "threshold (px x 640 / width)"}
+    for ax, e in zip(axes, errors):
+        for label, sc in all_scores.items():
+            per = ((sc.get("bop19") or {}).get("per_error") or {}).get(e)
+            if not per:
+                continue
+            th = np.asarray(per["thresholds"], dtype=float)
+            rec = 100.0 * np.asarray(per["recalls"], dtype=float).reshape(-1, len(th))
+            name = f"{label}: " if label else ""
+            line = ax.plot(th, rec.mean(axis=0), marker="o", ms=3,
+                           label=f"{name}AR {100 * per['average_recall']:.1f}")[0]
+            if len(rec) > 1:
+                ax.fill_between(th, rec.min(axis=0), rec.max(axis=0), alpha=0.15,
+                                color=line.get_color())
+        ax.set_xlabel(units[e])
+        ax.set_ylabel("recall (%)")
+        ax.set_ylim(0, 100)
+        ax.set_title(f"BOP19 {e.upper()}")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right", fontsize="small")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    return Path(path)
