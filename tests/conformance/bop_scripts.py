@@ -137,3 +137,18 @@ def perturbed_results(tree: Path, out: Path, *, per_gt: int = 2, seed: int = 0) 
                                  f"{' '.join(f'{x:.5f}' for x in te)},0.5")
     Path(out).write_text("\n".join(lines) + "\n")
     return len(lines) - 1
+
+
+def toolkit_vsd_errors(eval_dir: Path, result_name: str) -> dict[tuple, list]:
+    """The VSD errors eval_calc_errors.py wrote, per (scene_id, im_id, obj_id, est_id,
+    gt_id) -> one error per tau (tau ascending); est_id = the estimate's index among its
+    (image, object) rows in file order, gt_id = its index in scene_gt.json."""
+    out: dict[tuple, dict] = {}
+    for d in sorted((Path(eval_dir) / result_name).glob("error=vsd_*_tau=*")):
+        tau = float(d.name.rsplit("tau=", 1)[1])
+        for f in sorted(d.glob("errors_*.json")):
+            for ent in json.loads(f.read_text()):
+                for gid, v in ent["errors"].items():
+                    key = (ent["scene_id"], ent["im_id"], ent["obj_id"], ent["est_id"], int(gid))
+                    out.setdefault(key, {})[tau] = float(v[0])
+    return {k: [v[t] for t in sorted(v)] for k, v in out.items()}

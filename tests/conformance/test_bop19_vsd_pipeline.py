@@ -1,26 +1,38 @@
 """The whole BOP19 evaluation with VSD against the toolkit's own eval_bop19_pose.py
 (vispy on headless Mesa), on a synthetic tree with depth and perturbed-GT estimates.
 
-AR_MSSD, AR_MSPD and the time per image are equal to 1e-12; AR_VSD (and so the overall
-AR) within the renderer tolerance of docs/evaluation.md: a VSD error can move by the
-pixels the two renderers decide differently, which changes a recall only where an error
-lies that close to a threshold theta; on this tree the ARs come out equal.
+AR_MSSD, AR_MSPD and the time per image are equal to 1e-12. Every pair's VSD errors
+equal the toolkit's (its error files) within ERR_TOL: the pixels the two renderers decide
+differently (docs/evaluation.md). AR_VSD can then differ only through (pair, tau, theta)
+whose error lies that close to theta, each moving one recall by 1 / valid GT:
+``|dAR_VSD| <= n_close / (100 n_valid)``.
 """
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from u6d_bench.datasets.base import open_dataset
 from u6d_bench.datasets.build import build_bundle
+from u6d_bench.datasets.depth_store import open_depth
 from u6d_bench.datasets.synth import make_synthetic
+from u6d_bench.evaluation.bop import localization, tables_of
 from u6d_bench.evaluation.evaluate import evaluate
+from u6d_bench.evaluation.vsd_inputs import vsd_errors
+from u6d_bench.metrics.vsd import BOP19_THETAS
 from u6d_bench.results import read_results
 
-from .bop_scripts import patched_toolkit, perturbed_results, run_bop_script
+from .bop_scripts import (
+    patched_toolkit,
+    perturbed_results,
+    run_bop_script,
+    toolkit_vsd_errors,
+)
 
-#: |AR_VSD(ours) - AR_VSD(toolkit)| allowed (see the module docstring).
-AR_VSD_TOL = 0.01
+#: |VSD error(ours) - VSD error(toolkit)| allowed per pair and tau (a few edge pixels of
+#: thousands; observed <= 3e-4).
+ERR_TOL = 2e-3
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +57,37 @@ def test_bop19_with_vsd_equals_eval_bop19_pose(bop_toolkit, tree, tmp_path):
     for k in ("bop19_average_recall_mssd", "bop19_average_recall_mspd",
               "bop19_average_time_per_image"):
         assert abs(ours[k] - theirs[k]) <= 1e-12, k
-    assert abs(ours["bop19_average_recall_vsd"] - theirs["bop19_average_recall_vsd"]) \
-        <= AR_VSD_TOL
-    assert abs(ours["bop19_average_recall"] - theirs["bop19_average_recall"]) <= AR_VSD_TOL / 3
+    # Per pair: our VSD errors against the toolkit's error files.
+    tables = tables_of(bundle)
+    res = read_results(csv, bundle=bundle)
+    loc = localization(tables, res)
+    tk_err = toolkit_vsd_errors(tmp_path / "tk" / "eval", csv.stem)
+    p, gt = loc.pairs, tables.gt
+    errs = vsd_errors(
+        res.R[p.pair_est], res.t_m[p.pair_est], gt["R"][p.pair_gt],
+        gt["t_mm"][p.pair_gt] / 1000.0, gt["obj_id"][p.pair_gt], p.pair_gt,
+        _image_rows(tables, p.pair_gt), tables.images["scene_id"], tables.images["im_id"],
+        tables.images["K"], np.array([tables.models_info[int(o)]["diameter"] / 1000.0
+                                      for o in gt["obj_id"][p.pair_gt]]),
+        open_depth(bundle), delta_m=0.015)
+    assert len(tk_err) == len(p.pair_est) > 10
+    for k, (e, g) in enumerate(zip(p.pair_est, p.pair_gt)):
+        same = np.flatnonzero((res.scene_id == res.scene_id[e]) & (res.im_id == res.im_id[e])
+                              & (res.obj_id == res.obj_id[e]))
+        key = (int(gt["scene_id"][g]), int(gt["im_id"][g]), int(gt["obj_id"][g]),
+               int(np.flatnonzero(same == e)[0]), int(gt["gt_id"][g]))
+        assert np.abs(errs[k] - np.array(tk_err[key])).max() <= ERR_TOL, (key, errs[k])
+    n_close = int((np.abs(errs[..., None] - np.array(BOP19_THETAS)) <= ERR_TOL).sum())
+    bound = n_close / (100.0 * loc.n_targets) + 1e-12
+    d_vsd = abs(ours["bop19_average_recall_vsd"] - theirs["bop19_average_recall_vsd"])
+    assert d_vsd <= bound, (d_vsd, n_close)
+    assert abs(ours["bop19_average_recall"] - theirs["bop19_average_recall"]) <= bound / 3
     assert 0.05 < theirs["bop19_average_recall_vsd"] < 0.95  # not a trivial case
+
+
+def _image_rows(tables, gt_rows):
+    ims = tables.images
+    code = {(int(a), int(b)): i for i, (a, b) in
+            enumerate(zip(ims["scene_id"].tolist(), ims["im_id"].tolist()))}
+    return np.array([code[(int(tables.gt["scene_id"][g]), int(tables.gt["im_id"][g]))]
+                     for g in gt_rows], dtype=np.int64)
