@@ -159,6 +159,7 @@ class BundleDepth(DepthSource):
     def __init__(self, bundle):
         self.path = Path(bundle.path) if bundle.path is not None else None
         self._sums = dict(bundle.manifest.get("members", {}))
+        self._zip: zipfile.ZipFile | None = None
         if self.path is None or INDEX not in self._sums:
             raise U6DError(
                 "this bundle holds no depth images: BOP19's AR_VSD needs them",
@@ -174,8 +175,9 @@ class BundleDepth(DepthSource):
             raise U6DError(f"bundle member {name} is missing", path=self.path,
                            hint="rebuild the bundle with `u6d-bench build --with-depth`.")
         try:
-            with zipfile.ZipFile(self.path) as zf:
-                blob = zf.read(name)
+            if self._zip is None:  # one handle for every read (re-opening re-parses it)
+                self._zip = zipfile.ZipFile(self.path)
+            blob = self._zip.read(name)
         except (KeyError, zipfile.BadZipFile, OSError, EOFError) as e:
             raise U6DError(f"bundle member {name} cannot be read ({e})", path=self.path,
                            hint="the bundle is damaged: rebuild it or copy it again.") from None
@@ -184,6 +186,15 @@ class BundleDepth(DepthSource):
                            path=self.path, hint="the bundle is corrupt or was modified: "
                            "rebuild it with `u6d-bench build`.")
         return blob
+
+    def close(self) -> None:
+        """Close the bundle file (reads reopen it)."""
+        if self._zip is not None:
+            self._zip.close()
+            self._zip = None
+
+    def __del__(self):
+        self.close()
 
     def _array(self, name: str) -> np.ndarray:
         try:

@@ -16,7 +16,13 @@ from collections.abc import Callable
 import numpy as np
 
 from u6d_bench.errors import U6DError
-from u6d_bench.geometry.render import PIXEL_OFFSET, camera_vertices, project_box, render_depth_cam
+from u6d_bench.geometry.render import (
+    PIXEL_OFFSET,
+    camera_vertices,
+    render_depth_screen,
+    screen_box,
+    screen_coords,
+)
 from u6d_bench.metrics.vsd import (
     BOP19_TAUS,
     BOP19_THETAS,
@@ -150,17 +156,17 @@ def vsd_errors(
             V, F = source.mesh(int(obj_id[p]))
             g = int(gt_key[p])
             if g not in gt_cache:
-                Vg = camera_vertices(V, R_g[p], t_g_m[p])
-                box = project_box(Vg, K, W, H, PIXEL_OFFSET)
-                d = None if box is None else render_depth_cam(Vg, F, K, W, H, window=box,
-                                                              fast=fast)
+                sg = screen_coords(camera_vertices(V, R_g[p], t_g_m[p]), K, PIXEL_OFFSET)
+                box = screen_box(*sg, W, H)
+                d = None if box is None else render_depth_screen(*sg, F, W, H, window=box,
+                                                                 fast=fast)
                 gt_cache[g] = (box, d)
             box_g, d_g = gt_cache[g]
-            Ve = camera_vertices(V, R_e[p], t_e_m[p])
-            win = union_window(project_box(Ve, K, W, H, PIXEL_OFFSET), box_g)
+            se = screen_coords(camera_vertices(V, R_e[p], t_e_m[p]), K, PIXEL_OFFSET)
+            win = union_window(screen_box(*se, W, H), box_g)
             if win is None:
                 continue  # neither reaches the image: error 1
-            d_e = render_depth_cam(Ve, F, K, W, H, window=win, fast=fast)
+            d_e = render_depth_screen(*se, F, W, H, window=win, fast=fast)
             d_gw = np.zeros_like(d_e)
             if box_g is not None:
                 r, c = box_g.y0 - win.y0, box_g.x0 - win.x0

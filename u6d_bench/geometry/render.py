@@ -85,32 +85,46 @@ def _check(vertices, faces, K, width, height):
     return V, F, K
 
 
-def project_box(V_cam: np.ndarray, K: np.ndarray, width: int, height: int,
-                pixel_offset: float = PIXEL_OFFSET, near_m: float = NEAR_M) -> Window | None:
+def screen_coords(V_cam: np.ndarray, K: np.ndarray, pixel_offset: float = PIXEL_OFFSET):
+    """Image coordinates of camera-frame vertices, shifted so that pixel ``(x, y)``
+    samples ``(x, y)``: ``(u, v, z)``, each (V,)."""
+    z = V_cam[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = K[0, 0] * V_cam[:, 0] / z + (K[0, 2] - pixel_offset)
+        v = K[1, 1] * V_cam[:, 1] / z + (K[1, 2] - pixel_offset)
+    return u, v, z
+
+
+def screen_box(u, v, z, width: int, height: int, near_m: float = NEAR_M) -> Window | None:
     """The smallest window holding every pixel the vertices in front of ``near_m`` can
     cover (None when it misses the image)."""
-    V = V_cam[V_cam[:, 2] >= near_m]
-    if len(V) == 0:
+    front = z >= near_m
+    if not front.any():
         return None
-    u = K[0, 0] * V[:, 0] / V[:, 2] + K[0, 2] - pixel_offset
-    v = K[1, 1] * V[:, 1] / V[:, 2] + K[1, 2] - pixel_offset
-    x0 = max(int(np.floor(u.min())), 0)
-    x1 = min(int(np.ceil(u.max())), int(width) - 1)
-    y0 = max(int(np.floor(v.min())), 0)
-    y1 = min(int(np.ceil(v.max())), int(height) - 1)
+    uf, vf = u[front], v[front]
+    x0 = max(int(np.floor(uf.min())), 0)
+    x1 = min(int(np.ceil(uf.max())), int(width) - 1)
+    y0 = max(int(np.floor(vf.min())), 0)
+    y1 = min(int(np.ceil(vf.max())), int(height) - 1)
     if x1 < x0 or y1 < y0:
         return None
     return Window(x0, y0, x1 - x0 + 1, y1 - y0 + 1)
 
 
+def project_box(V_cam: np.ndarray, K: np.ndarray, width: int, height: int,
+                pixel_offset: float = PIXEL_OFFSET, near_m: float = NEAR_M) -> Window | None:
+    """:func:`screen_box` of camera-frame vertices."""
+    return screen_box(*screen_coords(V_cam, K, pixel_offset), width, height, near_m)
+
+
 def _screen(V_cam, F, K, window, pixel_offset, near_m):
     """Per-vertex window coordinates; the faces that can be drawn (all vertices in front)."""
-    z = V_cam[:, 2]
-    front = z >= near_m
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u = K[0, 0] * V_cam[:, 0] / z + K[0, 2] - pixel_offset - window.x0
-        v = K[1, 1] * V_cam[:, 1] / z + K[1, 2] - pixel_offset - window.y0
-    keep = front[F].all(axis=1)
+    u, v, z = screen_coords(V_cam, K, pixel_offset)
+    return _faces_in_front(u - window.x0, v - window.y0, z, F, near_m)
+
+
+def _faces_in_front(u, v, z, F, near_m):
+    keep = (z >= near_m)[F].all(axis=1)
     return u, v, z, F[keep]
 
 
@@ -223,9 +237,18 @@ def render_depth(
 def render_depth_cam(V_cam, F, K, width, height, *, window=None, near_m=NEAR_M, far_m=np.inf,
                      pixel_offset=PIXEL_OFFSET, fast=None) -> np.ndarray:
     """:func:`render_depth` of vertices already in the camera frame (checked inputs)."""
+    u, v, z = screen_coords(V_cam, K, pixel_offset)
+    return render_depth_screen(u, v, z, F, width, height, window=window, near_m=near_m,
+                               far_m=far_m, fast=fast)
+
+
+def render_depth_screen(u, v, z, F, width, height, *, window=None, near_m=NEAR_M,
+                        far_m=np.inf, fast=None) -> np.ndarray:
+    """:func:`render_depth` from :func:`screen_coords` (projection done once by callers
+    that also need :func:`screen_box`)."""
     if window is None:
         window = Window(0, 0, int(width), int(height))
-    u, v, z, Fd = _screen(V_cam, F, K, window, pixel_offset, near_m)
+    u, v, z, Fd = _faces_in_front(u - window.x0, v - window.y0, z, F, near_m)
     if fast is None:
         from u6d_bench.geometry.jit import use_numba
 
