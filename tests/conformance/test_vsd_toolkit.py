@@ -104,6 +104,26 @@ def _emulate_16bit(z, n, f):
     return n * f / (q * (n - f) + f)
 
 
+_PROBE = """
+from bop_toolkit_lib.rendering import renderer
+ren = renderer.create_renderer(8, 8, inp["renderer"], mode="depth")
+out["ok"] = 1
+"""
+
+
+def _working_renderer(bop_toolkit) -> str:
+    """'vispy' (headless Mesa EGL), else the toolkit's 'python' renderer; skip, saying
+    why, when neither starts."""
+    why = {}
+    for name in ("vispy", "python"):
+        try:
+            bop_toolkit.call(_PROBE, renderer=name, timeout=300)
+            return name
+        except RuntimeError as e:
+            why[name] = str(e).strip().splitlines()[-1][:300]
+    pytest.skip(f"no toolkit renderer runs here: {why}")
+
+
 @pytest.fixture(scope="module")
 def case(bop_toolkit, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("vsd-models")
@@ -141,7 +161,7 @@ def case(bop_toolkit, tmp_path_factory):
         diam.append(float(trimesh.Trimesh(V_mm[obj[i_g]], faces[obj[i_g]]).bounding_sphere
                           .primitive.radius * 2))
     tk = bop_toolkit.call(
-        _TOOLKIT_RENDER, W=W, H=H, renderer="vispy", models=models, K=K,
+        _TOOLKIT_RENDER, W=W, H=H, renderer=_working_renderer(bop_toolkit), models=models, K=K,
         obj=np.array(obj), R=Rs, t=ts.reshape(-1, 3, 1), pairs=np.array(pairs),
         test=(np.array(tests) * 1000).astype(np.float32),
         ours=(np.array(ours_pairs) * 1000).astype(np.float32), diam=np.array(diam),
