@@ -59,7 +59,7 @@ def _children_cpu() -> float:
 
 def _u6d_eval(csv: Path, bundle: Path, flag: str, out: Path) -> tuple[float, dict]:
     cmd = [sys.executable, "-c", "from u6d_bench.cli.eval import main; main()", str(csv),
-           "--bundle", str(bundle), flag, "--metrics", "MSSD", "--no-plots", "--json",
+           "--bundle", str(bundle), flag, "--metrics", "TE", "--no-plots", "--json",
            "--out", str(out)]
     env = dict(os.environ, PYTHONPATH=str(REPO))
     t0, c0 = time.perf_counter(), _children_cpu()
