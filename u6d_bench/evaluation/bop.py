@@ -1,7 +1,8 @@
 """The BOP protocols, decision for decision as the BOP toolkit's scripts (commit cea62d6).
 
-``bop19``: ``scripts/eval_bop19_pose.py`` (6D localization, average recall);
-``bop24``: ``scripts/eval_bop24_pose.py`` (6D detection, COCO-interpolated mAP).
+``bop19`` (here): ``scripts/eval_bop19_pose.py`` (6D localization, average recall);
+``bop24`` (:mod:`u6d_bench.evaluation.bop24`): ``scripts/eval_bop24_pose.py`` (6D
+detection, COCO-interpolated mAP), built on the shared steps of this module.
 
 Both read the bundle's raw BOP tables (:mod:`u6d_bench.datasets.bop_tables`): raw GT
 rotations, the dataset's own ``models_info.json`` symmetries and diameters, the model
@@ -28,8 +29,11 @@ BOP24 (visib_gt_min = 0.1, n_top = 0)
     5. per object: precision/recall over the estimates in score order, AP = COCO's 101-point
        interpolation; mean over thresholds, then over objects with a target.
 
-VSD (AR_VSD) plugs in through :func:`average_recall`: give it the errors of
-``Localization.pair_est`` x ``pair_gt`` (one column per tau) and the thresholds.
+VSD (AR_VSD) plugs in through ``bop19(bundle, results, vsd=fn)``: ``fn(tables, results,
+loc)`` computes the VSD errors of ``loc.pairs.pair_est`` x ``loc.pairs.pair_gt`` (rows of
+the results and of ``tables.gt``; one column per tau) and returns
+``average_recall(loc, errors, thresholds)``; ``bop19_average_recall`` is then the mean of
+the three, as the script.
 """
 
 from __future__ import annotations
@@ -60,9 +64,10 @@ def protocols(bundle, results, *, bop19: bool = False, bop24: bool = False,
     """
     import time
 
+    from u6d_bench.evaluation.bop24 import bop24 as run_bop24
+
     out = {}
-    for name, on, fn in (("bop19", bop19, globals()["bop19"]), ("bop24", bop24,
-                                                                 globals()["bop24"])):
+    for name, on, fn in (("bop19", bop19, globals()["bop19"]), ("bop24", bop24, run_bop24)):
         if on:
             t0 = time.perf_counter()
             out[name] = fn(bundle, results, vsd=vsd) if name == "bop19" else fn(bundle, results)
@@ -193,8 +198,12 @@ def greedy_match(pairs: Pairs, ok: np.ndarray, err: np.ndarray, n_gt: int,
         est_gt[pairs.pair_est[win]] = pairs.pair_gt[win]
     multi = np.flatnonzero(~single & ok)
     if len(multi):
-        for g in np.unique(grp[multi]):
-            idx = np.flatnonzero(grp == g)
+        # pairs of a group are contiguous: walk the groups that have a possible match
+        starts = np.flatnonzero(np.r_[True, grp[1:] != grp[:-1]])
+        ends = np.r_[starts[1:], P]
+        which = np.unique(np.searchsorted(starts, multi, side="right") - 1)
+        for a, z in zip(starts[which].tolist(), ends[which].tolist()):
+            idx = np.arange(a, z)
             taken: set[int] = set()
             ests = pairs.pair_est[idx]
             runs = np.flatnonzero(np.r_[True, ests[1:] != ests[:-1], True])
@@ -227,7 +236,8 @@ def pair_errors(tables, results, pairs: Pairs, error: str) -> np.ndarray:
     if P == 0:
         return out
     e, g = pairs.pair_est, pairs.pair_gt
-    R_e, t_e = np.asarray(results.R, np.float64)[e], np.asarray(results.t_m, np.float64)[e] * 1000
+    R_e, t_e = raw_estimates(results)
+    R_e, t_e = R_e[e], t_e[e]
     R_g, t_g = gt["R"][g], gt["t_mm"][g]
     obj = gt["obj_id"][g]
     if error == "mspd":
@@ -249,6 +259,15 @@ def pair_errors(tables, results, pairs: Pairs, error: str) -> np.ndarray:
         else:
             raise U6DError(f"unknown BOP error {error!r}", hint="use mssd or mspd.")
     return out
+
+
+def raw_estimates(results) -> tuple[np.ndarray, np.ndarray]:
+    """The estimates as the file gives them: R (E, 3, 3) unrepaired, t (E, 3) mm."""
+    R = getattr(results, "R_raw", None)
+    t = getattr(results, "t_mm", None)
+    R = np.asarray(results.R if R is None else R, np.float64)
+    t = np.asarray(results.t_m, np.float64) * 1000.0 if t is None else np.asarray(t, np.float64)
+    return R, t
 
 
 def _image_column(tables, col, scene, im):
@@ -311,44 +330,32 @@ def localization(tables, results) -> Localization:
     """Targets, valid GT and kept estimates of BOP19 (steps 1-3 of the module docstring)."""
     gt, t19 = tables.gt, tables.targets19
     G = len(gt["obj_id"])
-    gt_img = np.stack([gt["scene_id"], gt["im_id"]], 1)
     gt_key = np.stack([gt["scene_id"], gt["im_id"], gt["obj_id"]], 1)
     t_key = np.stack([t19["scene_id"], t19["im_id"], t19["obj_id"]], 1)
-    # The toolkit keys targets by (scene, image, object): a repeated entry overrides.
-    tk_code, gk_code = _codes(t_key, gt_key)
-    inst = {}
-    for c, n in zip(tk_code.tolist(), t19["inst_count"].tolist()):
-        inst[c] = n
-    inst_of_code = np.zeros(int(max(tk_code.max(initial=-1), gk_code.max(initial=-1))) + 1,
-                            np.int64)
-    is_target_code = np.zeros(len(inst_of_code), bool)
-    for c, n in inst.items():
-        inst_of_code[c] = n
-        is_target_code[c] = True
-    timg_code, gimg_code = _codes(t_key[:, :2], gt_img)
-    in_target_image = np.isin(gimg_code, timg_code)
-    gt_target = is_target_code[gk_code] if G else np.zeros(0, bool)
-    _require_visibility(tables, np.flatnonzero(gt_target))
-    # Valid: the inst_count most visible of each target (image, object).
-    vis = np.nan_to_num(gt["visib_fract"], nan=-np.inf)
-    _, rank = _rank_in_group(gk_code, -vis, gt["gt_id"])
-    valid = gt_target & (rank < inst_of_code[gk_code]) & in_target_image
-    # Estimates: those of a target, top inst_count by score (file order on ties).
     E = len(results)
     ekey = np.stack([results.scene_id, results.im_id, results.obj_id], 1).astype(np.int64)
-    _, ek_code = _codes(t_key, ekey)
-    tk_set = np.zeros(int(max(ek_code.max(initial=-1), tk_code.max(initial=-1))) + 1, bool)
-    tk_set[list(inst)] = True
-    inst_full = np.zeros(len(tk_set), np.int64)
-    for c, n in inst.items():
-        inst_full[c] = n
-    is_t = tk_set[ek_code] if E else np.zeros(0, bool)
-    rows = np.flatnonzero(is_t)
+    # One coding of (scene, image, object) for targets, GT and estimates.
+    tk_code, gk_code, ek_code = _codes(t_key, gt_key, ekey)
+    M = int(max(c.max(initial=-1) for c in (tk_code, gk_code, ek_code))) + 1
+    # The toolkit keys targets by (scene, image, object): a repeated entry overrides.
+    inst_count = np.zeros(M, np.int64)
+    is_target = np.zeros(M, bool)
+    inst_count[tk_code] = t19["inst_count"]  # numpy: the last of repeated indices wins
+    is_target[tk_code] = True
+    gt_target = is_target[gk_code] if G else np.zeros(0, bool)
+    _require_visibility(tables, np.flatnonzero(gt_target))
+    # Valid: the inst_count most visible of each target (image, object), scene_gt order on
+    # equal visibility, however little visible (visib_gt_min = -1).
+    vis = np.nan_to_num(gt["visib_fract"], nan=-np.inf)
+    _, rank = _rank_in_group(gk_code, -vis, gt["gt_id"])
+    valid = gt_target & (rank < inst_count[gk_code])
+    # Estimates: those of a target, top inst_count by score (file order on ties).
+    rows = np.flatnonzero(is_target[ek_code]) if E else np.zeros(0, np.int64)
     score = np.asarray(results.score, np.float64)
     line = np.asarray(results.line, np.int64)
     _, erank = _rank_in_group(ek_code[rows], -score[rows], line[rows], rows)
-    kept = rows[erank < inst_full[ek_code[rows]]]
-    kept_rank = np.empty(E, np.int64)
+    kept = rows[erank < inst_count[ek_code[rows]]]
+    kept_rank = np.zeros(E, np.int64)
     kept_rank[rows] = erank
     gt_rows = np.flatnonzero(gt_target)
     pairs = _pairs(gt_key, ekey, kept, kept_rank[kept], gt_rows)
@@ -448,185 +455,3 @@ def bop19(bundle, results, *, vsd=None) -> dict:
     out["targets"] = tables.sources.get("bop19")
     out["estimates_evaluated"] = int(len(loc.pairs.est))
     return out
-
-
-# ---------------------------------------------------------------------- BOP24
-def calc_ap(tp_in_order: np.ndarray, n_gt: int) -> float:
-    """score.calc_ap with COCO's 101 recall points, on TP flags in score order."""
-    tp = np.cumsum(tp_in_order.astype(bool))
-    fp = np.cumsum(~tp_in_order.astype(bool))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rec = tp / float(n_gt)
-        pre = tp / (tp + fp)
-    pre = np.where(np.isfinite(pre), pre, 0.0)
-    mrec = np.concatenate(([0], np.sort(rec), [1]))
-    # The toolkit sorts rec (not stably) and takes max(mpre[mrec >= rt]): a set maximum,
-    # so any order of equal recalls gives the same value.
-    mpre = np.concatenate(([0], pre[np.argsort(rec, kind="stable")], [0]))
-    rts = np.linspace(0.0, 1.00, 101, endpoint=True)
-    suffix = np.maximum.accumulate(mpre[::-1])[::-1]
-    # first index with mrec >= rt; mrec is sorted
-    idx = np.searchsorted(mrec, rts, side="left")
-    vals = np.where(idx < len(mrec), suffix[np.minimum(idx, len(mrec) - 1)], 0.0)
-    return float(np.mean(vals))
-
-
-@dataclass(frozen=True, eq=False)
-class Detection:
-    """BOP24's threshold-free part.
-
-    Attributes
-    ----------
-    pairs : Pairs
-    est_order : (E',) int
-        Evaluated result rows in the toolkit's final order (score, then processing order).
-    gt_rows : (G',) int
-        BOP-GT rows of the target images.
-    """
-
-    pairs: Pairs
-    est_order: np.ndarray
-    gt_rows: np.ndarray
-
-
-def detection(tables, results) -> Detection:
-    """Cap per image, target images, evaluated estimates and pairs (steps 1-3)."""
-    gt, t24 = tables.gt, tables.targets24
-    cap = BOP24_MAX_PER_IMAGE.get(tables.dataset, BOP24_MAX_PER_IMAGE_DEFAULT)
-    E = len(results)
-    score = np.asarray(results.score, np.float64)
-    line = np.asarray(results.line, np.int64)
-    eimg = np.stack([results.scene_id, results.im_id], 1).astype(np.int64)
-    ekey = np.stack([results.scene_id, results.im_id, results.obj_id], 1).astype(np.int64)
-    # 1. cap: per image the `cap` highest scores (file order on ties).
-    img_code, = _codes(eimg)
-    _, rank_img = _rank_in_group(img_code, -score, line, np.arange(E))
-    capped = rank_img < cap
-    # 2. target images in file order (first appearance); the toolkit's scene order is the
-    #    first appearance of each scene, then of each image within it.
-    t_img = np.stack([t24["scene_id"], t24["im_id"]], 1)
-    scene_first = {}
-    im_first = {}
-    for k, (s, i) in enumerate(t_img.tolist()):
-        scene_first.setdefault(s, k)
-        im_first.setdefault((s, i), k)
-    gt_img = np.stack([gt["scene_id"], gt["im_id"]], 1)
-    gt_in = np.array([(s, i) in im_first for s, i in gt_img.tolist()], dtype=bool).reshape(-1)
-    gt_rows = np.flatnonzero(gt_in)
-    _require_visibility(tables, gt_rows)
-    # 3. every object with GT in a target image; its estimates, all of them.
-    gt_key = np.stack([gt["scene_id"], gt["im_id"], gt["obj_id"]], 1)
-    gk_code, ek_code = _codes(gt_key[gt_rows], ekey)
-    has_gt = np.zeros(int(max(gk_code.max(initial=-1), ek_code.max(initial=-1))) + 1, bool)
-    has_gt[gk_code] = True
-    rows = np.flatnonzero(capped & has_gt[ek_code]) if E else np.zeros(0, np.int64)
-    # processing order: scene, image (targets-file order), object (first GT in the image),
-    # then score (file order on ties)
-    obj_first = {}
-    for r in gt_rows.tolist():
-        obj_first.setdefault((int(gt["scene_id"][r]), int(gt["im_id"][r]),
-                              int(gt["obj_id"][r])), int(gt["gt_id"][r]))
-    s_rank = np.array([scene_first[int(s)] for s in results.scene_id[rows]], np.int64)
-    i_rank = np.array([im_first[(int(s), int(i))] for s, i in eimg[rows].tolist()], np.int64)
-    o_rank = np.array([obj_first[tuple(k)] for k in ekey[rows].tolist()], np.int64)
-    proc = np.lexsort((rows, line[rows], -score[rows], o_rank, i_rank, s_rank)) \
-        if len(rows) else np.zeros(0, np.int64)
-    processed = rows[proc]
-    final = processed[np.lexsort((np.arange(len(processed)), -score[processed]))] \
-        if len(processed) else processed
-    rank_key = np.zeros(E, np.int64)
-    rank_key[processed] = np.arange(len(processed))
-    pairs = _pairs(gt_key, ekey, processed, rank_key[processed], gt_rows)
-    return Detection(pairs=pairs, est_order=final, gt_rows=gt_rows)
-
-
-def detection_ap(tables, det: Detection, err_norm: np.ndarray, threshold: float,
-                 n_est: int) -> tuple[dict[int, float], dict[int, int]]:
-    """Per object AP and target count at one threshold (calc_pose_detection_scores)."""
-    gt = tables.gt
-    p = det.pairs
-    ok = err_norm < threshold
-    gt_est, est_gt = greedy_match(p, ok, err_norm, len(gt["obj_id"]), n_est)
-    visible = gt["visib_fract"] >= BOP24_VISIB_MIN
-    order = det.est_order
-    matched = est_gt[order]
-    ignored = (matched >= 0) & ~visible[np.maximum(matched, 0)]
-    tp = (matched >= 0) & ~ignored
-    aps, counts = {}, {}
-    obj_e = gt["obj_id"][det.gt_rows]
-    est_obj = np.asarray(_est_obj(det, gt), np.int64)
-    for oid in tables.obj_ids:
-        n = int((visible[det.gt_rows] & (obj_e == oid)).sum())
-        counts[oid] = n
-        sel = (est_obj == oid) & ~ignored
-        aps[oid] = calc_ap(tp[sel], n) if n > 0 else 0.0
-    return aps, counts
-
-
-def _est_obj(det: Detection, gt) -> np.ndarray:
-    # the object of each evaluated estimate, from its pairs (every one has at least one)
-    obj = {}
-    for e, g in zip(det.pairs.pair_est.tolist(), det.pairs.pair_gt.tolist()):
-        obj.setdefault(e, int(gt["obj_id"][g]))
-    return np.array([obj[int(e)] for e in det.est_order.tolist()], np.int64).reshape(-1)
-
-
-def mean_ap(tables, det: Detection, err_norm: np.ndarray, thresholds, n_est: int) -> dict:
-    """eval_bop24_pose.py's mAP of one error: mean over thresholds, then over objects."""
-    per_obj: dict[int, list[float]] = {}
-    counts: dict[int, int] = {}
-    for th in thresholds:
-        aps, counts = detection_ap(tables, det, err_norm, float(th), n_est)
-        for oid, ap in aps.items():
-            per_obj.setdefault(oid, []).append(ap if counts[oid] > 0 else 0)
-    means = {oid: float(np.mean(v)) for oid, v in per_obj.items() if counts[oid] > 0}
-    return {"mAP": float(np.mean(list(means.values()))) if means else float("nan"),
-            "per_object": {str(k): v for k, v in means.items()},
-            "targets_per_object": {str(k): v for k, v in counts.items()},
-            "thresholds": list(thresholds)}
-
-
-def bop24(bundle, results) -> dict:
-    """BOP24 as ``scripts/eval_bop24_pose.py``: bop24_mAP_mssd, _mssd_mm, _mspd, bop24_mAP,
-    bop25_mAP, bop25_mAP_mm (fractions in [0, 1]), with per-object APs and provenance."""
-    tables = tables_of(bundle)
-    det = detection(tables, results)
-    n_est = len(results)
-    per = {}
-    e_mssd = pair_errors(tables, results, det.pairs, "mssd")
-    per["mssd"] = mean_ap(tables, det, normalise(tables, det.pairs, "mssd", e_mssd),
-                          MSSD_THRESHOLDS, n_est)
-    per["mssd_mm"] = mean_ap(tables, det, e_mssd, MSSD_MM_THRESHOLDS, n_est)
-    e_mspd = pair_errors(tables, results, det.pairs, "mspd")
-    per["mspd"] = mean_ap(tables, det, normalise(tables, det.pairs, "mspd", e_mspd),
-                          MSPD_THRESHOLDS, n_est)
-    out = {"protocol": "bop24", "script": "scripts/eval_bop24_pose.py",
-           "toolkit_commit": TOOLKIT_COMMIT}
-    for k in ("mssd", "mssd_mm", "mspd"):
-        out[f"bop24_mAP_{k}"] = per[k]["mAP"]
-    out["bop24_mAP"] = float(np.mean([per["mssd"]["mAP"], per["mspd"]["mAP"]]))
-    out["bop25_mAP"] = float(np.mean([per["mssd"]["mAP"]]))
-    out["bop25_mAP_mm"] = float(np.mean([per["mssd_mm"]["mAP"]]))
-    cap = BOP24_MAX_PER_IMAGE.get(tables.dataset, BOP24_MAX_PER_IMAGE_DEFAULT)
-    out["bop24_average_time_per_image"] = _average_time(results, _capped_order(results, cap))
-    out["per_error"] = per
-    out["visib_gt_min"] = BOP24_VISIB_MIN
-    out["max_estimates_per_image"] = cap
-    out["targets"] = tables.sources.get("bop24")
-    out["estimates_evaluated"] = int(len(det.est_order))
-    return out
-
-
-def _capped_order(results, cap: int) -> np.ndarray:
-    """load_bop_results' order after its cap: images by first appearance, then score."""
-    E = len(results)
-    if E == 0:
-        return np.zeros(0, np.int64)
-    score = np.asarray(results.score, np.float64)
-    img = np.stack([results.scene_id, results.im_id], 1).astype(np.int64)
-    _, first, code = np.unique(img, axis=0, return_index=True, return_inverse=True)
-    code = code.reshape(-1)
-    img_rank = np.argsort(np.argsort(first, kind="stable"), kind="stable")[code]
-    order = np.lexsort((np.arange(E), -score, img_rank))
-    _, rank = _rank_in_group(code, -score, np.arange(E))
-    return order[rank[order] < cap]
