@@ -130,7 +130,8 @@ def test_large_jobs_without_numba_get_a_note(files, lmo_bundle, monkeypatch, tmp
 
 def test_bop_modes_print_and_store_the_toolkits_figures(files, lmo_bundle, tmp_path):
     r = run(files / "good.csv", files / "shifted.csv.gz", "--bundle", lmo_bundle.path,
-            "--metrics", "ADD", "--bop19", "--bop24", "--no-plots", "--out", tmp_path / "o")
+            "--metrics", "ADD", "--bop19", "--no-vsd", "--bop24", "--no-plots", "--out",
+            tmp_path / "o")  # this LM-O bundle has no depth: AR_VSD is left out
     assert r.exit_code == 0, r.output
     for label in ("AR_MSSD (BOP19)", "AR_MSPD (BOP19)", "mAP (BOP24)", "mAP_mm (BOP25)"):
         assert label in r.output
