@@ -43,7 +43,14 @@ def _stem(path: Path) -> str:
               help="Relative threshold = factor x --threshold.")
 @click.option("--bop19", is_flag=True,
               help="Also run BOP19 exactly as the BOP toolkit's eval_bop19_pose.py "
-                   "(AR_MSSD, AR_MSPD; needs a bundle built from a BOP tree).")
+                   "(AR_VSD, AR_MSSD, AR_MSPD and their mean; needs a bundle built from a "
+                   "BOP tree, and depth for VSD: a bundle built --with-depth, or --data).")
+@click.option("--data", "data_root", type=click.Path(file_okay=False),
+              help="BOP tree to read depth images and meshes from for VSD (instead of the "
+                   "bundle's).")
+@click.option("--no-vsd", is_flag=True,
+              help="--bop19 without AR_VSD (no depth needed; the overall AR is then not "
+                   "computed).")
 @click.option("--bop24", is_flag=True,
               help="Also run BOP24 6D detection exactly as eval_bop24_pose.py (mAPs).")
 @click.option("--continuous-steps", type=int, default=None,
@@ -70,8 +77,8 @@ def _stem(path: Path) -> str:
 @click.option("--json", "as_json", is_flag=True, help="Print scores.json to stdout.")
 @friendly_errors
 def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kind, factor,
-         bop19, bop24, continuous_steps, out_dir, skip_invalid_rows, no_plots, label_opts, units_ok,
-         ci, ci_resamples, seed, quiet, as_json):
+         bop19, data_root, no_vsd, bop24, continuous_steps, out_dir, skip_invalid_rows,
+         no_plots, label_opts, units_ok, ci, ci_resamples, seed, quiet, as_json):
     """Score BOP19 result files (scene_id,im_id,obj_id,score,R,t,time; t in mm).
 
     Each file is validated first; a file with errors is refused (listing them) unless
@@ -116,7 +123,12 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
     talk = not quiet and not as_json
     options = dict(metrics=names, auc=auc_kind, max_threshold_m=max_threshold,
                    threshold=threshold_kind, factor=factor, bop19=bop19,
-                   bop24=bop24, continuous_steps=continuous_steps)
+                   bop24=bop24, continuous_steps=continuous_steps,
+                   vsd=False if no_vsd else (True if bop19 else None), data_root=data_root)
+    if bop19 and not no_vsd and data_root is None:
+        from u6d_bench.datasets.depth_store import open_depth
+
+        open_depth(b)  # no depth: fail before any scoring, naming the fixes
     resampling = None
     if ci:
         from u6d_bench.evaluation.bootstrap import resample_images

@@ -57,8 +57,11 @@ BOP24_MAX_PER_IMAGE_DEFAULT = 100
 
 
 def protocols(bundle, results, *, bop19: bool = False, bop24: bool = False,
-              timings: dict | None = None) -> dict:
-    """``{"bop19": ..., "bop24": ...}`` for the protocols asked (scores.json entries)."""
+              timings: dict | None = None, vsd=None) -> dict:
+    """``{"bop19": ..., "bop24": ...}`` for the protocols asked (scores.json entries).
+
+    ``vsd``: passed to :func:`bop19` (AR_VSD; :func:`u6d_bench.evaluation.vsd_inputs.bop19_vsd`).
+    """
     import time
 
     from u6d_bench.evaluation.bop24 import bop24 as run_bop24
@@ -67,7 +70,7 @@ def protocols(bundle, results, *, bop19: bool = False, bop24: bool = False,
     for name, on, fn in (("bop19", bop19, globals()["bop19"]), ("bop24", bop24, run_bop24)):
         if on:
             t0 = time.perf_counter()
-            out[name] = fn(bundle, results)
+            out[name] = fn(bundle, results, vsd=vsd) if name == "bop19" else fn(bundle, results)
             if timings is not None:
                 timings[name] = time.perf_counter() - t0
     return out

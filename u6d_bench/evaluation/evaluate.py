@@ -206,6 +206,8 @@ def evaluate(
     continuous_steps: int | None = None,
     progress: Callable[[int, int], None] | None = None,
     results_info: dict | None = None,
+    vsd: bool | None = None,
+    data_root: str | Path | None = None,
 ) -> Evaluation:
     """Score a result table against a bundle.
 
@@ -225,6 +227,12 @@ def evaluate(
     bop19, bop24 : bool
         Also run the BOP protocols (``scripts/eval_bop19_pose.py``'s average recalls,
         ``scripts/eval_bop24_pose.py``'s mAPs) on the bundle's raw BOP tables.
+    vsd : bool, optional
+        BOP19's AR_VSD (needs depth: the bundle's ``vsd/`` members or ``data_root``).
+        True: required (a U6DError naming the fixes when there is no depth); False:
+        skipped; None (default): computed when depth is there.
+    data_root : path, optional
+        A BOP tree to read depth images and meshes from instead of the bundle.
     continuous_steps : int, optional
         Sample continuous symmetries at this many angles for ACPD/MCPD (and pass it to
         IADD, which is otherwise exact).
@@ -458,7 +466,9 @@ def evaluate(
     if bop19 or bop24:
         from u6d_bench.evaluation.bop import protocols
 
-        scores.update(protocols(bundle, results, bop19=bop19, bop24=bop24, timings=timings))
+        vsd_fn = _vsd_callable(bundle, vsd, data_root, timings) if bop19 else None
+        scores.update(protocols(bundle, results, bop19=bop19, bop24=bop24, timings=timings,
+                                vsd=vsd_fn))
         if "bop19" in scores:
             per_gt_extra = {"bop19": scores["bop19"].pop("_per_gt")}
     from u6d_bench.evaluation.stats import add_statistics
@@ -467,6 +477,19 @@ def evaluate(
     timings["total"] = time.perf_counter() - t_start
     return Evaluation(errors=errors, scores=scores, aucs=aucs, timings=timings,
                       per_gt=per_gt_extra)
+
+
+def _vsd_callable(bundle, vsd: bool | None, data_root, timings: dict):
+    """BOP19's VSD step, or None when it is skipped (see :func:`evaluate`)."""
+    if vsd is False:
+        return None
+    from u6d_bench.datasets.depth_store import INDEX, open_depth
+    from u6d_bench.evaluation.vsd_inputs import bop19_vsd
+
+    has = data_root is not None or INDEX in (bundle.manifest.get("members") or {})
+    if not has and vsd is None:
+        return None
+    return bop19_vsd(open_depth(bundle, data_root), timings=timings)
 
 
 def sha256_of(path: str | Path) -> str:

@@ -79,7 +79,7 @@ def errors_csv(evaluation) -> str:
 
 #: Every file write_report may write: a rerun removes those it does not write this time.
 REPORT_FILES = ("scores.json", "errors.csv", "curves.png", "per_object.png", "recall.png",
-                "accuracy_vs_visibility.png")
+                "accuracy_vs_visibility.png", "bop19.png")
 
 
 def write_report(evaluation, out_dir, plots: bool = True,
@@ -111,6 +111,8 @@ def write_report(evaluation, out_dir, plots: bool = True,
 
         paths["accuracy_vs_visibility"] = plot_accuracy_vs_visibility(
             evaluation.scores, out / "accuracy_vs_visibility.png")
+    if plots and (evaluation.scores.get("bop19") or {}).get("per_error"):
+        paths["bop19_recalls"] = plot_bop19_recalls({"": evaluation.scores}, out / "bop19.png")
     written = {p.name for p in paths.values()}
     for name in REPORT_FILES:
         stale = out / name
@@ -323,10 +325,46 @@ def write_comparison(evaluations: Mapping[str, object], out_dir, plots: bool = T
 
         paths["curves"] = plot_curves(evaluations, out / "comparison_curves.png")
         paths["recall"] = plot_recall(evaluations, out / "comparison_recall.png")
+    if plots and any((ev.scores.get("bop19") or {}).get("per_error")
+                     for ev in evaluations.values()):
+        paths["bop19_recalls"] = plot_bop19_recalls(doc, out / "comparison_bop19.png")
     written = {p.name for p in paths.values()}
-    for name in ("comparison_curves.png", "comparison_recall.png"):
+    for name in ("comparison_curves.png", "comparison_recall.png", "comparison_bop19.png"):
         if name not in written and (out / name).is_file():
             (out / name).unlink()
             if removed is not None:
                 removed.append(out / name)
     return paths
+
+
+def plot_bop19_recalls(all_scores: Mapping[str, dict], path) -> Path:
+    """BOP19 recall against threshold for each error (VSD: the mean over the ten taus,
+    with their range shaded); several score sets overlaid (label -> scores.json)."""
+    errors = [e for e in ("vsd", "mssd", "mspd")
+              if any(e in ((sc.get("bop19") or {}).get("per_error") or {})
+                     for sc in all_scores.values())]
+    fig, axes = _figure(max(1, len(errors)))
+    units = {"vsd": "theta (VSD error)", "mssd": "threshold (x diameter)",
+             "mspd": "threshold (px x 640 / width)"}
+    for ax, e in zip(axes, errors):
+        for label, sc in all_scores.items():
+            per = ((sc.get("bop19") or {}).get("per_error") or {}).get(e)
+            if not per:
+                continue
+            th = np.asarray(per["thresholds"], dtype=float)
+            rec = 100.0 * np.asarray(per["recalls"], dtype=float).reshape(-1, len(th))
+            name = f"{label}: " if label else ""
+            line = ax.plot(th, rec.mean(axis=0), marker="o", ms=3,
+                           label=f"{name}AR {100 * per['average_recall']:.1f}")[0]
+            if len(rec) > 1:
+                ax.fill_between(th, rec.min(axis=0), rec.max(axis=0), alpha=0.15,
+                                color=line.get_color())
+        ax.set_xlabel(units[e])
+        ax.set_ylabel("recall (%)")
+        ax.set_ylim(0, 100)
+        ax.set_title(f"BOP19 {e.upper()}")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right", fontsize="small")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    return Path(path)
