@@ -148,7 +148,7 @@ def test_ci_intervals_are_reproducible_and_paired(files, lmo_bundle):
     c = files / "dbscan-icp_lmo-test.csv"
     out = files / "ci"
     args = [a, c, "--bundle", lmo_bundle.path, "--out", out, "--no-plots", "--ci",
-            "--ci-resamples", "200", "--seed", "3", "--metrics", "ADD,ADD-S", "--bop19"]
+            "--ci-resamples", "200", "--seed", "3", "--metrics", "ADD,ADD-S", "--bop19", "--no-vsd"]
     r = run(*args)
     assert r.exit_code == 0, r.output
     doc = json.loads((out / "comparison.json").read_text())
