@@ -64,6 +64,9 @@ def _widths(text: str) -> tuple[int, ...]:
               help="Save the model and resume state every N steps.")
 @click.option("--resume", is_flag=True,
               help="Continue from <output>.resume (its architecture and sampling/loss options).")
+@click.option("--init", "init", type=click.Path(exists=True, dir_okay=False),
+              help="Start from this checkpoint's weights and architecture (fine-tuning; "
+              "ignored with --resume).")
 @click.option("--device", default="cpu", show_default=True,
               help="cpu, cuda or cuda:N (CUDA when torch sees a GPU).")
 @click.option("--threads", type=click.IntRange(min=1), default=1, show_default=True,
@@ -72,7 +75,7 @@ def _widths(text: str) -> tuple[int, ...]:
 @friendly_errors
 def main(method, data, more_data, output, steps, batch_size, lr, lam, seed, voxel_m, widths,
          feat_dim, head_hidden, head_blocks, no_rgb, crop_m, k1, k2, max_frames, max_minutes,
-         checkpoint_every, resume, device, threads, progress):
+         checkpoint_every, resume, init, device, threads, progress):
     """Train 3DCor and write its checkpoint (used by u6d-predict -O weights=PATH).
 
     \b
@@ -93,15 +96,17 @@ def main(method, data, more_data, output, steps, batch_size, lr, lam, seed, voxe
         raise U6DError("no training data", hint="give --data DIR [DIR ...]")
     config = Cor3DConfig(widths=_widths(widths), feat_dim=feat_dim, head_hidden=head_hidden,
                          head_blocks=head_blocks, voxel_m=voxel_m, use_rgb=not no_rgb)
-    if resume:  # the data are read at the resumed model's voxel size
+    if resume or init:  # the data are read at the resumed / initial model's voxel size
         from pathlib import Path
 
         from u6d_bench.baselines.cor3d.network import read_checkpoint
         from u6d_bench.baselines.cor3d.training import resume_path
 
         state = resume_path(Path(output))
-        if state.is_file():
+        if resume and state.is_file():
             voxel_m = float(read_checkpoint(state)["config"]["voxel_m"])
+        elif init:
+            voxel_m = float(read_checkpoint(init)["config"]["voxel_m"])
     t0 = time.perf_counter()
     click.echo(f"reading {', '.join(roots)} ...", err=True)
     frames, objects = load_training_data(roots, voxel_m=voxel_m, max_frames=max_frames)
@@ -134,7 +139,7 @@ def main(method, data, more_data, output, steps, batch_size, lr, lam, seed, voxe
 
     try:
         res = train(frames, objects, output, config=config, options=options, resume=resume,
-                    meta=meta, progress=report)
+                    meta=meta, progress=report, init=init if not resume else None)
     finally:
         if bar is not None:
             bar.__exit__(None, None, None)

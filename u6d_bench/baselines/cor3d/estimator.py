@@ -6,7 +6,9 @@
 ``prosac_threshold_m``, ``max_iters``, ``sym_iter_cap``, ``max_depth_m``, ``sigma_px``,
 ``min_component_px``, ``object_points`` (mesh samples per object), ``use_masks``,
 ``threads`` (torch CPU threads, default 1), ``refine_icp`` / ``icp_iterations``
-(point-to-plane ICP after PROSAC; off by default, it is not part of the paper's method).
+(point-to-plane ICP after PROSAC; off by default, it is not part of the paper's method),
+``no_spn`` (the paper's ablation "3DCor without SPN": the whole scene replaces the SPN's
+segment, pairs and PROSAC run over every scene voxel).
 """
 
 from __future__ import annotations
@@ -49,6 +51,7 @@ class Cor3DEstimator(Estimator):
         "threads": 1,
         "refine_icp": False,
         "icp_iterations": 30,
+        "no_spn": False,
     }
 
     def weights_path(self) -> Path:

@@ -54,6 +54,8 @@ class InferenceOptions:
     #: not in the paper: point-to-plane ICP of the PROSAC pose on the segmented points
     refine_icp: bool = False
     icp_iterations: int = 30
+    #: the paper's ablation "3DCor without SPN": every scene voxel is the segment
+    no_spn: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -115,6 +117,8 @@ class Cor3DPredictor:
     def segment(self, obj: ObjectEmbedding, scene: SceneEmbedding, mask=None) -> np.ndarray:
         """Scene voxels of the object: (Vs,) bool (from ``mask`` (H, W) when given)."""
         n = len(scene.cloud)
+        if self.opt.no_spn and mask is None:
+            return np.ones(n, dtype=bool)
         if mask is not None:
             on = np.asarray(mask, dtype=bool)[scene.pixels[:, 1], scene.pixels[:, 0]]
         else:

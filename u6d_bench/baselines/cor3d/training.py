@@ -127,6 +127,7 @@ def train(
     resume: bool = False,
     meta: dict | None = None,
     progress: Callable[[int, dict], None] | None = None,
+    init: str | Path | None = None,
 ) -> TrainResult:
     """Train 3DCor and write the model to ``out`` (plus resume state, loss CSV and PNG).
 
@@ -146,6 +147,9 @@ def train(
         Recorded in the checkpoint (data, command, ...).
     progress : callable(step, parts), optional
         Called after every step.
+    init : path, optional
+        Start (step 0, fresh optimiser) from the weights of this checkpoint, with its
+        architecture (``config`` is ignored); not with ``resume``, whose state wins.
     """
     opt = options or TrainOptions()
     out = Path(out)
@@ -173,7 +177,18 @@ def train(
             )
         payload = read_checkpoint(state_file)
         config = Cor3DConfig.from_dict(payload["config"])
+    init_payload = None
+    if init is not None and not resume:
+        init_payload = read_checkpoint(init)
+        config = Cor3DConfig.from_dict(init_payload["config"])
     net = Cor3DNet(config or Cor3DConfig()).to(opt.device)
+    if init_payload is not None:
+        try:
+            net.load_state_dict(init_payload["state_dict"])
+        except RuntimeError as e:
+            raise U6DError(f"checkpoint weights do not fit its config: {e}", path=init) from e
+        meta = {**(meta or {}), "init": str(init),
+                "init_steps": init_payload.get("meta", {}).get("steps")}
     optim = torch.optim.Adam(net.parameters(), lr=opt.lr)
     if resume:
         net.load_state_dict(payload["state_dict"])

@@ -17,7 +17,7 @@ from u6d_bench import __version__
 from u6d_bench.datasets.synth import layout as _layout
 from u6d_bench.datasets.synth import writer as _w
 from u6d_bench.datasets.synth.noise import apply_depth_noise, apply_rgb_noise, get_sensor
-from u6d_bench.datasets.synth.objects import OBJECT_SETS, get_object, load_objects
+from u6d_bench.datasets.synth.objects import get_object, load_objects, object_ids
 from u6d_bench.datasets.synth.presets import Preset, camera_for, get_preset
 from u6d_bench.datasets.synth.render import Camera, render
 from u6d_bench.datasets.synth.shading import shade
@@ -116,7 +116,8 @@ def make_synthetic(
     seed : int
         Same seed, same arguments -> identical bytes.
     object_set : str
-        "novel" (unseen test objects, default), "train" or "all".
+        "novel" (unseen test objects, default), "train", "all", or "procedural:N" (N
+        procedural training shapes, :mod:`~u6d_bench.datasets.synth.shapes`; a train split).
     camera : str
         "realsense" or "kinect": GraspNet's intrinsics and that sensor's noise model.
     noise : bool
@@ -139,10 +140,7 @@ def make_synthetic(
     pre = get_preset(preset)
     sensor = get_sensor(camera)
     cam = camera_for(camera, pre.size)
-    if object_set not in OBJECT_SETS:
-        raise U6DError(
-            f"unknown object set {object_set!r}", hint=f"use one of {', '.join(OBJECT_SETS)}."
-        )
+    object_ids(object_set)  # a clear error for an unknown set
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise U6DError(f"seed must be a non-negative integer, got {seed!r}")
     n_scenes = pre.scenes if scenes is None else int(scenes)
@@ -389,7 +387,7 @@ def _generate(
 ) -> None:
     objects = load_objects(object_set)
     ids = sorted(objects)
-    split = SPLIT_OF_SET[object_set]
+    split = SPLIT_OF_SET.get(object_set, "train")  # procedural:N is a training set
     textured = {oid: _textured_model(o) for oid, o in objects.items()} if pre.textured else None
     models_info = _w.write_models(root / "models", objects, textured=textured)
     K = cam.K

@@ -32,6 +32,8 @@ ASSETS = Path(__file__).resolve().parent / "assets"
 #: Segments used for the round procedural shapes.
 ROUND_SECTIONS = 48
 OBJECT_SETS = ("train", "novel", "all")
+#: "procedural:N": the first N procedural training shapes (ids from 1001, see .shapes).
+PROCEDURAL_SET = "procedural"
 
 
 @dataclass(frozen=True, eq=False)
@@ -295,6 +297,10 @@ def _color(obj_id: int) -> np.ndarray:
 @cache
 def get_object(obj_id: int) -> SynthObject:
     """Build (once per process) the object with this id."""
+    if obj_id >= 1001:  # procedural training shapes
+        from u6d_bench.datasets.synth.shapes import procedural_object
+
+        return procedural_object(obj_id)
     if obj_id not in CATALOGUE:
         raise U6DError(
             f"unknown synthetic object id {obj_id}",
@@ -307,11 +313,20 @@ def get_object(obj_id: int) -> SynthObject:
 
 
 def object_ids(object_set: str = "novel") -> list[int]:
-    """Ids of an object set: "train", "novel" (the unseen test objects) or "all"."""
+    """Ids of an object set: "train", "novel" (the unseen test objects), "all", or
+    "procedural:N" (N procedural training shapes, ids 1001..1000+N)."""
+    if str(object_set).startswith(PROCEDURAL_SET + ":"):
+        from u6d_bench.datasets.synth.shapes import procedural_ids
+
+        count = object_set.split(":", 1)[1]
+        if not count.isdigit():
+            raise U6DError(f"object set {object_set!r}: N is not a number",
+                           hint="e.g. procedural:300")
+        return procedural_ids(int(count))
     if object_set not in OBJECT_SETS:
         raise U6DError(
             f"unknown object set {object_set!r}",
-            hint=f"use one of {', '.join(OBJECT_SETS)}.",
+            hint=f"use one of {', '.join(OBJECT_SETS)} or {PROCEDURAL_SET}:N.",
         )
     return [i for i, row in CATALOGUE.items() if object_set == "all" or row[1] == object_set]
 
