@@ -1,4 +1,5 @@
-"""Storing and deleting submissions: the steps that must happen in one order, under locks.
+"""Accepting, storing and deleting submissions: the steps that must happen in one order,
+under locks.
 
 An acknowledged submission always has its file: an upload puts the file and inserts its
 row while it holds the lock of the file's row in ``blobs``; a delete that leaves no
@@ -10,12 +11,15 @@ starts from a stale read snapshot.
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
 from u6d_bench.errors import U6DError
+from u6d_bench.leaderboard import scoring
 from u6d_bench.leaderboard.storage import repository as repo
-from u6d_bench.leaderboard.storage.models import Split
+from u6d_bench.leaderboard.storage.models import Split, Submission
+from u6d_bench.leaderboard.web.text import Rejected, clean_filename, clean_link, clean_text
 
 DAY_S = 24 * 3600.0
 
@@ -91,3 +95,61 @@ def delete_submission(sessionmaker, blobs, sub_id: int, sha256: str) -> None:
             blobs.delete(sha256)
             repo.forget_blob(s, sha256)
         s.commit()
+
+
+def accept(session, sessionmaker, blobs, settings, team_id: int, split: Split, stream,
+           filename: str | None, *, method: str, description: str, link: str, public: bool
+           ) -> tuple[Submission, bool]:
+    """Spool, hash, validate, store (fsync) and queue one upload to ``split``.
+
+    Returns ``(submission, created)`` (``created`` False: the team's earlier submission
+    of the same results). Raises :class:`~u6d_bench.leaderboard.web.text.Rejected` (an
+    invalid file or form, with the validation report), :class:`QuotaExceeded` and
+    :class:`~u6d_bench.leaderboard.scoring.UploadTooLarge`; the web layer turns the last
+    two into HTTP 429 and 413.
+    """
+    method = clean_text(method, 200)
+    if not method:
+        raise Rejected(None, "a method name is required")
+    description = clean_text(description, 5000, one_line=False)
+    link = clean_link(link)
+    check_quota(session, split, team_id, settings.quota_per_day)
+    try:
+        up = scoring.spool_upload(stream, settings.tmp_dir,
+                                  max_bytes=settings.max_upload_bytes,
+                                  max_csv_bytes=settings.max_csv_bytes,
+                                  deadline=time.monotonic() + settings.upload_timeout_s)
+    except scoring.UploadTooLarge:
+        raise
+    except U6DError as e:
+        raise Rejected(None, str(e)) from None
+    try:
+        dup = repo.find_duplicate(session, team_id, split.id, up.sha256)
+        if dup is not None:
+            return dup, False
+        # give the connection back while validating and storing: store_submission
+        # takes its own, and a request holding two would exhaust the pool under load
+        session.commit()
+        bundle = scoring.load_bundle(settings.bundle_dir / f"{split.bundle_sha256}.u6d")
+        try:
+            v = scoring.validate_upload(up.path, bundle)
+        except U6DError as e:
+            raise Rejected(None, str(e).replace(str(up.path), "results.csv")) from None
+        if not v.ok:
+            n = len(v.errors)
+            raise Rejected(v, f"the file has {n} error{'s' * (n != 1)}; nothing was stored")
+        if v.n_rows == 0:
+            raise Rejected(v, "the file has no estimates (empty or a header only); "
+                           "nothing was stored")
+        sid, created = store_submission(
+            sessionmaker, blobs, spooled=up.path, sha256=up.sha256, team_id=team_id,
+            split_id=split.id, default_quota=settings.quota_per_day, method=method,
+            description=description, link=link, public=public,
+            filename=clean_filename(filename), size_bytes=up.size_bytes,
+            n_rows=v.n_rows, error="", warnings_json=json.dumps(v.warnings[:200]),
+            bundle_sha256="", rows_sha256=v.rows_sha256,
+        )
+        session.commit()  # ends this session's read snapshot: the new row is visible
+        return repo.visible_submission(session, sid, team_id), created
+    finally:
+        up.path.unlink(missing_ok=True)

@@ -1,1 +1,2 @@
-"""The web application's parts (the factory is ``u6d_bench.leaderboard.app.create_app``)."""
+"""The web application: the factory (:mod:`.app`), its dependencies (:mod:`.deps`), the
+routers (:mod:`.routes`), schemas, middlewares and helpers."""

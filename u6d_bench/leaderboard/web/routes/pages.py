@@ -1,0 +1,184 @@
+"""The HTML pages (rendered on the server, no JavaScript) and their forms; /healthz."""
+
+# no `from __future__ import annotations`: FastAPI resolves the Annotated aliases
+
+import csv
+import io
+import json
+import time
+from typing import Annotated
+
+from fastapi import APIRouter, File, Form, Query, Request, UploadFile
+from fastapi.responses import HTMLResponse, RedirectResponse, Response
+
+from u6d_bench.leaderboard import scoring, security, service
+from u6d_bench.leaderboard.storage import repository as repo
+from u6d_bench.leaderboard.web.deps import (
+    DB,
+    MAX_ID,
+    IdParam,
+    SplitParam,
+    WebViewer,
+    check_csrf,
+    own_or_404,
+    split_or_404,
+    visible_or_404,
+    web_login_required,
+)
+from u6d_bench.leaderboard.web.text import Rejected, _fmt_time
+from u6d_bench.leaderboard.web.views import (
+    accept,
+    board_rows,
+    compare_data,
+    page,
+    quotas_of,
+)
+
+router = APIRouter()
+
+
+@router.get("/", response_class=HTMLResponse, include_in_schema=False)
+def index(request: Request, session: DB, viewer: WebViewer):
+    return page(request, "index.html", {"splits": repo.list_splits(session)}, viewer=viewer)
+
+
+@router.get("/splits/{split}", response_class=HTMLResponse, include_in_schema=False)
+def split_page(request: Request, split: SplitParam, session: DB, viewer: WebViewer,
+               sort: Annotated[str, Query(pattern="^(iadd|add|adds|acpd|date|method)$")]
+               = "iadd",
+               order: Annotated[str, Query(pattern="^(asc|desc)$")] = "desc"):
+    s = split_or_404(session, split)
+    rows = board_rows(session, s, viewer.team_id if viewer else None, sort, order)
+    return page(request, "split.html", {
+        "split": s, "info": json.loads(s.info_json), "rows": rows, "sort": sort,
+        "order": order, "columns": [(k, scoring.HEADLINE[k][0]) for k in scoring.HEADLINE],
+    }, viewer=viewer)
+
+
+@router.get("/splits/{split}/leaderboard.csv", include_in_schema=False)
+def split_csv(split: SplitParam, session: DB):
+    s = split_or_404(session, split)
+    buf = io.StringIO()
+    w = csv.writer(buf, quoting=csv.QUOTE_ALL)  # and every cell defused
+    w.writerow(["rank", "id", "team", "method", "iadd_auc", "add_auc", "adds_auc",
+                "acpd_auc", "link", "submitted_utc"])
+    for r, x in board_rows(session, s, None, "iadd", "desc"):
+        w.writerow([security.csv_cell(v) for v in (
+            r, x.id, x.team.name, x.method, x.iadd_auc, x.add_auc, x.adds_auc,
+            x.acpd_auc, x.link, _fmt_time(x.created_at))])
+    return Response(buf.getvalue(), media_type="text/csv; charset=utf-8", headers={
+        "content-disposition": f'attachment; filename="leaderboard-{s.id}.csv"'})
+
+
+@router.get("/submissions/{sub_id}", response_class=HTMLResponse, include_in_schema=False)
+def submission_page(request: Request, sub_id: IdParam, session: DB, viewer: WebViewer):
+    team = viewer.team_id if viewer else None
+    s = visible_or_404(session, sub_id, team)
+    scores = json.loads(s.scores_json) if s.status == "scored" and s.scores_json else {}
+    keys = [k for k in scoring.HEADLINE if scoring.metric_entry(scores, k)]
+    per = {}
+    for k in keys:
+        for r in scoring.per_object(scores, k):
+            per.setdefault(r["obj_id"], {"name": r["name"]})[k] = r["auc"]
+    rank = repo.ranks(session, s.split).get(s.id) if s.status == "scored" else None
+    others = [x for x in repo.leaderboard(session, s.split, team) if x.id != s.id][:50]
+    return page(request, "submission.html", {
+        "s": s, "scores": scores, "keys": keys,
+        "labels": {k: scoring.HEADLINE[k][0] for k in scoring.HEADLINE},
+        "means": {k: scoring.mean_per_object_auc(scoring.metric_entry(scores, k))
+                  for k in keys},
+        "per_object": sorted(per.items()), "rank": rank, "own": team == s.team_id,
+        "warnings": json.loads(s.warnings_json or "[]")[:50],
+        "queue_position": repo.queued_position(session, s), "others": others,
+    }, viewer=viewer)
+
+
+@router.get("/compare", response_class=HTMLResponse, include_in_schema=False)
+def compare_page(request: Request, session: DB, viewer: WebViewer,
+                 a: Annotated[int, Query(ge=1, le=MAX_ID)],
+                 b: Annotated[int, Query(ge=1, le=MAX_ID)]):
+    team = viewer.team_id if viewer else None
+    sa, sb = visible_or_404(session, a, team), visible_or_404(session, b, team)
+    metrics, per = compare_data(sa, sb)
+    return page(request, "compare.html", {
+        "a": sa, "b": sb, "metrics": metrics, "per_object": per,
+        "labels": {k: scoring.HEADLINE[k][0] for k in scoring.HEADLINE},
+        "both_scored": sa.status == "scored" and sb.status == "scored",
+    }, viewer=viewer)
+
+
+@router.get("/me", response_class=HTMLResponse, include_in_schema=False)
+def me_page(request: Request, session: DB, viewer: WebViewer):
+    if viewer is None:
+        return RedirectResponse("/login", status_code=303)
+    subs = repo.team_submissions(session, viewer.team_id)
+    pending = any(s.status in ("queued", "scoring") for s in subs)
+    return page(request, "me.html", {"subs": subs, "pending": pending}, viewer=viewer)
+
+
+@router.get("/submit", response_class=HTMLResponse, include_in_schema=False)
+def submit_page(request: Request, session: DB, viewer: WebViewer,
+                split: Annotated[str, Query(max_length=100)] = ""):
+    if viewer is None:
+        return RedirectResponse("/login", status_code=303)
+    return page(request, "submit.html", {
+        "splits": [s for s, _ in repo.list_splits(session)], "selected": split,
+        "rejected": None, "form": {}, "max_mb": request.app.state.settings.max_upload_bytes / 1e6,
+        "quotas": quotas_of(request, session, viewer.team_id),
+    }, viewer=viewer)
+
+
+@router.post("/submit", include_in_schema=False)
+def submit_form(
+    request: Request, session: DB, viewer: WebViewer,
+    file: Annotated[UploadFile, File()],
+    split: Annotated[str, Form(max_length=100)] = "",
+    method: Annotated[str, Form(max_length=200)] = "",
+    description: Annotated[str, Form(max_length=5000)] = "",
+    link: Annotated[str, Form(max_length=500)] = "",
+    private: Annotated[str, Form(max_length=10)] = "",
+    csrf: Annotated[str, Form(max_length=200)] = "",
+):
+    check_csrf(request, csrf)
+    rec = web_login_required(viewer)
+    try:
+        sub, _ = accept(request, session, rec.team_id, split, file, method=method,
+                        description=description, link=link, public=not private)
+    except Rejected as e:
+        return page(request, "submit.html", {
+            "splits": [s for s, _ in repo.list_splits(session)], "selected": split,
+            "rejected": e, "max_mb": request.app.state.settings.max_upload_bytes / 1e6,
+            "quotas": quotas_of(request, session, rec.team_id),
+            "form": {"method": method, "description": description, "link": link,
+                     "private": bool(private)},
+        }, viewer=viewer, status=422)
+    return RedirectResponse(f"/submissions/{sub.id}", status_code=303)
+
+
+@router.post("/submissions/{sub_id}/visibility", include_in_schema=False)
+def visibility_form(request: Request, sub_id: IdParam, session: DB, viewer: WebViewer,
+                    public: Annotated[str, Form(max_length=10)] = "",
+                    csrf: Annotated[str, Form(max_length=200)] = ""):
+    check_csrf(request, csrf)
+    rec = web_login_required(viewer)
+    s = own_or_404(session, sub_id, rec.team_id)
+    s.public = public == "1"
+    session.commit()
+    return RedirectResponse(f"/submissions/{s.id}", status_code=303)
+
+
+@router.post("/submissions/{sub_id}/delete", include_in_schema=False)
+def delete_form(request: Request, sub_id: IdParam, session: DB, viewer: WebViewer,
+                csrf: Annotated[str, Form(max_length=200)] = ""):
+    check_csrf(request, csrf)
+    rec = web_login_required(viewer)
+    s = own_or_404(session, sub_id, rec.team_id)
+    sid, sha = s.id, s.sha256
+    session.commit()  # end the read; the delete runs in its own transaction
+    service.delete_submission(request.app.state.sessionmaker, request.app.state.blobs, sid, sha)
+    return RedirectResponse("/me", status_code=303)
+
+
+@router.get("/healthz", include_in_schema=False)
+def healthz():
+    return {"ok": True, "time": time.time()}

@@ -1,0 +1,54 @@
+"""The splits API: the list, one split, its ranking."""
+
+# no `from __future__ import annotations`: FastAPI resolves the Annotated aliases
+
+import json
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Request
+
+from u6d_bench.leaderboard.storage import repository as repo
+from u6d_bench.leaderboard.web.deps import DB, SplitParam, Viewer, split_or_404
+from u6d_bench.leaderboard.web.schemas import LeaderboardEntry, LeaderboardOut, SplitOut
+from u6d_bench.leaderboard.web.views import base_url, board_rows, headline_of
+
+router = APIRouter()
+
+
+@router.get("/api/v1/splits", response_model=list[SplitOut], tags=["splits"])
+def api_splits(request: Request, session: DB) -> list[SplitOut]:
+    """Every split that accepts submissions."""
+    return [
+        SplitOut(name=s.name, bundle_sha256=s.bundle_sha256, n_submissions=n,
+                 info=json.loads(s.info_json), url=f"{base_url(request)}/splits/{s.name}")
+        for s, n in repo.list_splits(session)
+    ]
+
+
+@router.get("/api/v1/splits/{split}", response_model=SplitOut, tags=["splits"])
+def api_split(request: Request, split: SplitParam, session: DB) -> SplitOut:
+    s = split_or_404(session, split)
+    n = dict((x.name, c) for x, c in repo.list_splits(session)).get(s.name, 0)
+    return SplitOut(name=s.name, bundle_sha256=s.bundle_sha256, n_submissions=n,
+                    info=json.loads(s.info_json), url=f"{base_url(request)}/splits/{s.name}")
+
+
+@router.get("/api/v1/splits/{split}/leaderboard", response_model=LeaderboardOut,
+            tags=["splits"])
+def api_leaderboard(
+    request: Request, split: SplitParam, session: DB, viewer: Viewer,
+    sort: Annotated[str, Query(pattern="^(iadd|add|adds|acpd|date|method)$")] = "iadd",
+    order: Annotated[str, Query(pattern="^(asc|desc)$")] = "desc",
+) -> LeaderboardOut:
+    """The ranking (by IADD AUC unless ``sort`` says otherwise); with a token, the
+    team's private entries are included (rank null)."""
+    s = split_or_404(session, split)
+    rows = board_rows(session, s, viewer.team_id if viewer else None, sort, order)
+    return LeaderboardOut(split=s.name, sort=sort, order=order, entries=[
+        LeaderboardEntry(
+            rank=r, id=x.id, team=x.team.name, method=x.method, description=x.description,
+            link=x.link, public=x.public, created_at=x.created_at,
+            scores=headline_of(x),
+            url=f"{base_url(request)}/submissions/{x.id}",
+        ) for r, x in rows
+    ])
