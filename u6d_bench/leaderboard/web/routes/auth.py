@@ -41,6 +41,7 @@ def login_page(request: Request, viewer: WebViewer):
 def login(request: Request, session: DB,
           token: Annotated[str, Form(max_length=200)] = "",
           csrf: Annotated[str, Form(max_length=200)] = ""):
+    settings = request.app.state.settings
     check_csrf(request, csrf)
     rec = repo.authenticate(session, token.strip())
     if rec is None:
@@ -50,9 +51,9 @@ def login(request: Request, session: DB,
     sid = repo.create_web_session(session, rec.id)
     session.commit()
     resp = RedirectResponse("/me", status_code=303)
-    resp.set_cookie(SESSION_COOKIE, security.make_session(request.app.state.settings.secret, sid),
+    resp.set_cookie(SESSION_COOKIE, security.make_session(settings.secret, sid),
                     max_age=SESSION_MAX_AGE_S, httponly=True, samesite="lax",
-                    secure=request.app.state.settings.secure_cookies, path="/")
+                    secure=settings.secure_cookies, path="/")
     return resp
 
 

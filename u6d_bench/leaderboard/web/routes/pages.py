@@ -121,9 +121,10 @@ def submit_page(request: Request, session: DB, viewer: WebViewer,
                 split: Annotated[str, Query(max_length=100)] = ""):
     if viewer is None:
         return RedirectResponse("/login", status_code=303)
+    settings = request.app.state.settings
     return page(request, "submit.html", {
         "splits": [s for s, _ in repo.list_splits(session)], "selected": split,
-        "rejected": None, "form": {}, "max_mb": request.app.state.settings.max_upload_bytes / 1e6,
+        "rejected": None, "form": {}, "max_mb": settings.max_upload_bytes / 1e6,
         "quotas": quotas_of(request, session, viewer.team_id),
     }, viewer=viewer)
 
@@ -139,6 +140,7 @@ def submit_form(
     private: Annotated[str, Form(max_length=10)] = "",
     csrf: Annotated[str, Form(max_length=200)] = "",
 ):
+    settings = request.app.state.settings
     check_csrf(request, csrf)
     rec = web_login_required(viewer)
     try:
@@ -147,7 +149,7 @@ def submit_form(
     except Rejected as e:
         return page(request, "submit.html", {
             "splits": [s for s, _ in repo.list_splits(session)], "selected": split,
-            "rejected": e, "max_mb": request.app.state.settings.max_upload_bytes / 1e6,
+            "rejected": e, "max_mb": settings.max_upload_bytes / 1e6,
             "quotas": quotas_of(request, session, rec.team_id),
             "form": {"method": method, "description": description, "link": link,
                      "private": bool(private)},
