@@ -56,15 +56,20 @@ def test_submit_score_rank(client, make_team, run_worker, bundle, tmp_path, sett
     assert [e["method"] for e in asc["entries"]] == ["sloppy", "precise"]
     assert client.get("/api/v1/splits/tiny/leaderboard?sort=adds").status_code == 200
     assert client.get("/api/v1/splits/tiny/leaderboard?sort=nope").status_code == 422
-    # the stored scores are exactly what u6d-eval computes (server paths replaced by names)
-    from u6d_bench.evaluation import score_results
+    # the stored scores are exactly what `u6d-eval --ci` computes (server paths replaced by
+    # names; the bootstrap with the CLI's default resamples and seed)
+    from u6d_bench.evaluation.bootstrap import confidence_intervals, resample_images
+    from u6d_bench.evaluation.evaluate import evaluate_file
     from u6d_bench.leaderboard.scoring import coarsen, redact
     from u6d_bench.leaderboard.storage.models import Split
     from u6d_bench.leaderboard.worker import _json_default, _sanitize
 
     full = client.get(f"/api/v1/submissions/{s1['id']}/scores").json()
-    expected = _sanitize(json.loads(json.dumps(redact(score_results(stored, bundle),
-                                                      "good.csv"), default=_json_default)))
+    ev = evaluate_file(stored, bundle)
+    ev.scores["confidence_intervals"] = confidence_intervals(
+        ev, resample_images(bundle.gt.scene_id, bundle.gt.im_id, 1000, 0))
+    expected = _sanitize(json.loads(json.dumps(redact(ev.scores, "good.csv"),
+                                               default=_json_default)))
     # the split's GT is hidden (the default): AUCs rounded, counts, no errors
     assert full == coarsen(expected) and "median_error" not in json.dumps(full)
     with stack[2]() as s:  # a split whose GT is public shows u6d-eval's numbers unchanged
@@ -419,7 +424,7 @@ def test_migrations_match_models(stack):
     from u6d_bench.leaderboard.storage.models import Base
 
     engine = stack[1]
-    assert migrate.current_revision(engine) == "0003"
+    assert migrate.current_revision(engine) == "0004"
     with engine.connect() as conn:
         diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)
     assert diff == []

@@ -35,7 +35,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from u6d_bench import __version__
 from u6d_bench.errors import U6DError
-from u6d_bench.leaderboard import charts, migrate, scoring, security, service
+from u6d_bench.leaderboard import charts, migrate, ranking, scoring, security, service
 from u6d_bench.leaderboard.config import Settings
 from u6d_bench.leaderboard.storage import BlobStore, make_engine, make_sessionmaker
 from u6d_bench.leaderboard.storage import repository as repo
@@ -675,6 +675,7 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
         return page(request, "split.html", {
             "split": s, "info": json.loads(s.info_json), "rows": rows, "sort": sort,
             "order": order, "columns": [(k, scoring.HEADLINE[k][0]) for k in scoring.HEADLINE],
+            "marks": ranking.board_marks(rows, sort, hidden=s.gt_hidden),
         }, viewer=viewer)
 
     @app.get("/splits/{split}/leaderboard.csv", include_in_schema=False)

@@ -201,16 +201,24 @@ def validate_upload(path: Path, bundle, *, max_problems: int = 200) -> Validatio
         from u6d_bench.results import validate_file
     except ImportError as e:
         raise U6DError(f"the results reader is not available: {e}") from None
+    from u6d_bench.results.units import KIND as UNITS_KIND
+
     report = validate_file(path, bundle=bundle)
     table = getattr(report, "table", None)
     errors = list(getattr(report, "errors", []))
     warnings = list(getattr(report, "warnings", []))
+    # translations in another unit than mm would score 0 everywhere: u6d-eval refuses
+    # them unless --units-ok; the server has no such switch and refuses them
+    units = [w for w in warnings if getattr(w, "kind", None) == UNITS_KIND]
+    if units:
+        errors = units + errors
+        warnings = [w for w in warnings if w not in units]
     try:
         text = report.format()
     except Exception:  # noqa: BLE001 - the text is a convenience only
         text = ""
     return Validation(
-        ok=bool(report.ok),
+        ok=bool(report.ok) and not units,
         n_rows=int(getattr(report, "n_rows", 0) or (0 if table is None else len(table))),
         errors=[_problem(p) for p in errors[:max_problems]],
         warnings=[_problem(p) for p in warnings[:max_problems]],
@@ -220,17 +228,26 @@ def validate_upload(path: Path, bundle, *, max_problems: int = 200) -> Validatio
 
 
 def default_scorer(results_path: Path, bundle) -> tuple[dict, dict]:
-    """``u6d-eval``'s scoring with its defaults: (the ``scores.json`` dict, curves).
+    """``u6d-eval --ci``'s scoring with its defaults: (the ``scores.json`` dict, curves).
 
     Calls ``u6d_bench.evaluation.evaluate_file`` (what ``score_results`` calls) so that
-    the accuracy curves behind the AUCs come out of the same run.
+    the accuracy curves behind the AUCs come out of the same run, then the bootstrap
+    (:mod:`u6d_bench.leaderboard.ranking`): the dict has the ``confidence_intervals``
+    block ``u6d-eval --ci`` writes, and under ``ranking.REPLICATES_KEY`` the resampled
+    headline AUCs, which the worker stores apart from scores.json.
     """
     try:
         from u6d_bench.evaluation.evaluate import evaluate_file
     except ImportError as e:
         raise U6DError(f"the evaluator is not available: {e}") from None
+    from u6d_bench.leaderboard import ranking
+
     ev = evaluate_file(results_path, bundle)
-    return ev.scores, curves_from_aucs(ev.aucs)
+    block, packed = ranking.bootstrap(ev, bundle)
+    ev.scores["confidence_intervals"] = block
+    scores = dict(ev.scores)
+    scores[ranking.REPLICATES_KEY] = packed
+    return scores, curves_from_aucs(ev.aucs)
 
 
 def curves_from_aucs(aucs: dict, n: int = 201) -> dict:
@@ -319,6 +336,11 @@ def coarsen(scores: dict) -> dict:
                            for o, v in po.items() if isinstance(v, dict)},
         }
     out["metrics"] = metrics
+    from u6d_bench.leaderboard.ranking import coarsen_intervals
+
+    ci = coarsen_intervals(scores.get("confidence_intervals"))
+    if ci is not None:
+        out["confidence_intervals"] = ci
     out["gt_hidden"] = True
     return out
 

@@ -28,7 +28,7 @@ from pathlib import Path
 from sqlalchemy import Engine, or_, select, update
 
 from u6d_bench.errors import U6DError
-from u6d_bench.leaderboard import scoring
+from u6d_bench.leaderboard import ranking, scoring
 from u6d_bench.leaderboard.config import Settings
 from u6d_bench.leaderboard.storage.blobs import BlobStore
 from u6d_bench.leaderboard.storage.models import Job, Split, Submission
@@ -128,7 +128,7 @@ def heartbeat(engine: Engine, claim: Claim) -> bool:
 
 
 def _finish(conn, job_id, sub_id, token, status, *, error="", scores=None, curves=None,
-            bundle_sha=""):
+            bundle_sha="", replicates=None):
     now = time.time()
     res = conn.execute(
         update(Job)
@@ -143,6 +143,7 @@ def _finish(conn, job_id, sub_id, token, status, *, error="", scores=None, curve
         values.update(
             scores_json=json.dumps(scores, allow_nan=False, default=_json_default),
             curves_json=None if curves is None else json.dumps(curves, allow_nan=False),
+            replicates_json=None if replicates is None else json.dumps(replicates),
             bundle_sha256=bundle_sha,
             iadd_auc=head["iadd"], add_auc=head["add"], adds_auc=head["adds"],
             acpd_auc=head["acpd"],
@@ -181,13 +182,17 @@ def finish_job(engine: Engine, claim: Claim, *, scores: dict | None = None,
                curves: dict | None = None, error: str = "", bundle_sha: str = "") -> bool:
     """Record the outcome; False if the claim was lost (another worker owns the job now)."""
     status = "scored" if scores is not None else "failed"
+    replicates = None
     if scores is not None:
+        scores = dict(scores)
+        replicates = scores.pop(ranking.REPLICATES_KEY, None)
         scores = _sanitize(json.loads(json.dumps(scores, default=_json_default)))
     if curves is not None:
         curves = _sanitize(json.loads(json.dumps(curves, default=_json_default)))
     with engine.begin() as conn:
         return _finish(conn, claim.job_id, claim.submission_id, claim.claim_token, status,
-                       error=error, scores=scores, curves=curves, bundle_sha=bundle_sha)
+                       error=error, scores=scores, curves=curves, bundle_sha=bundle_sha,
+                       replicates=replicates if isinstance(replicates, dict) else None)
 
 
 class _Heartbeat(threading.Thread):

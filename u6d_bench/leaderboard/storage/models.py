@@ -137,6 +137,8 @@ class Submission(Base):
     scores_json: Mapped[str | None] = mapped_column(Text, nullable=True)
     #: pooled accuracy curves per metric (sampled), for the charts (migration 0002)
     curves_json: Mapped[str | None] = mapped_column(Text, nullable=True)
+    #: resampled headline AUCs (leaderboard.ranking.pack_replicates); never served
+    replicates_json: Mapped[str | None] = mapped_column(Text, nullable=True)
     bundle_sha256: Mapped[str] = mapped_column(String(64), default="")
     # headline numbers (pooled AUC, %) copied out of scores_json so that ranking is SQL
     iadd_auc: Mapped[float | None] = mapped_column(Float, nullable=True)

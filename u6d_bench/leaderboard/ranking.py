@@ -1,0 +1,146 @@
+"""Bootstrap intervals of the ranked scores and the ties between neighbours in a ranking.
+
+The scoring worker draws one seeded set of image resamples per split
+(:func:`u6d_bench.evaluation.bootstrap.resample_images` on the bundle's GT, the same
+seed and count for every submission), so the resampled scores of two submissions of a
+split are paired: their difference, resample by resample, is the paired bootstrap of
+``u6d-eval a.csv b.csv --ci``. The worker stores each submission's ``confidence_intervals``
+block in its scores.json and, outside scores.json (never served), the resampled headline
+AUCs (:func:`pack_replicates`); the ranking page reads both back here.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+
+import numpy as np
+
+from u6d_bench.leaderboard import scoring
+
+#: the worker's bootstrap: resamples, seed (the same for every submission of a split)
+RESAMPLES = 1000
+SEED = 0
+LEVEL = 0.95
+#: private key of the scorer's dict that carries the replicates to the worker
+REPLICATES_KEY = "_leaderboard_replicates"
+
+
+def bootstrap(ev, bundle, n_resamples: int = RESAMPLES, seed: int = SEED) -> tuple[dict, dict]:
+    """``(confidence_intervals block, packed replicates)`` of one evaluation.
+
+    Parameters
+    ----------
+    ev : Evaluation
+        ``evaluate_file``'s result for the submission.
+    bundle : Bundle
+        The split it was scored against (its GT images are resampled).
+    """
+    from u6d_bench.evaluation.bootstrap import (
+        confidence_intervals,
+        replicates,
+        resample_images,
+    )
+
+    res = resample_images(bundle.gt.scene_id, bundle.gt.im_id, n_resamples, seed)
+    reps = replicates(ev, res)
+    block = confidence_intervals(ev, res, LEVEL, reps=reps)
+    return block, pack_replicates(reps[1], res)
+
+
+def pack_replicates(rep: dict, resampling) -> dict:
+    """The resampled pooled AUCs of the headline metrics, as base64 float32 (JSON-safe)."""
+    out = {"resamples": int(resampling.n_resamples), "seed": int(resampling.seed),
+           "images": int(resampling.n_images), "auc_pooled": {}}
+    for key, (_, names) in scoring.HEADLINE.items():
+        for name in names:
+            v = rep.get((name, "auc_pooled"))
+            if v is not None:
+                a = np.asarray(v, dtype="<f4")
+                out["auc_pooled"][key] = base64.b64encode(a.tobytes()).decode("ascii")
+                break
+    return out
+
+
+def unpack_replicates(text: str | None, key: str) -> tuple[tuple, np.ndarray] | None:
+    """``(resampling identity, (B,) resampled pooled AUC %)`` of a headline metric, or None."""
+    if not text:
+        return None
+    try:
+        d = json.loads(text)
+        raw = base64.b64decode(d["auc_pooled"][key], validate=True)
+        ident = (int(d["resamples"]), int(d["seed"]), int(d["images"]))
+    except (ValueError, KeyError, TypeError):
+        return None
+    a = np.frombuffer(raw, dtype="<f4").astype(np.float64)
+    return (ident, a) if len(a) == ident[0] else None
+
+
+def interval(scores: dict, key: str, *, hidden: bool) -> tuple[float, float] | None:
+    """The 95 % interval (percent) of a headline metric's pooled AUC in a scores dict;
+    rounded to 0.01 like the AUCs when the split's GT is hidden."""
+    block = scores.get("confidence_intervals") if isinstance(scores, dict) else None
+    ints = block.get("intervals") if isinstance(block, dict) else None
+    if not isinstance(ints, dict):
+        return None
+    for name in scoring.HEADLINE[key][1] if key in scoring.HEADLINE else (key,):
+        e = (ints.get(name) or {}).get("auc_pooled") if isinstance(ints.get(name), dict) else None
+        if isinstance(e, dict):
+            lo, hi = scoring._num(e.get("low")), scoring._num(e.get("high"))
+            if lo is None or hi is None:
+                return None
+            return (round(lo, 2), round(hi, 2)) if hidden else (lo, hi)
+    return None
+
+
+def coarsen_intervals(block) -> dict | None:
+    """A ``confidence_intervals`` block as a hidden-GT split may show it: AUC-like bounds
+    (percent) rounded to 0.01, the method; nothing else."""
+    if not isinstance(block, dict) or not isinstance(block.get("intervals"), dict):
+        return None
+    out = {k: block[k] for k in ("method", "unit", "images", "resamples", "seed", "level")
+           if k in block}
+    out["intervals"] = {
+        str(g): {str(f): {k: (None if scoring._num(v.get(k)) is None
+                              else round(scoring._num(v.get(k)), 2))
+                          for k in ("estimate", "low", "high")}
+                 for f, v in fields.items() if isinstance(v, dict)}
+        for g, fields in block["intervals"].items() if isinstance(fields, dict)}
+    return out
+
+
+def tied(a: np.ndarray, b: np.ndarray, level: float = LEVEL) -> bool:
+    """True if the paired bootstrap interval of ``a - b`` contains 0 (not significant)."""
+    d = a - b
+    d = d[np.isfinite(d)]
+    if len(d) == 0:
+        return False
+    lo, hi = np.percentile(d, [100 * (1 - level) / 2, 100 * (1 + level) / 2])
+    return bool(lo <= 0.0 <= hi)
+
+
+def board_marks(rows, sort: str, *, hidden: bool) -> dict[int, dict]:
+    """Per submission id of a ranking: ``{"ci": (low, high) or None, "tie": bool}``.
+
+    ``rows`` is the page's ``[(rank, Submission)]`` in display order. ``tie``: the
+    submission's paired difference (on the sorted headline metric; IADD when the page is
+    sorted by date or method) to the ranked submission shown just above it is not
+    significant at 95 %. Only ranked (public, current-bundle) rows are compared.
+    """
+    key = sort if sort in scoring.HEADLINE else "iadd"
+    out: dict[int, dict] = {}
+    above = None
+    for rank, s in rows:
+        try:
+            scores = json.loads(s.scores_json) if s.scores_json else {}
+        except ValueError:
+            scores = {}
+        mark = {"ci": interval(scores, key, hidden=hidden), "tie": False}
+        out[s.id] = mark
+        if rank is None:
+            continue
+        reps = unpack_replicates(getattr(s, "replicates_json", None), key)
+        if reps is not None and above is not None and reps[0] == above[0]:
+            mark["tie"] = tied(reps[1], above[1])
+        above = reps
+    return out
