@@ -63,6 +63,9 @@ def test_intervals_and_ties(client, make_team, run_worker, bundle, tmp_path, sta
     ranked = [m for m in ("precise", "same-numbers") if 'class="tie"' in rows[m]]
     assert ranked == ["same-numbers"]
     assert 'class="tie"' not in rows["sloppy"]
+    api = {x["method"]: x for x in client.get("/api/v1/splits/tiny/leaderboard").json()["entries"]}
+    assert [api[m]["tie"] for m in ("precise", "same-numbers", "sloppy")] == [False, True, False]
+    assert api["precise"]["ci"] == [e["low"], e["high"]]
     # the mark is the paired bootstrap `u6d-eval a.csv b.csv --ci` runs
     res = resample_images(bundle.gt.scene_id, bundle.gt.im_id, 1000, 0)
     reps = {p: replicates(evaluate_file(p, bundle), res) for p in (good, bad)}

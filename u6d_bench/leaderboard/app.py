@@ -467,12 +467,13 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
         team's private entries are included (rank null)."""
         s = split_or_404(session, split)
         rows = board_rows(session, s, viewer.team_id if viewer else None, sort, order)
+        marks = ranking.board_marks(rows, sort, hidden=s.gt_hidden)
         return LeaderboardOut(split=s.name, sort=sort, order=order, entries=[
             LeaderboardEntry(
                 rank=r, id=x.id, team=x.team.name, method=x.method, description=x.description,
                 link=x.link, public=x.public, created_at=x.created_at,
                 scores=headline_of(x),
-                url=f"{base_url(request)}/submissions/{x.id}",
+                url=f"{base_url(request)}/submissions/{x.id}", **ranking.api_marks(marks, x.id),
             ) for r, x in rows
         ])
 

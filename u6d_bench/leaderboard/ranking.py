@@ -144,3 +144,9 @@ def board_marks(rows, sort: str, *, hidden: bool) -> dict[int, dict]:
             mark["tie"] = tied(reps[1], above[1])
         above = reps
     return out
+
+
+def api_marks(marks: dict[int, dict], sub_id: int) -> dict:
+    """``{"ci": [low, high] or None, "tie": bool}`` of one entry, for the JSON API."""
+    m = marks.get(sub_id) or {}
+    return {"ci": None if m.get("ci") is None else list(m["ci"]), "tie": bool(m.get("tie"))}

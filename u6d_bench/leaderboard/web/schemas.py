@@ -60,6 +60,11 @@ class LeaderboardEntry(BaseModel):
     scores: Headline
     created_at: float
     url: str
+    ci: list[float] | None = Field(
+        default=None, description="95 % bootstrap interval (images resampled) of the sorted "
+        "metric's pooled AUC, %; rounded to 0.01 where the split's GT is hidden")
+    tie: bool = Field(default=False, description="not significantly different (paired "
+                      "bootstrap, 95 %) from the ranked entry above")
 
 
 class LeaderboardOut(BaseModel):
