@@ -136,3 +136,112 @@ def test_translations_in_centimetres_are_refused(client, make_team, bundle, tmp_
     assert client.get("/api/v1/submissions", headers=h).json() == []
     # the same file in mm is accepted
     assert upload(client, h, good).status_code == 202
+
+
+def _lmo_bundle_path(folder):
+    """The LM-O bundle of the evaluator's tests (two real meshes, one real scene's GT,
+    with the raw BOP tables)."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        "lmo_for_lb", Path(__file__).resolve().parents[1] / "evaluation" / "lmo.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    mod.build_lmo_bundle(folder)
+    return Path(folder) / "lmo-test.u6d"
+
+
+def test_rank_by_bop24(client, make_team, run_worker, stack, settings, tmp_path):
+    from u6d_bench.datasets.bundle import load_bundle
+    from u6d_bench.evaluation.evaluate import evaluate_file
+    from u6d_bench.leaderboard import ranking
+    from u6d_bench.leaderboard.storage import repository as repo
+
+    (tmp_path / "lmo").mkdir()
+    path = _lmo_bundle_path(tmp_path / "lmo")
+    lmo = load_bundle(path)
+    with stack[2]() as s:
+        sp = repo.add_split(s, settings.bundle_dir, path, name="lmo")
+        sp.rank_by = ranking.check_rank_by("bop24", lmo)
+        sp.quota_per_day = 10**6
+        s.commit()
+    h, _ = make_team("alpha")
+    files = {"good": lb_helpers.results_csv(lmo, tmp_path / "a.csv", noise_mm=2.0),
+             "bad": lb_helpers.results_csv(lmo, tmp_path / "b.csv", noise_mm=40.0, seed=1)}
+    ids = {}
+    for m, p in files.items():
+        with open(p, "rb") as f:
+            r = client.post("/api/v1/submissions", headers=h,
+                            data={"split": "lmo", "method": m},
+                            files={"file": (p.name, f, "text/csv")})
+        assert r.status_code == 202, r.text
+        ids[m] = r.json()["id"]
+    assert run_worker() == 2
+    # the worker ran BOP24 (the split asks for it): the evaluator's own mAP, in percent
+    want = {m: 100 * evaluate_file(p, lmo, bop24=True).scores["bop24"]["bop24_mAP"]
+            for m, p in files.items()}
+    board = client.get("/api/v1/splits/lmo/leaderboard").json()
+    assert board["sort"] == "bop24"
+    got = {e["method"]: e for e in board["entries"]}
+    for m in files:  # hidden GT: rounded to 0.01 like the AUCs
+        assert got[m]["scores"]["bop24"] == round(want[m], 2)
+    order = sorted(files, key=lambda m: -want[m])
+    assert [e["method"] for e in board["entries"]] == order
+    assert [got[m]["rank"] for m in order] == [1, 2]
+    html = client.get("/splits/lmo").text
+    assert "BOP24 AP" in html and "ranked by BOP24 mAP (%)" in html
+    assert client.get("/splits/lmo?sort=bop19").status_code == 200
+    sc = client.get(f"/api/v1/submissions/{ids['good']}/scores").json()
+    assert sc["bop24"]["bop24_mAP"] == round(want["good"] / 100, 4)
+    # the tiny split has no BOP columns and still ranks by IADD
+    assert "BOP24 AP" not in client.get("/splits/tiny").text
+
+
+def test_rank_by_bop_refused_without_tables(bundle, bundle_path, tmp_path):
+    import pytest
+
+    from u6d_bench.errors import U6DError
+    from u6d_bench.leaderboard import ranking
+
+    need = "tiny.u6d: --rank-by bop19: the BOP modes need the raw BOP tables"
+    with pytest.raises(U6DError, match=need):
+        ranking.check_rank_by("bop19", bundle)
+    with pytest.raises(U6DError, match="unknown ranking metric"):
+        ranking.check_rank_by("nope", bundle)
+    assert ranking.check_rank_by("add", bundle) == "add"
+    # the command line says it and registers nothing
+    import subprocess
+
+    data = tmp_path / "data"
+    r = subprocess.run(lb_helpers.cli("add-split", str(bundle_path), "--rank-by", "bop24",
+                                      "--data", str(data)),
+                       capture_output=True, text=True, env=lb_helpers.env_for_subprocess(),
+                       timeout=120)
+    assert r.returncode != 0 and "raw BOP tables" in r.stderr and "Traceback" not in r.stderr
+    assert not (data / "bundles").exists() or not any((data / "bundles").iterdir())
+
+
+def test_runtime_and_scores_download(client, make_team, run_worker, bundle, tmp_path):
+    h, token = make_team("alpha")
+    good = lb_helpers.results_csv(bundle, tmp_path / "good.csv", noise_mm=1.0)
+    r = upload(client, h, good, method="timed")
+    sid = r.json()["id"]
+    assert client.patch(f"/api/v1/submissions/{sid}", headers=h,
+                        json={"public": False}).status_code == 200
+    assert run_worker() == 1
+    full = client.get(f"/api/v1/submissions/{sid}/scores", headers=h).json()
+    t = full["mean_time_per_image_s"]
+    assert t is not None and t > 0
+    # the owner's web session (cookie) reads its private scores.json, like its charts
+    page = client.get("/login")
+    csrf = re.search(r'name="csrf" value="([^"]+)"', page.text).group(1)
+    assert client.post("/login", data={"token": token, "csrf": csrf},
+                       follow_redirects=False).status_code in (302, 303)
+    html = client.get(f"/submissions/{sid}").text
+    assert f"{t:.3g} s" in html and f'href="/api/v1/submissions/{sid}/scores"' in html
+    assert client.get(f"/api/v1/submissions/{sid}/scores").json() == full
+    board = client.get("/splits/tiny").text  # the team's own private row, with its time
+    assert f'<td class="num">{t:.3g}</td>' in board
+    client.cookies.clear()  # anyone else: the private submission does not exist
+    assert client.get(f"/api/v1/submissions/{sid}/scores").status_code == 404

@@ -206,26 +206,39 @@ def worker(data_dir, db_url, once, max_jobs, poll_s, lease_s, max_attempts, scor
               help="Submissions per team per 24 h on this split (default: 5).")
 @click.option("--public-gt", is_flag=True,
               help="The split's GT is public: no quota, scores at full precision.")
+@click.option("--rank-by", default=None,
+              type=click.Choice(["iadd", "add", "adds", "acpd", "bop19", "bop24"]),
+              help="The metric that ranks the split (default: iadd, or the split's current "
+                   "one). bop19/bop24 also run that BOP protocol on every submission and "
+                   "need a bundle with the raw BOP tables.")
 @friendly_errors
-def add_split(data_dir, db_url, bundle, name, replace, quota_per_day, public_gt):
+def add_split(data_dir, db_url, bundle, name, replace, quota_per_day, public_gt, rank_by):
     """Register a bundle (its GT stays on the server and is never served).
 
     Its GT counts as hidden (unless --public-gt): each team gets --quota-per-day scored
     submissions per 24 h and the scores API gives AUCs rounded to 0.01 and counts only.
     """
     _need_stack()
+    from u6d_bench.leaderboard import ranking, scoring
     from u6d_bench.leaderboard.storage import make_sessionmaker
     from u6d_bench.leaderboard.storage import repository as repo
 
+    if rank_by is not None:  # before anything is registered
+        ranking.check_rank_by(rank_by, scoring.load_bundle(bundle))
     settings = _settings(data_dir, db_url)
     engine = _engine(settings)
     with make_sessionmaker(engine)() as session:
         split = repo.add_split(session, settings.bundle_dir, bundle, name=name, replace=replace)
+        if rank_by is not None:
+            split.rank_by = rank_by
+        elif split.rank_by in ranking.BOP:  # --replace: the new bundle must have the tables
+            ranking.check_rank_by(split.rank_by, scoring.load_bundle(bundle))
         split.gt_hidden = not public_gt
         if quota_per_day is not None:
             split.quota_per_day = quota_per_day
         session.commit()
-        click.echo(f"split {split.name!r} -> bundle {split.bundle_sha256[:12]}")
+        click.echo(f"split {split.name!r} -> bundle {split.bundle_sha256[:12]}, ranked by "
+                   f"{split.rank_by or 'iadd'}")
 
 
 @main.command("add-team")

@@ -266,7 +266,8 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
         )
 
     def headline_of(s: Submission) -> Headline:
-        vals = {"iadd": s.iadd_auc, "add": s.add_auc, "adds": s.adds_auc, "acpd": s.acpd_auc}
+        vals = {"iadd": s.iadd_auc, "add": s.add_auc, "adds": s.adds_auc, "acpd": s.acpd_auc,
+                "bop19": s.bop19_ar, "bop24": s.bop24_ap}
         if s.split.gt_hidden:  # see scoring.coarsen
             vals = {k: None if v is None else round(v, 2) for k, v in vals.items()}
         return Headline(**vals)
@@ -460,12 +461,13 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
              tags=["splits"])
     def api_leaderboard(
         request: Request, split: SplitParam, session: DB, viewer: Viewer,
-        sort: Annotated[str, Query(pattern="^(iadd|add|adds|acpd|date|method)$")] = "iadd",
+        sort: Annotated[str | None, Query(pattern=ranking.SORT_PATTERN)] = None,
         order: Annotated[str, Query(pattern="^(asc|desc)$")] = "desc",
     ) -> LeaderboardOut:
-        """The ranking (by IADD AUC unless ``sort`` says otherwise); with a token, the
-        team's private entries are included (rank null)."""
+        """The ranking (by the split's rank_by metric unless ``sort`` says otherwise); with a
+        token, the team's private entries are included (rank null)."""
         s = split_or_404(session, split)
+        sort = ranking.default_sort(s, sort)
         rows = board_rows(session, s, viewer.team_id if viewer else None, sort, order)
         marks = ranking.board_marks(rows, sort, hidden=s.gt_hidden)
         return LeaderboardOut(split=s.name, sort=sort, order=order, entries=[
@@ -517,8 +519,9 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
 
     @app.get("/api/v1/submissions/{sub_id}/scores", response_model=dict[str, Any],
              tags=["submissions"])
-    def api_scores(sub_id: IdParam, session: DB, viewer: Viewer) -> dict:
+    def api_scores(sub_id: IdParam, session: DB, viewer: Viewer, web: WebViewer) -> dict:
         """The full scores (the ``scores.json`` that ``u6d-eval`` writes)."""
+        viewer = viewer or web  # the submission page's download link, logged in on the web
         s = visible_or_404(session, sub_id, viewer.team_id if viewer else None)
         scores = scores_of(s)
         return scoring.coarsen(scores) if s.split.gt_hidden else scores
@@ -668,14 +671,14 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
 
     @app.get("/splits/{split}", response_class=HTMLResponse, include_in_schema=False)
     def split_page(request: Request, split: SplitParam, session: DB, viewer: WebViewer,
-                   sort: Annotated[str, Query(pattern="^(iadd|add|adds|acpd|date|method)$")]
-                   = "iadd",
+                   sort: Annotated[str | None, Query(pattern=ranking.SORT_PATTERN)] = None,
                    order: Annotated[str, Query(pattern="^(asc|desc)$")] = "desc"):
         s = split_or_404(session, split)
+        sort = ranking.default_sort(s, sort)
         rows = board_rows(session, s, viewer.team_id if viewer else None, sort, order)
         return page(request, "split.html", {
             "split": s, "info": json.loads(s.info_json), "rows": rows, "sort": sort,
-            "order": order, "columns": [(k, scoring.HEADLINE[k][0]) for k in scoring.HEADLINE],
+            "order": order, "columns": ranking.columns(s, rows),
             "marks": ranking.board_marks(rows, sort, hidden=s.gt_hidden),
         }, viewer=viewer)
 
@@ -686,7 +689,7 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
         w = csv.writer(buf, quoting=csv.QUOTE_ALL)  # and every cell defused
         w.writerow(["rank", "id", "team", "method", "iadd_auc", "add_auc", "adds_auc",
                     "acpd_auc", "link", "submitted_utc"])
-        for r, x in board_rows(session, s, None, "iadd", "desc"):
+        for r, x in board_rows(session, s, None, ranking.default_sort(s, None), "desc"):
             w.writerow([security.csv_cell(v) for v in (
                 r, x.id, x.team.name, x.method, x.iadd_auc, x.add_auc, x.adds_auc,
                 x.acpd_auc, x.link, _fmt_time(x.created_at))])

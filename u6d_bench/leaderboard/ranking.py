@@ -25,6 +25,69 @@ LEVEL = 0.95
 #: private key of the scorer's dict that carries the replicates to the worker
 REPLICATES_KEY = "_leaderboard_replicates"
 
+#: the BOP headline scores: key -> (label, scores.json block, field (a fraction), column)
+BOP = {
+    "bop19": ("BOP19 AR", "bop19", "bop19_average_recall", "bop19_ar"),
+    "bop24": ("BOP24 AP", "bop24", "bop24_mAP", "bop24_ap"),
+}
+#: every metric a split may be ranked by (add-split --rank-by)
+RANK_BY = ("iadd", "add", "adds", "acpd", *BOP)
+#: the ``sort`` query parameter of the ranking page and API
+SORT_PATTERN = "^(" + "|".join((*RANK_BY, "date", "method")) + ")$"
+#: submission column of each rankable metric
+COLUMN = {"iadd": "iadd_auc", "add": "add_auc", "adds": "adds_auc", "acpd": "acpd_auc",
+          **{k: v[3] for k, v in BOP.items()}}
+
+
+def bop_headline(scores: dict) -> dict[str, float | None]:
+    """``{"bop19": AR %, "bop24": mAP %}`` out of a scores dict (None where not computed:
+    BOP19's AR needs AR_VSD, i.e. depth in the bundle's BOP tables)."""
+    out = {}
+    for key, (_, block, field, _) in BOP.items():
+        b = scores.get(block) if isinstance(scores, dict) else None
+        v = scoring._num(b.get(field)) if isinstance(b, dict) else None
+        out[key] = None if v is None else 100.0 * v
+    return out
+
+
+def evaluator_options(rank_by: str | None) -> dict:
+    """What the worker passes to the evaluator for a split ranked by ``rank_by``."""
+    return {rank_by: True} if rank_by in BOP else {}
+
+
+def check_rank_by(rank_by: str, bundle) -> str:
+    """``rank_by`` if the split can be ranked by it, else a U6DError naming the fix."""
+    from u6d_bench.errors import U6DError
+
+    if rank_by not in RANK_BY:
+        raise U6DError(f"unknown ranking metric {rank_by!r}",
+                       hint="pass --rank-by one of " + ", ".join(RANK_BY))
+    if rank_by in BOP:
+        from u6d_bench.evaluation.bop import tables_of
+
+        try:
+            tables_of(bundle)
+        except U6DError as e:
+            raise U6DError(f"--rank-by {rank_by}: {e.message}", path=e.path,
+                           hint=e.hint) from None
+    return rank_by
+
+
+def columns(split, rows) -> list[tuple[str, str, str]]:
+    """``[(key, label, submission column)]`` of a ranking: the AUCs, and the BOP scores
+    where the split is ranked by one or a row has it."""
+    out = [(k, scoring.HEADLINE[k][0], COLUMN[k]) for k in scoring.HEADLINE]
+    for key, (label, _, _, col) in BOP.items():
+        if getattr(split, "rank_by", None) == key or any(
+                getattr(s, col, None) is not None for _, s in rows):
+            out.append((key, label, col))
+    return out
+
+
+def default_sort(split, sort: str | None) -> str:
+    """The sort of a ranking page: the one asked for, else the split's ranking metric."""
+    return sort or getattr(split, "rank_by", None) or "iadd"
+
 
 def bootstrap(ev, bundle, n_resamples: int = RESAMPLES, seed: int = SEED) -> tuple[dict, dict]:
     """``(confidence_intervals block, packed replicates)`` of one evaluation.
@@ -127,7 +190,8 @@ def board_marks(rows, sort: str, *, hidden: bool) -> dict[int, dict]:
     sorted by date or method) to the ranked submission shown just above it is not
     significant at 95 %. Only ranked (public, current-bundle) rows are compared.
     """
-    key = sort if sort in scoring.HEADLINE else "iadd"
+    # BOP's scores have no stored replicates: no interval, no tie mark when sorted by them
+    key = sort if sort in scoring.HEADLINE or sort in BOP else "iadd"
     out: dict[int, dict] = {}
     above = None
     for rank, s in rows:
@@ -135,7 +199,8 @@ def board_marks(rows, sort: str, *, hidden: bool) -> dict[int, dict]:
             scores = json.loads(s.scores_json) if s.scores_json else {}
         except ValueError:
             scores = {}
-        mark = {"ci": interval(scores, key, hidden=hidden), "tie": False}
+        mark = {"ci": interval(scores, key, hidden=hidden), "tie": False,
+                "time_s": time_per_image(scores)}
         out[s.id] = mark
         if rank is None:
             continue
@@ -150,3 +215,27 @@ def api_marks(marks: dict[int, dict], sub_id: int) -> dict:
     """``{"ci": [low, high] or None, "tie": bool}`` of one entry, for the JSON API."""
     m = marks.get(sub_id) or {}
     return {"ci": None if m.get("ci") is None else list(m["ci"]), "tie": bool(m.get("tie"))}
+
+
+def coarsen_bop(scores: dict) -> dict:
+    """The BOP headline fractions of a hidden-GT split, rounded to 1e-4 (0.01 %, like the
+    AUCs): ``{"bop19": {"bop19_average_recall": f, ...}, "bop24": {...}}``."""
+    out = {}
+    for _, block, field, _ in BOP.values():
+        b = scores.get(block) if isinstance(scores, dict) else None
+        if not isinstance(b, dict):
+            continue
+        keep = {}
+        for k, v in b.items():
+            if str(k).startswith(field) and not isinstance(v, dict | list):
+                f = scoring._num(v)
+                keep[str(k)] = None if f is None else round(f, 4)
+        out[block] = keep
+    return out
+
+
+def time_per_image(scores: dict) -> float | None:
+    """The file's mean runtime per image, s (the CSV's ``time`` column; scores.json's
+    ``mean_time_per_image_s``), or None where the file gave none (time -1)."""
+    v = scoring._num(scores.get("mean_time_per_image_s")) if isinstance(scores, dict) else None
+    return None if v is None or v < 0 else v

@@ -227,7 +227,7 @@ def validate_upload(path: Path, bundle, *, max_problems: int = 200) -> Validatio
     )
 
 
-def default_scorer(results_path: Path, bundle) -> tuple[dict, dict]:
+def default_scorer(results_path: Path, bundle, **options) -> tuple[dict, dict]:
     """``u6d-eval --ci``'s scoring with its defaults: (the ``scores.json`` dict, curves).
 
     Calls ``u6d_bench.evaluation.evaluate_file`` (what ``score_results`` calls) so that
@@ -242,7 +242,7 @@ def default_scorer(results_path: Path, bundle) -> tuple[dict, dict]:
         raise U6DError(f"the evaluator is not available: {e}") from None
     from u6d_bench.leaderboard import ranking
 
-    ev = evaluate_file(results_path, bundle)
+    ev = evaluate_file(results_path, bundle, **options)  # bop19/bop24 where the split asks
     block, packed = ranking.bootstrap(ev, bundle)
     ev.scores["confidence_intervals"] = block
     scores = dict(ev.scores)
@@ -336,7 +336,9 @@ def coarsen(scores: dict) -> dict:
                            for o, v in po.items() if isinstance(v, dict)},
         }
     out["metrics"] = metrics
-    from u6d_bench.leaderboard.ranking import coarsen_intervals
+    from u6d_bench.leaderboard.ranking import coarsen_bop, coarsen_intervals
+
+    out.update(coarsen_bop(scores))
 
     ci = coarsen_intervals(scores.get("confidence_intervals"))
     if ci is not None:

@@ -49,6 +49,7 @@ class Claim:
     bundle_sha256: str
     split: str
     filename: str = "results.csv"
+    rank_by: str = "iadd"
 
 
 def worker_name() -> str:
@@ -93,7 +94,7 @@ def claim_job(engine: Engine, *, worker: str, lease_s: float, max_attempts: int)
                 continue
             sub = conn.execute(
                 select(Submission.id, Submission.sha256, Split.bundle_sha256, Split.name,
-                       Submission.filename)
+                       Submission.filename, Split.rank_by)
                 .join(Split, Split.id == Submission.split_id)
                 .join(Job, Job.submission_id == Submission.id)
                 .where(Job.id == job_id)
@@ -111,7 +112,7 @@ def claim_job(engine: Engine, *, worker: str, lease_s: float, max_attempts: int)
                 update(Submission).where(Submission.id == sub.id).values(status="scoring")
             )
             return Claim(job_id, sub.id, token, attempts + 1, sub.sha256, sub.bundle_sha256,
-                         sub.name, sub.filename)
+                         sub.name, sub.filename, sub.rank_by or "iadd")
     return None
 
 
@@ -146,7 +147,8 @@ def _finish(conn, job_id, sub_id, token, status, *, error="", scores=None, curve
             replicates_json=None if replicates is None else json.dumps(replicates),
             bundle_sha256=bundle_sha,
             iadd_auc=head["iadd"], add_auc=head["add"], adds_auc=head["adds"],
-            acpd_auc=head["acpd"],
+            acpd_auc=head["acpd"], **{ranking.COLUMN[k]: v
+                                      for k, v in ranking.bop_headline(scores).items()},
         )
     conn.execute(update(Submission).where(Submission.id == sub_id).values(**values))
     return True
@@ -221,7 +223,8 @@ def process_one(engine: Engine, settings: Settings, claim: Claim, scorer: Scorer
         try:
             bundle_path = settings.bundle_dir / f"{claim.bundle_sha256}.u6d"
             bundle = scoring.load_bundle(bundle_path)
-            out = scorer(blobs.path(claim.sha256), bundle)
+            opts = ranking.evaluator_options(claim.rank_by)
+            out = scorer(blobs.path(claim.sha256), bundle, **opts)
             scores, curves = out if isinstance(out, tuple) else (out, None)
             if not isinstance(scores, dict):
                 raise U6DError(f"the scorer returned {type(scores).__name__}, not a dict")

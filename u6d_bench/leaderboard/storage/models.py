@@ -71,6 +71,8 @@ class Split(Base):
     gt_hidden: Mapped[bool] = mapped_column(Boolean, default=True, server_default=true())
     #: scored submissions per team per 24 h; None: the deployment's default
     quota_per_day: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    #: the metric that ranks the split: iadd, add, adds, acpd, bop19, bop24 (migration 0005)
+    rank_by: Mapped[str] = mapped_column(String(20), default="iadd", server_default="iadd")
 
 
 class Blob(Base):
@@ -145,6 +147,9 @@ class Submission(Base):
     add_auc: Mapped[float | None] = mapped_column(Float, nullable=True)
     adds_auc: Mapped[float | None] = mapped_column(Float, nullable=True)
     acpd_auc: Mapped[float | None] = mapped_column(Float, nullable=True)
+    #: BOP19 average recall and BOP24 mAP, percent, where the split asks for them (0005)
+    bop19_ar: Mapped[float | None] = mapped_column(Float, nullable=True)
+    bop24_ap: Mapped[float | None] = mapped_column(Float, nullable=True)
     created_at: Mapped[float] = mapped_column(Float)
     scored_at: Mapped[float | None] = mapped_column(Float, nullable=True)
 

@@ -41,6 +41,8 @@ SORT_COLUMNS = {
     "add": Submission.add_auc,
     "adds": Submission.adds_auc,
     "acpd": Submission.acpd_auc,
+    "bop19": Submission.bop19_ar,
+    "bop24": Submission.bop24_ap,
     "date": Submission.created_at,
     "method": Submission.method,
 }
@@ -323,13 +325,14 @@ def leaderboard(
 
 
 def ranks(session: Session, split: Split) -> dict[int, int]:
-    """Public rank (1-based, by IADD AUC) of every public scored submission of a split."""
+    """Public rank (1-based, by the split's ``rank_by`` metric, IADD AUC by default) of
+    every public scored submission of a split."""
+    col = SORT_COLUMNS.get(getattr(split, "rank_by", None) or "iadd", Submission.iadd_auc)
     ids = session.scalars(
         select(Submission.id)
         .where(Submission.split_id == split.id, Submission.status == "scored", Submission.public,
                Submission.bundle_sha256 == split.bundle_sha256)
-        .order_by(Submission.iadd_auc.is_(None), Submission.iadd_auc.desc(),
-                  Submission.created_at, Submission.id)
+        .order_by(col.is_(None), col.desc(), Submission.created_at, Submission.id)
     ).all()
     return {i: r for r, i in enumerate(ids, 1)}
 

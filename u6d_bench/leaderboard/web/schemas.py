@@ -20,6 +20,10 @@ class Headline(BaseModel):
     add: float | None = Field(None, description="ADD AUC, pooled, percent")
     adds: float | None = Field(None, description="ADD-S AUC, pooled, percent")
     acpd: float | None = Field(None, description="ACPD AUC, pooled, percent")
+    bop19: float | None = Field(None, description="BOP19 average recall, percent (where the "
+                                "split runs BOP19 and the bundle has depth for AR_VSD)")
+    bop24: float | None = Field(None, description="BOP24 mAP, percent (where the split runs "
+                                "BOP24)")
 
 
 class SubmissionOut(BaseModel):
