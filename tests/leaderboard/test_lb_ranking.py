@@ -245,3 +245,41 @@ def test_runtime_and_scores_download(client, make_team, run_worker, bundle, tmp_
     assert f'<td class="num">{t:.3g}</td>' in board
     client.cookies.clear()  # anyone else: the private submission does not exist
     assert client.get(f"/api/v1/submissions/{sid}/scores").status_code == 404
+
+
+def test_submission_page_counts_errors_rank_of(client, make_team, run_worker, bundle, tmp_path,
+                                               stack):
+    from u6d_bench.leaderboard.storage.models import Split
+
+    h, _ = make_team("alpha")
+    a = lb_helpers.results_csv(bundle, tmp_path / "a.csv", noise_mm=2.0, drop=1)
+    b = lb_helpers.results_csv(bundle, tmp_path / "b.csv", noise_mm=9.0, seed=3)
+    with open(a, "rb") as f:
+        ra = client.post("/api/v1/submissions", headers=h,
+                         data={"split": "tiny", "method": "a", "description": "line one\nline two"},
+                         files={"file": ("a.csv", f, "text/csv")})
+    sid = ra.json()["id"]
+    upload(client, h, b, method="b")
+    assert run_worker() == 2
+    html = client.get(f"/submissions/{sid}").text
+    assert re.search(r'rank <strong id="rank">1</strong> of 2', html)
+    assert "line one\nline two" in html  # .description { white-space: pre-line }
+    assert "white-space: pre-line" in client.get("/static/style.css").text
+    c = client.get(f"/api/v1/submissions/{sid}/scores").json()["counts"]
+    assert c["missing"] == 1
+    assert (f'{c["gt"]} GT instances · {c["matched"]} matched · 1 missing · '
+            f'{c["extra"]} extra') in html
+    # hidden GT (the default): no error is shown; public GT: the median errors, mm
+    assert 'id="median-error"' not in html
+    with stack[2]() as s:
+        s.query(Split).update({"gt_hidden": False})
+        s.commit()
+    full = client.get(f"/api/v1/submissions/{sid}/scores").json()
+    html = client.get(f"/submissions/{sid}").text
+    med = full["metrics"]["IADD"]["median_error"] * 1000
+    assert 'id="median-error"' in html and f"{med:.2f}" in html
+    # the ranking shows the sorted metric's mean per object
+    mean = full["metrics"]["ADD"]["auc_mean_per_object"]
+    rows = _rows(client.get("/splits/tiny?sort=add").text)
+    assert f'<td class="num">{mean:.2f}</td>' in rows["a"]
+    assert "ADD mean/object" in client.get("/splits/tiny?sort=add").text

@@ -714,6 +714,7 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
             "means": {k: scoring.mean_per_object_auc(scoring.metric_entry(scores, k))
                       for k in keys},
             "per_object": sorted(per.items()), "rank": rank, "own": team == s.team_id,
+            "n_ranked": len(repo.ranks(session, s.split)) if rank else 0,
             "warnings": json.loads(s.warnings_json or "[]")[:50],
             "queue_position": repo.queued_position(session, s), "others": others,
         }, viewer=viewer)

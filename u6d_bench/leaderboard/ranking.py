@@ -200,7 +200,9 @@ def board_marks(rows, sort: str, *, hidden: bool) -> dict[int, dict]:
         except ValueError:
             scores = {}
         mark = {"ci": interval(scores, key, hidden=hidden), "tie": False,
-                "time_s": time_per_image(scores)}
+                "time_s": time_per_image(scores),
+                "mean": scoring.mean_per_object_auc(scoring.metric_entry(scores, key))
+                if key in scoring.HEADLINE else None}
         out[s.id] = mark
         if rank is None:
             continue
