@@ -283,3 +283,29 @@ def test_submission_page_counts_errors_rank_of(client, make_team, run_worker, bu
     rows = _rows(client.get("/splits/tiny?sort=add").text)
     assert f'<td class="num">{mean:.2f}</td>' in rows["a"]
     assert "ADD mean/object" in client.get("/splits/tiny?sort=add").text
+
+
+def test_team_filter_and_pages(client, make_team, run_worker, bundle, tmp_path, monkeypatch):
+    from u6d_bench.leaderboard import ranking
+
+    ha, _ = make_team("alpha")
+    hb, _ = make_team("beta & co")
+    for i, (h, m) in enumerate(((ha, "a1"), (hb, "b1"), (ha, "a2"))):
+        p = lb_helpers.results_csv(bundle, tmp_path / f"{m}.csv", noise_mm=1.0 + 4 * i, seed=i)
+        assert upload(client, h, p, method=m).status_code == 202
+    assert run_worker() == 3
+    monkeypatch.setattr(ranking, "PER_PAGE", 2)
+    html = client.get("/splits/tiny").text
+    assert set(_rows(html)) == {"a1", "b1"} and "page 1 of 2" in html
+    assert "page=2" in html
+    html = client.get("/splits/tiny?page=2").text
+    assert set(_rows(html)) == {"a2"}
+    # past the end: the last page
+    assert set(_rows(client.get("/splits/tiny?page=99").text)) == {"a2"}
+    # one team's rows, with their ranks in the whole ranking; the name is escaped
+    html = client.get("/splits/tiny", params={"team": "beta & co"}).text
+    rows = _rows(html)
+    assert set(rows) == {"b1"} and "<td>2" in rows["b1"]
+    assert "team beta &amp; co: 1 entries" in html
+    assert "team=beta+%26+co" in html or "team=beta%20%26%20co" in html
+    assert client.get("/splits/tiny?page=0").status_code == 422

@@ -672,12 +672,15 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
     @app.get("/splits/{split}", response_class=HTMLResponse, include_in_schema=False)
     def split_page(request: Request, split: SplitParam, session: DB, viewer: WebViewer,
                    sort: Annotated[str | None, Query(pattern=ranking.SORT_PATTERN)] = None,
-                   order: Annotated[str, Query(pattern="^(asc|desc)$")] = "desc"):
+                   order: Annotated[str, Query(pattern="^(asc|desc)$")] = "desc",
+                   team: Annotated[str | None, Query(max_length=200)] = None,
+                   page_no: Annotated[int, Query(alias="page", ge=1, le=100000)] = 1):
         s = split_or_404(session, split)
         sort = ranking.default_sort(s, sort)
         rows = board_rows(session, s, viewer.team_id if viewer else None, sort, order)
-        return page(request, "split.html", {
-            "split": s, "info": json.loads(s.info_json), "rows": rows, "sort": sort,
+        pg = ranking.page_of(rows, team=team, page=page_no)  # marks: of the whole ranking
+        return page(request, "split.html", {"pg": pg,
+            "split": s, "info": json.loads(s.info_json), "rows": pg["rows"], "sort": sort,
             "order": order, "columns": ranking.columns(s, rows),
             "marks": ranking.board_marks(rows, sort, hidden=s.gt_hidden),
         }, viewer=viewer)

@@ -241,3 +241,23 @@ def time_per_image(scores: dict) -> float | None:
     ``mean_time_per_image_s``), or None where the file gave none (time -1)."""
     v = scoring._num(scores.get("mean_time_per_image_s")) if isinstance(scores, dict) else None
     return None if v is None or v < 0 else v
+
+
+#: rows per page of a ranking page
+PER_PAGE = 50
+
+
+def page_of(rows: list, *, team: str | None, page: int, per_page: int | None = None) -> dict:
+    """One page of a ranking, optionally one team's rows only.
+
+    Returns ``{"rows", "page", "pages", "total", "team"}``; ranks stay those of the whole
+    ranking (a filtered page shows each row's rank among all). A page past the end is
+    the last page.
+    """
+    per_page = per_page or PER_PAGE
+    if team:
+        rows = [r for r in rows if r[1].team.name == team]
+    pages = max(1, -(-len(rows) // per_page))
+    page = min(max(1, page), pages)
+    return {"rows": rows[(page - 1) * per_page:page * per_page], "page": page,
+            "pages": pages, "total": len(rows), "team": team or ""}
