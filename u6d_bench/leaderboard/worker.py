@@ -28,7 +28,7 @@ from pathlib import Path
 from sqlalchemy import Engine, or_, select, update
 
 from u6d_bench.errors import U6DError
-from u6d_bench.leaderboard import scoring
+from u6d_bench.leaderboard import ranking, scoring
 from u6d_bench.leaderboard.config import Settings
 from u6d_bench.leaderboard.storage.blobs import BlobStore
 from u6d_bench.leaderboard.storage.models import Job, Split, Submission
@@ -49,6 +49,7 @@ class Claim:
     bundle_sha256: str
     split: str
     filename: str = "results.csv"
+    rank_by: str = "iadd"
 
 
 def worker_name() -> str:
@@ -93,7 +94,7 @@ def claim_job(engine: Engine, *, worker: str, lease_s: float, max_attempts: int)
                 continue
             sub = conn.execute(
                 select(Submission.id, Submission.sha256, Split.bundle_sha256, Split.name,
-                       Submission.filename)
+                       Submission.filename, Split.rank_by)
                 .join(Split, Split.id == Submission.split_id)
                 .join(Job, Job.submission_id == Submission.id)
                 .where(Job.id == job_id)
@@ -111,7 +112,7 @@ def claim_job(engine: Engine, *, worker: str, lease_s: float, max_attempts: int)
                 update(Submission).where(Submission.id == sub.id).values(status="scoring")
             )
             return Claim(job_id, sub.id, token, attempts + 1, sub.sha256, sub.bundle_sha256,
-                         sub.name, sub.filename)
+                         sub.name, sub.filename, sub.rank_by or "iadd")
     return None
 
 
@@ -128,7 +129,7 @@ def heartbeat(engine: Engine, claim: Claim) -> bool:
 
 
 def _finish(conn, job_id, sub_id, token, status, *, error="", scores=None, curves=None,
-            bundle_sha=""):
+            bundle_sha="", replicates=None):
     now = time.time()
     res = conn.execute(
         update(Job)
@@ -143,9 +144,11 @@ def _finish(conn, job_id, sub_id, token, status, *, error="", scores=None, curve
         values.update(
             scores_json=json.dumps(scores, allow_nan=False, default=_json_default),
             curves_json=None if curves is None else json.dumps(curves, allow_nan=False),
+            replicates_json=None if replicates is None else json.dumps(replicates),
             bundle_sha256=bundle_sha,
             iadd_auc=head["iadd"], add_auc=head["add"], adds_auc=head["adds"],
-            acpd_auc=head["acpd"],
+            acpd_auc=head["acpd"], **{ranking.COLUMN[k]: v
+                                      for k, v in ranking.bop_headline(scores).items()},
         )
     conn.execute(update(Submission).where(Submission.id == sub_id).values(**values))
     return True
@@ -181,13 +184,17 @@ def finish_job(engine: Engine, claim: Claim, *, scores: dict | None = None,
                curves: dict | None = None, error: str = "", bundle_sha: str = "") -> bool:
     """Record the outcome; False if the claim was lost (another worker owns the job now)."""
     status = "scored" if scores is not None else "failed"
+    replicates = None
     if scores is not None:
+        scores = dict(scores)
+        replicates = scores.pop(ranking.REPLICATES_KEY, None)
         scores = _sanitize(json.loads(json.dumps(scores, default=_json_default)))
     if curves is not None:
         curves = _sanitize(json.loads(json.dumps(curves, default=_json_default)))
     with engine.begin() as conn:
         return _finish(conn, claim.job_id, claim.submission_id, claim.claim_token, status,
-                       error=error, scores=scores, curves=curves, bundle_sha=bundle_sha)
+                       error=error, scores=scores, curves=curves, bundle_sha=bundle_sha,
+                       replicates=replicates if isinstance(replicates, dict) else None)
 
 
 class _Heartbeat(threading.Thread):
@@ -216,7 +223,8 @@ def process_one(engine: Engine, settings: Settings, claim: Claim, scorer: Scorer
         try:
             bundle_path = settings.bundle_dir / f"{claim.bundle_sha256}.u6d"
             bundle = scoring.load_bundle(bundle_path)
-            out = scorer(blobs.path(claim.sha256), bundle)
+            opts = ranking.evaluator_options(claim.rank_by)
+            out = scorer(blobs.path(claim.sha256), bundle, **opts)
             scores, curves = out if isinstance(out, tuple) else (out, None)
             if not isinstance(scores, dict):
                 raise U6DError(f"the scorer returned {type(scores).__name__}, not a dict")

@@ -71,6 +71,8 @@ class Split(Base):
     gt_hidden: Mapped[bool] = mapped_column(Boolean, default=True, server_default=true())
     #: scored submissions per team per 24 h; None: the deployment's default
     quota_per_day: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    #: the metric that ranks the split: iadd, add, adds, acpd, bop19, bop24 (migration 0005)
+    rank_by: Mapped[str] = mapped_column(String(20), default="iadd", server_default="iadd")
 
 
 class Blob(Base):
@@ -137,12 +139,17 @@ class Submission(Base):
     scores_json: Mapped[str | None] = mapped_column(Text, nullable=True)
     #: pooled accuracy curves per metric (sampled), for the charts (migration 0002)
     curves_json: Mapped[str | None] = mapped_column(Text, nullable=True)
+    #: resampled headline AUCs (leaderboard.ranking.pack_replicates); never served
+    replicates_json: Mapped[str | None] = mapped_column(Text, nullable=True)
     bundle_sha256: Mapped[str] = mapped_column(String(64), default="")
     # headline numbers (pooled AUC, %) copied out of scores_json so that ranking is SQL
     iadd_auc: Mapped[float | None] = mapped_column(Float, nullable=True)
     add_auc: Mapped[float | None] = mapped_column(Float, nullable=True)
     adds_auc: Mapped[float | None] = mapped_column(Float, nullable=True)
     acpd_auc: Mapped[float | None] = mapped_column(Float, nullable=True)
+    #: BOP19 average recall and BOP24 mAP, percent, where the split asks for them (0005)
+    bop19_ar: Mapped[float | None] = mapped_column(Float, nullable=True)
+    bop24_ap: Mapped[float | None] = mapped_column(Float, nullable=True)
     created_at: Mapped[float] = mapped_column(Float)
     scored_at: Mapped[float | None] = mapped_column(Float, nullable=True)
 

@@ -20,6 +20,10 @@ class Headline(BaseModel):
     add: float | None = Field(None, description="ADD AUC, pooled, percent")
     adds: float | None = Field(None, description="ADD-S AUC, pooled, percent")
     acpd: float | None = Field(None, description="ACPD AUC, pooled, percent")
+    bop19: float | None = Field(None, description="BOP19 average recall, percent (where the "
+                                "split runs BOP19 and the bundle has depth for AR_VSD)")
+    bop24: float | None = Field(None, description="BOP24 mAP, percent (where the split runs "
+                                "BOP24)")
 
 
 class SubmissionOut(BaseModel):
@@ -60,6 +64,11 @@ class LeaderboardEntry(BaseModel):
     scores: Headline
     created_at: float
     url: str
+    ci: list[float] | None = Field(
+        default=None, description="95 % bootstrap interval (images resampled) of the sorted "
+        "metric's pooled AUC, %; rounded to 0.01 where the split's GT is hidden")
+    tie: bool = Field(default=False, description="not significantly different (paired "
+                      "bootstrap, 95 %) from the ranked entry above")
 
 
 class LeaderboardOut(BaseModel):

@@ -67,7 +67,8 @@ def sub_out(request: Request, session: Session, s: Submission, viewer_team: int 
 
 
 def headline_of(s: Submission) -> Headline:
-    vals = {"iadd": s.iadd_auc, "add": s.add_auc, "adds": s.adds_auc, "acpd": s.acpd_auc}
+    vals = {"iadd": s.iadd_auc, "add": s.add_auc, "adds": s.adds_auc, "acpd": s.acpd_auc,
+            "bop19": s.bop19_ar, "bop24": s.bop24_ap}
     if s.split.gt_hidden:  # see scoring.coarsen
         vals = {k: None if v is None else round(v, 2) for k, v in vals.items()}
     return Headline(**vals)

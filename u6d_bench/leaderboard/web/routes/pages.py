@@ -11,7 +11,7 @@ from typing import Annotated
 from fastapi import APIRouter, File, Form, Query, Request, UploadFile
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
-from u6d_bench.leaderboard import scoring, security, service
+from u6d_bench.leaderboard import ranking, scoring, security, service
 from u6d_bench.leaderboard.storage import repository as repo
 from u6d_bench.leaderboard.web.deps import (
     DB,
@@ -44,14 +44,18 @@ def index(request: Request, session: DB, viewer: WebViewer):
 
 @router.get("/splits/{split}", response_class=HTMLResponse, include_in_schema=False)
 def split_page(request: Request, split: SplitParam, session: DB, viewer: WebViewer,
-               sort: Annotated[str, Query(pattern="^(iadd|add|adds|acpd|date|method)$")]
-               = "iadd",
-               order: Annotated[str, Query(pattern="^(asc|desc)$")] = "desc"):
+               sort: Annotated[str | None, Query(pattern=ranking.SORT_PATTERN)] = None,
+               order: Annotated[str, Query(pattern="^(asc|desc)$")] = "desc",
+               team: Annotated[str | None, Query(max_length=200)] = None,
+               page_no: Annotated[int, Query(alias="page", ge=1, le=100000)] = 1):
     s = split_or_404(session, split)
+    sort = ranking.default_sort(s, sort)
     rows = board_rows(session, s, viewer.team_id if viewer else None, sort, order)
+    pg = ranking.page_of(rows, team=team, page=page_no)  # marks: of the whole ranking
     return page(request, "split.html", {
-        "split": s, "info": json.loads(s.info_json), "rows": rows, "sort": sort,
-        "order": order, "columns": [(k, scoring.HEADLINE[k][0]) for k in scoring.HEADLINE],
+        "pg": pg, "split": s, "info": json.loads(s.info_json), "rows": pg["rows"],
+        "sort": sort, "order": order, "columns": ranking.columns(s, rows),
+        "marks": ranking.board_marks(rows, sort, hidden=s.gt_hidden),
     }, viewer=viewer)
 
 
@@ -62,7 +66,7 @@ def split_csv(split: SplitParam, session: DB):
     w = csv.writer(buf, quoting=csv.QUOTE_ALL)  # and every cell defused
     w.writerow(["rank", "id", "team", "method", "iadd_auc", "add_auc", "adds_auc",
                 "acpd_auc", "link", "submitted_utc"])
-    for r, x in board_rows(session, s, None, "iadd", "desc"):
+    for r, x in board_rows(session, s, None, ranking.default_sort(s, None), "desc"):
         w.writerow([security.csv_cell(v) for v in (
             r, x.id, x.team.name, x.method, x.iadd_auc, x.add_auc, x.adds_auc,
             x.acpd_auc, x.link, _fmt_time(x.created_at))])
@@ -88,6 +92,7 @@ def submission_page(request: Request, sub_id: IdParam, session: DB, viewer: WebV
         "means": {k: scoring.mean_per_object_auc(scoring.metric_entry(scores, k))
                   for k in keys},
         "per_object": sorted(per.items()), "rank": rank, "own": team == s.team_id,
+        "n_ranked": len(repo.ranks(session, s.split)) if rank else 0,
         "warnings": json.loads(s.warnings_json or "[]")[:50],
         "queue_position": repo.queued_position(session, s), "others": others,
     }, viewer=viewer)

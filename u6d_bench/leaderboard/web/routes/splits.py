@@ -7,6 +7,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, Request
 
+from u6d_bench.leaderboard import ranking
 from u6d_bench.leaderboard.storage import repository as repo
 from u6d_bench.leaderboard.web.deps import DB, SplitParam, Viewer, split_or_404
 from u6d_bench.leaderboard.web.schemas import LeaderboardEntry, LeaderboardOut, SplitOut
@@ -37,18 +38,20 @@ def api_split(request: Request, split: SplitParam, session: DB) -> SplitOut:
             tags=["splits"])
 def api_leaderboard(
     request: Request, split: SplitParam, session: DB, viewer: Viewer,
-    sort: Annotated[str, Query(pattern="^(iadd|add|adds|acpd|date|method)$")] = "iadd",
+    sort: Annotated[str | None, Query(pattern=ranking.SORT_PATTERN)] = None,
     order: Annotated[str, Query(pattern="^(asc|desc)$")] = "desc",
 ) -> LeaderboardOut:
-    """The ranking (by IADD AUC unless ``sort`` says otherwise); with a token, the
-    team's private entries are included (rank null)."""
+    """The ranking (by the split's rank_by metric unless ``sort`` says otherwise); with a
+    token, the team's private entries are included (rank null)."""
     s = split_or_404(session, split)
+    sort = ranking.default_sort(s, sort)
     rows = board_rows(session, s, viewer.team_id if viewer else None, sort, order)
+    marks = ranking.board_marks(rows, sort, hidden=s.gt_hidden)
     return LeaderboardOut(split=s.name, sort=sort, order=order, entries=[
         LeaderboardEntry(
             rank=r, id=x.id, team=x.team.name, method=x.method, description=x.description,
             link=x.link, public=x.public, created_at=x.created_at,
             scores=headline_of(x),
-            url=f"{base_url(request)}/submissions/{x.id}",
+            url=f"{base_url(request)}/submissions/{x.id}", **ranking.api_marks(marks, x.id),
         ) for r, x in rows
     ])

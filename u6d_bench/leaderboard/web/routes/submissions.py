@@ -16,6 +16,7 @@ from u6d_bench.leaderboard.web.deps import (
     IdParam,
     Token,
     Viewer,
+    WebViewer,
     own_or_404,
     visible_or_404,
 )
@@ -75,8 +76,9 @@ def api_submission(request: Request, sub_id: IdParam, session: DB,
 
 @router.get("/api/v1/submissions/{sub_id}/scores", response_model=dict[str, Any],
             tags=["submissions"])
-def api_scores(sub_id: IdParam, session: DB, viewer: Viewer) -> dict:
+def api_scores(sub_id: IdParam, session: DB, viewer: Viewer, web: WebViewer) -> dict:
     """The full scores (the ``scores.json`` that ``u6d-eval`` writes)."""
+    viewer = viewer or web  # the submission page's download link, logged in on the web
     s = visible_or_404(session, sub_id, viewer.team_id if viewer else None)
     scores = scores_of(s)
     return scoring.coarsen(scores) if s.split.gt_hidden else scores
