@@ -67,8 +67,8 @@ def _stem(path: Path) -> str:
 @click.option("--units-ok", is_flag=True,
               help="Score files whose translations look like another unit than mm.")
 @click.option("--ci", is_flag=True,
-              help="95 % bootstrap intervals (images resampled) for every AUC, recall and "
-                   "AR; with several files also a paired test of each against the first.")
+              help="95 % bootstrap intervals (images resampled) for every AUC, recall, AR "
+                   "and AP; with several files also a paired test of each against the first.")
 @click.option("--ci-resamples", type=click.IntRange(min=10), default=1000, show_default=True,
               help="Bootstrap resamples for --ci.")
 @click.option("--seed", type=int, default=0, show_default=True,

@@ -323,6 +323,21 @@ def replicates(ev, resampling: Resampling) -> tuple[dict, dict]:
             prep, np.ones((1, resampling.n_images)), exact=True).items()})
         parts = [apply_weights(prep, block) for block in resampling.blocks()]
         reps.update({k: np.concatenate([p[k] for p in parts]) for k in group})
+    det = (getattr(ev, "per_gt", {}) or {}).get("bop24")
+    if det:
+        from u6d_bench.evaluation.bootstrap_ap import resampled_maps
+
+        det_image = _bop_images(ev, resampling, np.asarray(det["est_scene"], np.int64),
+                                np.asarray(det["est_im"], np.int64))
+        gt_image = _bop_images(ev, resampling, np.asarray(det["gt_scene"], np.int64),
+                               np.asarray(det["gt_im"], np.int64))
+        if det_image is not None and gt_image is not None:
+            ones = np.ones((1, resampling.n_images))
+            point.update({("bop24", k): float(v[0]) for k, v in
+                          resampled_maps(det, det_image, gt_image, ones).items()})
+            parts = [resampled_maps(det, det_image, gt_image, b) for b in resampling.blocks()]
+            for k in parts[0] if parts else {}:
+                reps[("bop24", k)] = np.concatenate([p[k] for p in parts])
     return point, reps
 
 

@@ -124,7 +124,7 @@ def detection(tables, results) -> Detection:
 
 
 def detection_ap(tables, det: Detection, err_norm: np.ndarray, threshold: float,
-                 n_est: int) -> tuple[dict[int, float], dict[int, int]]:
+                 n_est: int, _sink: list | None = None) -> tuple[dict[int, float], dict[int, int]]:
     """Per object AP and target count at one threshold (calc_pose_detection_scores)."""
     gt = tables.gt
     p = det.pairs
@@ -143,15 +143,18 @@ def detection_ap(tables, det: Detection, err_norm: np.ndarray, threshold: float,
         counts[oid] = n
         sel = (est_obj == oid) & ~ignored
         aps[oid] = calc_ap(tp[sel], n) if n > 0 else 0.0
+    if _sink is not None:  # what the bootstrap needs to redo the APs on resampled images
+        _sink.append({"tp": tp, "kept": ~ignored})
     return aps, counts
 
 
-def mean_ap(tables, det: Detection, err_norm: np.ndarray, thresholds, n_est: int) -> dict:
+def mean_ap(tables, det: Detection, err_norm: np.ndarray, thresholds, n_est: int,
+            _sink: list | None = None) -> dict:
     """eval_bop24_pose.py's mAP of one error: mean over thresholds, then over objects."""
     per_obj: dict[int, list[float]] = {}
     counts: dict[int, int] = {}
     for th in thresholds:
-        aps, counts = detection_ap(tables, det, err_norm, float(th), n_est)
+        aps, counts = detection_ap(tables, det, err_norm, float(th), n_est, _sink)
         for oid, ap in aps.items():
             per_obj.setdefault(oid, []).append(ap if counts[oid] > 0 else 0)
     means = {oid: float(np.mean(v)) for oid, v in per_obj.items() if counts[oid] > 0}
@@ -168,13 +171,14 @@ def bop24(bundle, results) -> dict:
     det = detection(tables, results)
     n_est = len(results)
     per = {}
+    sinks: dict[str, list] = {"mssd": [], "mssd_mm": [], "mspd": []}
     e_mssd = pair_errors(tables, results, det.pairs, "mssd")
     per["mssd"] = mean_ap(tables, det, normalise(tables, det.pairs, "mssd", e_mssd),
-                          MSSD_THRESHOLDS, n_est)
-    per["mssd_mm"] = mean_ap(tables, det, e_mssd, MSSD_MM_THRESHOLDS, n_est)
+                          MSSD_THRESHOLDS, n_est, sinks["mssd"])
+    per["mssd_mm"] = mean_ap(tables, det, e_mssd, MSSD_MM_THRESHOLDS, n_est, sinks["mssd_mm"])
     e_mspd = pair_errors(tables, results, det.pairs, "mspd")
     per["mspd"] = mean_ap(tables, det, normalise(tables, det.pairs, "mspd", e_mspd),
-                          MSPD_THRESHOLDS, n_est)
+                          MSPD_THRESHOLDS, n_est, sinks["mspd"])
     out = {"protocol": "bop24", "script": "scripts/eval_bop24_pose.py",
            "toolkit_commit": TOOLKIT_COMMIT}
     for k in ("mssd", "mssd_mm", "mspd"):
@@ -189,6 +193,19 @@ def bop24(bundle, results) -> dict:
     out["max_estimates_per_image"] = cap
     out["targets"] = tables.sources.get("bop24")
     out["estimates_evaluated"] = int(len(det.est_order))
+    # Per detection and GT row what the bootstrap needs (popped by evaluate()).
+    gt = tables.gt
+    vis = (gt["visib_fract"] >= BOP24_VISIB_MIN)[det.gt_rows]
+    out["_per_det"] = {
+        "obj_ids": [int(o) for o in tables.obj_ids],
+        "est_scene": np.asarray(results.scene_id)[det.est_order],
+        "est_im": np.asarray(results.im_id)[det.est_order],
+        "est_obj": det.est_obj,
+        "gt_scene": np.asarray(gt["scene_id"])[det.gt_rows][vis],
+        "gt_im": np.asarray(gt["im_id"])[det.gt_rows][vis],
+        "gt_obj": np.asarray(gt["obj_id"])[det.gt_rows][vis],
+        "cells": sinks,
+    }
     return out
 
 

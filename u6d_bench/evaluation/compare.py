@@ -147,7 +147,7 @@ _FIELD_NAMES = {"auc_pooled": "AUC pooled", "auc_mean_per_object": "AUC mean/obj
 
 
 def _score_name(group: str, field: str) -> str:
-    return f"{group} {_FIELD_NAMES.get(field, field)}" if group != "bop19" else field
+    return field if group in ("bop19", "bop24") else f"{group} {_FIELD_NAMES.get(field, field)}"
 
 
 def _method_line(block: dict, what: str) -> str:

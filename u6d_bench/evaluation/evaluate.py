@@ -470,7 +470,9 @@ def evaluate(
         scores.update(protocols(bundle, results, bop19=bop19, bop24=bop24, timings=timings,
                                 vsd=vsd_fn))
         if "bop19" in scores:
-            per_gt_extra = {"bop19": scores["bop19"].pop("_per_gt")}
+            per_gt_extra["bop19"] = scores["bop19"].pop("_per_gt")
+        if "bop24" in scores:
+            per_gt_extra["bop24"] = scores["bop24"].pop("_per_det")
     from u6d_bench.evaluation.stats import add_statistics
 
     add_statistics(scores, errors)  # recall at 0.1 d, ADD(-S), error statistics
