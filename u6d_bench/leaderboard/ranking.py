@@ -32,8 +32,10 @@ BOP = {
 }
 #: every metric a split may be ranked by (add-split --rank-by)
 RANK_BY = ("iadd", "add", "adds", "acpd", *BOP)
+#: sorts by the unweighted mean of the per-object AUCs: ``"<metric>_mean"`` -> metric
+MEAN_SORTS = {f"{k}_mean": k for k in scoring.HEADLINE}
 #: the ``sort`` query parameter of the ranking page and API
-SORT_PATTERN = "^(" + "|".join((*RANK_BY, "date", "method")) + ")$"
+SORT_PATTERN = "^(" + "|".join((*RANK_BY, *MEAN_SORTS, "date", "method")) + ")$"
 #: submission column of each rankable metric
 COLUMN = {"iadd": "iadd_auc", "add": "add_auc", "adds": "adds_auc", "acpd": "acpd_auc",
           **{k: v[3] for k, v in BOP.items()}}
@@ -87,6 +89,54 @@ def columns(split, rows) -> list[tuple[str, str, str]]:
 def default_sort(split, sort: str | None) -> str:
     """The sort of a ranking page: the one asked for, else the split's ranking metric."""
     return sort or getattr(split, "rank_by", None) or "iadd"
+
+
+def metric_of(sort: str) -> str:
+    """The metric a sort is on (``"iadd_mean"`` -> ``"iadd"``; others unchanged)."""
+    return MEAN_SORTS.get(sort, sort)
+
+
+def rank_sort(split, sort: str) -> str:
+    """The sort the rank numbers follow: the page's sort when it is a shown metric (or
+    its mean per object), else the split's ranking metric (sorted by date or method)."""
+    if sort in RANK_BY or sort in MEAN_SORTS:
+        return sort
+    return getattr(split, "rank_by", None) or "iadd"
+
+
+def mean_of(s, key: str) -> float | None:
+    """The unweighted mean of a submission's per-object AUCs (%) of a headline metric."""
+    try:
+        scores = json.loads(s.scores_json) if s.scores_json else {}
+    except ValueError:
+        return None
+    v = scoring.mean_per_object_auc(scoring.metric_entry(scores, key))
+    return None if v is None or not np.isfinite(v) else float(v)
+
+
+def by_mean(subs: list, key: str, descending: bool) -> list:
+    """Submissions sorted by their mean per-object AUC of ``key`` (missing last, then
+    the earlier submission first, like the database's sorts)."""
+    def k(s):
+        v = mean_of(s, key)
+        return (v is None, 0.0 if v is None else (-v if descending else v),
+                s.created_at, s.id)
+    return sorted(subs, key=k)
+
+
+def rank_ids(subs: list, *, per_method: bool) -> dict[int, int]:
+    """``{submission id: rank}`` of public submissions given best first; ``per_method``:
+    only each (team, method)'s first (best) one is ranked, the others get none."""
+    out: dict[int, int] = {}
+    seen: set = set()
+    for s in subs:
+        if per_method:
+            k = (s.team_id, s.method)
+            if k in seen:
+                continue
+            seen.add(k)
+        out[s.id] = len(out) + 1
+    return out
 
 
 def bootstrap(ev, bundle, n_resamples: int = RESAMPLES, seed: int = SEED) -> tuple[dict, dict]:
@@ -191,6 +241,7 @@ def board_marks(rows, sort: str, *, hidden: bool) -> dict[int, dict]:
     significant at 95 %. Only ranked (public, current-bundle) rows are compared.
     """
     # BOP's scores have no stored replicates: no interval, no tie mark when sorted by them
+    sort = metric_of(sort)
     key = sort if sort in scoring.HEADLINE or sort in BOP else "iadd"
     out: dict[int, dict] = {}
     above = None

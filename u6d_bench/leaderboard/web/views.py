@@ -9,7 +9,7 @@ from fastapi.responses import HTMLResponse, Response
 from sqlalchemy.orm import Session
 
 from u6d_bench import __version__
-from u6d_bench.leaderboard import scoring, security, service
+from u6d_bench.leaderboard import ranking, scoring, security, service
 from u6d_bench.leaderboard.storage import repository as repo
 from u6d_bench.leaderboard.storage.models import ApiToken, Submission
 from u6d_bench.leaderboard.web.deps import (
@@ -111,11 +111,42 @@ def accept(request: Request, session: Session, team_id: int, split_name: str,
         raise _quota_http(e) from None
 
 
-def board_rows(session, split, viewer_team, sort, order):
-    subs = repo.leaderboard(session, split, viewer_team, sort=sort,
-                            descending=order == "desc")
-    ranks = repo.ranks(session, split)
+def _ordered(session, split, viewer_team, sort, descending):
+    base = ranking.metric_of(sort)
+    subs = repo.leaderboard(session, split, viewer_team, sort=base, descending=descending)
+    return ranking.by_mean(subs, base, descending) if sort in ranking.MEAN_SORTS else subs
+
+
+def board_ranks(session, split, sort, *, per_method=True) -> dict[int, int]:
+    """Public ranks that follow ``sort`` (see :func:`ranking.rank_sort`); ``per_method``:
+    one rank per (team, method), its best public submission by that metric."""
+    public = _ordered(session, split, None, ranking.rank_sort(split, sort), True)
+    return ranking.rank_ids(public, per_method=per_method)
+
+
+def board_rows(session, split, viewer_team, sort, order, *, per_method=True):
+    """``[(rank or None, Submission)]`` of a ranking in display order; ``per_method``:
+    each (team, method) once, its best public submission (the viewer's private ones
+    all stay, unranked)."""
+    subs = _ordered(session, split, viewer_team, sort, order == "desc")
+    ranks = board_ranks(session, split, sort, per_method=per_method)
+    if per_method:
+        subs = [s for s in subs if not s.public or s.id in ranks]
     return [(ranks.get(s.id), s) for s in subs]
+
+
+def rank_of(session, sub) -> tuple[int | None, int, bool]:
+    """``(rank, of how many, per method)`` of a scored submission in its split's default
+    ranking: among the methods' best rows when it is its method's best, else among
+    all public submissions."""
+    if sub.status != "scored":
+        return None, 0, True
+    for per_method in (True, False):
+        ranks = board_ranks(session, sub.split, ranking.default_sort(sub.split, None),
+                            per_method=per_method)
+        if sub.id in ranks:
+            return ranks[sub.id], len(ranks), per_method
+    return None, 0, True
 
 
 def compare_data(sa: Submission, sb: Submission):

@@ -32,6 +32,7 @@ from u6d_bench.leaderboard.web.views import (
     compare_data,
     page,
     quotas_of,
+    rank_of,
 )
 
 router = APIRouter()
@@ -47,15 +48,19 @@ def split_page(request: Request, split: SplitParam, session: DB, viewer: WebView
                sort: Annotated[str | None, Query(pattern=ranking.SORT_PATTERN)] = None,
                order: Annotated[str, Query(pattern="^(asc|desc)$")] = "desc",
                team: Annotated[str | None, Query(max_length=200)] = None,
-               page_no: Annotated[int, Query(alias="page", ge=1, le=100000)] = 1):
+               page_no: Annotated[int, Query(alias="page", ge=1, le=100000)] = 1,
+               all_: Annotated[int, Query(alias="all", ge=0, le=1)] = 0):
     s = split_or_404(session, split)
     sort = ranking.default_sort(s, sort)
-    rows = board_rows(session, s, viewer.team_id if viewer else None, sort, order)
+    rows = board_rows(session, s, viewer.team_id if viewer else None, sort, order,
+                      per_method=not all_)
     pg = ranking.page_of(rows, team=team, page=page_no)  # marks: of the whole ranking
     return page(request, "split.html", {
         "pg": pg, "split": s, "info": json.loads(s.info_json), "rows": pg["rows"],
         "sort": sort, "order": order, "columns": ranking.columns(s, rows),
         "marks": ranking.board_marks(rows, sort, hidden=s.gt_hidden),
+        "all": all_, "mean_sort": ranking.metric_of(sort) + "_mean"
+        if ranking.metric_of(sort) in scoring.HEADLINE else "iadd_mean",
     }, viewer=viewer)
 
 
@@ -84,7 +89,7 @@ def submission_page(request: Request, sub_id: IdParam, session: DB, viewer: WebV
     for k in keys:
         for r in scoring.per_object(scores, k):
             per.setdefault(r["obj_id"], {"name": r["name"]})[k] = r["auc"]
-    rank = repo.ranks(session, s.split).get(s.id) if s.status == "scored" else None
+    rank, n_ranked, per_method = rank_of(session, s)
     others = [x for x in repo.leaderboard(session, s.split, team) if x.id != s.id][:50]
     return page(request, "submission.html", {
         "s": s, "scores": scores, "keys": keys,
@@ -92,7 +97,7 @@ def submission_page(request: Request, sub_id: IdParam, session: DB, viewer: WebV
         "means": {k: scoring.mean_per_object_auc(scoring.metric_entry(scores, k))
                   for k in keys},
         "per_object": sorted(per.items()), "rank": rank, "own": team == s.team_id,
-        "n_ranked": len(repo.ranks(session, s.split)) if rank else 0,
+        "n_ranked": n_ranked, "rank_per_method": per_method,
         "warnings": json.loads(s.warnings_json or "[]")[:50],
         "queue_position": repo.queued_position(session, s), "others": others,
     }, viewer=viewer)

@@ -40,12 +40,15 @@ def api_leaderboard(
     request: Request, split: SplitParam, session: DB, viewer: Viewer,
     sort: Annotated[str | None, Query(pattern=ranking.SORT_PATTERN)] = None,
     order: Annotated[str, Query(pattern="^(asc|desc)$")] = "desc",
+    all_: Annotated[int, Query(alias="all", ge=0, le=1)] = 0,
 ) -> LeaderboardOut:
-    """The ranking (by the split's rank_by metric unless ``sort`` says otherwise); with a
-    token, the team's private entries are included (rank null)."""
+    """The ranking (by the split's rank_by metric unless ``sort`` says otherwise; the rank
+    numbers follow a metric sort); each (team, method) once, its best public submission,
+    unless ``all=1``; with a token, the team's private entries are included (rank null)."""
     s = split_or_404(session, split)
     sort = ranking.default_sort(s, sort)
-    rows = board_rows(session, s, viewer.team_id if viewer else None, sort, order)
+    rows = board_rows(session, s, viewer.team_id if viewer else None, sort, order,
+                      per_method=not all_)
     marks = ranking.board_marks(rows, sort, hidden=s.gt_hidden)
     return LeaderboardOut(split=s.name, sort=sort, order=order, entries=[
         LeaderboardEntry(

@@ -28,7 +28,7 @@ from u6d_bench.leaderboard.web.schemas import (
     SubmissionOut,
 )
 from u6d_bench.leaderboard.web.text import clean_text
-from u6d_bench.leaderboard.web.views import accept, compare_data, scores_of, sub_out
+from u6d_bench.leaderboard.web.views import accept, compare_data, rank_of, scores_of, sub_out
 
 router = APIRouter()
 
@@ -70,7 +70,7 @@ def api_submission(request: Request, sub_id: IdParam, session: DB,
                    viewer: Viewer) -> SubmissionOut:
     team = viewer.team_id if viewer else None
     s = visible_or_404(session, sub_id, team)
-    rank = repo.ranks(session, s.split).get(s.id) if s.status == "scored" else None
+    rank = rank_of(session, s)[0]
     return sub_out(request, session, s, team, rank=rank)
 
 
