@@ -93,3 +93,73 @@ def test_mean_per_object_sort(client, make_team, run_worker, bundle, tmp_path):
     assert {e["id"]: e["rank"] for e in every} == {i: r for r, i in enumerate(ranked, 1)}
     html = client.get("/splits/tiny?sort=add_mean").text
     assert "?sort=add_mean&order=asc" in html  # the column's own sort link
+
+
+def test_method_metadata(client, make_team, bundle, tmp_path, stack):
+    import json
+
+    from u6d_bench.leaderboard.storage.models import Submission
+
+    h, _ = make_team("alpha")
+    path = lb_helpers.results_csv(bundle, tmp_path / "a.csv", noise_mm=1.0)
+    meta = {"authors": "A. Author\u202e, B. <b>Bold</b>", "publication": "https://x.org/p",
+            "modality": "RGBD", "training_data": "both", "detections": "CNOS masks\n",
+            "hardware": "1x H100"}
+    r = upload(client, h, path, method="m", **meta)
+    assert r.status_code == 202, r.text
+    sid = r.json()["id"]
+    with stack[2]() as s:
+        stored = json.loads(s.get(Submission, sid).meta_json)
+    # bidi stripped, one line, a choice lower-cased
+    assert stored == {"authors": "A. Author, B. <b>Bold</b>", "publication": "https://x.org/p",
+                      "modality": "rgbd", "training_data": "both",
+                      "detections": "CNOS masks", "hardware": "1x H100"}
+    page = client.get(f"/submissions/{sid}").text
+    block = page.split('id="method-meta"')[1].split("</dl>")[0]
+    assert "&lt;b&gt;Bold&lt;/b&gt;" in block and "<b>" not in block  # escaped
+    assert "RGB-D" in block and "synthetic and real" in block and "1x H100" in block
+    # choices and lengths are checked; nothing is stored
+    other = lb_helpers.results_csv(bundle, tmp_path / "b.csv", noise_mm=2.0, seed=2)
+    r = upload(client, h, other, method="m", modality="lidar")
+    assert r.status_code == 422 and "rgb, depth, rgbd" in r.text
+    r = upload(client, h, other, method="m", hardware="x" * 201)
+    assert r.status_code == 422
+    with stack[2]() as s:
+        assert s.query(Submission).count() == 1
+    # a submission without metadata shows no block
+    r = upload(client, h, other, method="plain")
+    assert r.status_code == 202
+    assert 'id="method-meta"' not in client.get(f"/submissions/{r.json()['id']}").text
+
+
+
+def test_method_metadata_web_form(client, make_team, bundle, tmp_path, stack):
+    import json
+
+    from u6d_bench.leaderboard.storage.models import Submission
+
+    _, token = make_team("alpha")
+    csrf = re.search(r'name="csrf" value="([^"]+)"', client.get("/login").text).group(1)
+    assert client.post("/login", data={"token": token, "csrf": csrf},
+                       follow_redirects=False).status_code == 303
+    form = client.get("/submit").text
+    for key in ("authors", "publication", "modality", "training_data", "detections",
+                "hardware"):
+        assert f'id="meta-{key}"' in form
+    csrf = re.search(r'name="csrf" value="([^"]+)"', form).group(1)
+    f = lb_helpers.results_csv(bundle, tmp_path / "a.csv", noise_mm=1.0)
+    with open(f, "rb") as fh:  # a wrong choice: the form comes back, its values kept
+        r = client.post("/submit", data={"split": "tiny", "method": "web", "csrf": csrf,
+                                         "training_data": "imagined", "hardware": "CPU"},
+                        files={"file": ("a.csv", fh, "text/csv")})
+    assert r.status_code == 422 and "synthetic, real, both" in r.text
+    assert 'value="CPU"' in r.text
+    with open(f, "rb") as fh:
+        r = client.post("/submit", data={"split": "tiny", "method": "web", "csrf": csrf,
+                                         "modality": "depth", "hardware": "CPU"},
+                        files={"file": ("a.csv", fh, "text/csv")}, follow_redirects=False)
+    assert r.status_code == 303
+    sid = int(r.headers["location"].rsplit("/", 1)[1])
+    with stack[2]() as s:
+        assert json.loads(s.get(Submission, sid).meta_json) == {"modality": "depth",
+                                                                "hardware": "CPU"}

@@ -19,7 +19,13 @@ from u6d_bench.errors import U6DError
 from u6d_bench.leaderboard import scoring
 from u6d_bench.leaderboard.storage import repository as repo
 from u6d_bench.leaderboard.storage.models import Split, Submission
-from u6d_bench.leaderboard.web.text import Rejected, clean_filename, clean_link, clean_text
+from u6d_bench.leaderboard.web.text import (
+    Rejected,
+    clean_filename,
+    clean_link,
+    clean_meta,
+    clean_text,
+)
 
 DAY_S = 24 * 3600.0
 
@@ -98,8 +104,8 @@ def delete_submission(sessionmaker, blobs, sub_id: int, sha256: str) -> None:
 
 
 def accept(session, sessionmaker, blobs, settings, team_id: int, split: Split, stream,
-           filename: str | None, *, method: str, description: str, link: str, public: bool
-           ) -> tuple[Submission, bool]:
+           filename: str | None, *, method: str, description: str, link: str, public: bool,
+           meta: dict | None = None) -> tuple[Submission, bool]:
     """Spool, hash, validate, store (fsync) and queue one upload to ``split``.
 
     Returns ``(submission, created)`` (``created`` False: the team's earlier submission
@@ -113,6 +119,7 @@ def accept(session, sessionmaker, blobs, settings, team_id: int, split: Split, s
         raise Rejected(None, "a method name is required")
     description = clean_text(description, 5000, one_line=False)
     link = clean_link(link)
+    meta_json = json.dumps(clean_meta(meta), sort_keys=True)
     check_quota(session, split, team_id, settings.quota_per_day)
     try:
         up = scoring.spool_upload(stream, settings.tmp_dir,
@@ -144,7 +151,7 @@ def accept(session, sessionmaker, blobs, settings, team_id: int, split: Split, s
         sid, created = store_submission(
             sessionmaker, blobs, spooled=up.path, sha256=up.sha256, team_id=team_id,
             split_id=split.id, default_quota=settings.quota_per_day, method=method,
-            description=description, link=link, public=public,
+            description=description, link=link, public=public, meta_json=meta_json,
             filename=clean_filename(filename), size_bytes=up.size_bytes,
             n_rows=v.n_rows, error="", warnings_json=json.dumps(v.warnings[:200]),
             bundle_sha256="", rows_sha256=v.rows_sha256,

@@ -124,6 +124,8 @@ class Submission(Base):
     method: Mapped[str] = mapped_column(String(200))
     description: Mapped[str] = mapped_column(Text, default="")
     link: Mapped[str] = mapped_column(String(500), default="")
+    #: optional method metadata (web.text.META: authors, publication, modality...), JSON
+    meta_json: Mapped[str] = mapped_column(Text, default="{}", server_default="{}")
     public: Mapped[bool] = mapped_column(Boolean, default=True)
     #: SHA-256 of the CSV (after gunzip); the file is ``submissions/sha256/<2>/<sha>.csv``
     sha256: Mapped[str] = mapped_column(String(64), index=True)

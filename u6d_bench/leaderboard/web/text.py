@@ -38,6 +38,54 @@ def clean_link(s: str | None) -> str:
     return s
 
 
+#: optional method metadata: field -> (label, max length, choices or None: free text)
+META = {
+    "authors": ("Authors", 500, None),
+    "publication": ("Publication (URL or citation)", 500, None),
+    "modality": ("Input modality", 10, {"rgb": "RGB", "depth": "depth", "rgbd": "RGB-D"}),
+    "training_data": ("Training data", 10,
+                      {"synthetic": "synthetic", "real": "real", "both": "synthetic and real"}),
+    "detections": ("Detections or masks used", 500, None),
+    "hardware": ("Hardware", 200, None),
+}
+
+
+def clean_meta(fields: dict[str, str | None] | None) -> dict[str, str]:
+    """The method metadata of an upload, cleaned like the other text (control and bidi
+    characters stripped, one line, capped); empty fields left out. A choice field out of
+    its choices is Rejected, naming them."""
+    out = {}
+    for key, (label, max_len, choices) in META.items():
+        v = clean_text((fields or {}).get(key), max_len)
+        if not v:
+            continue
+        if choices is not None:
+            v = v.lower()
+            if v not in choices:
+                raise Rejected(None, f"{label.lower()} must be one of "
+                               + ", ".join(choices) + f" (got {v[:20]!r})")
+        out[key] = v
+    return out
+
+
+def meta_rows(meta_json: str | None) -> list[tuple[str, str]]:
+    """``[(label, text)]`` of a submission's stored metadata, in :data:`META`'s order."""
+    import json
+
+    try:
+        meta = json.loads(meta_json or "{}")
+    except ValueError:
+        return []
+    if not isinstance(meta, dict):
+        return []
+    rows = []
+    for key, (label, _, choices) in META.items():
+        v = meta.get(key)
+        if isinstance(v, str) and v:
+            rows.append((label, (choices or {}).get(v, v)))
+    return rows
+
+
 def clean_filename(s: str | None) -> str:
     # display only: never used to build a path
     s = (s or "").replace("\\", "/").rsplit("/", 1)[-1]

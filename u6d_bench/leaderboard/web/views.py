@@ -95,8 +95,8 @@ def curves_of(s: Submission) -> dict | None:
 
 
 def accept(request: Request, session: Session, team_id: int, split_name: str,
-           upload: UploadFile, *, method: str, description: str, link: str, public: bool
-           ) -> tuple[Submission, bool]:
+           upload: UploadFile, *, method: str, description: str, link: str, public: bool,
+           meta: dict | None = None) -> tuple[Submission, bool]:
     """Spool, hash, validate, store (fsync) and queue one upload (see
     :func:`u6d_bench.leaderboard.service.accept`), with its HTTP errors."""
     st = request.app.state
@@ -104,7 +104,8 @@ def accept(request: Request, session: Session, team_id: int, split_name: str,
     try:
         return service.accept(session, st.sessionmaker, st.blobs, st.settings, team_id, split,
                               upload.file, upload.filename, method=method,
-                              description=description, link=link, public=public)
+                              description=description, link=link, public=public,
+                              meta=meta)
     except scoring.UploadTooLarge as e:
         raise HTTPException(413, str(e)) from None
     except service.QuotaExceeded as e:

@@ -25,7 +25,7 @@ from u6d_bench.leaderboard.web.deps import (
     visible_or_404,
     web_login_required,
 )
-from u6d_bench.leaderboard.web.text import Rejected, _fmt_time
+from u6d_bench.leaderboard.web.text import META, Rejected, _fmt_time, meta_rows
 from u6d_bench.leaderboard.web.views import (
     accept,
     board_rows,
@@ -100,6 +100,7 @@ def submission_page(request: Request, sub_id: IdParam, session: DB, viewer: WebV
         "n_ranked": n_ranked, "rank_per_method": per_method,
         "warnings": json.loads(s.warnings_json or "[]")[:50],
         "queue_position": repo.queued_position(session, s), "others": others,
+        "meta": meta_rows(s.meta_json),
     }, viewer=viewer)
 
 
@@ -134,7 +135,8 @@ def submit_page(request: Request, session: DB, viewer: WebViewer,
     settings = request.app.state.settings
     return page(request, "submit.html", {
         "splits": [s for s, _ in repo.list_splits(session)], "selected": split,
-        "rejected": None, "form": {}, "max_mb": settings.max_upload_bytes / 1e6,
+        "rejected": None, "form": {}, "meta_fields": META,
+        "max_mb": settings.max_upload_bytes / 1e6,
         "quotas": quotas_of(request, session, viewer.team_id),
     }, viewer=viewer)
 
@@ -149,20 +151,28 @@ def submit_form(
     link: Annotated[str, Form(max_length=500)] = "",
     private: Annotated[str, Form(max_length=10)] = "",
     csrf: Annotated[str, Form(max_length=200)] = "",
+    authors: Annotated[str, Form(max_length=500)] = "",
+    publication: Annotated[str, Form(max_length=500)] = "",
+    modality: Annotated[str, Form(max_length=10)] = "",
+    training_data: Annotated[str, Form(max_length=10)] = "",
+    detections: Annotated[str, Form(max_length=500)] = "",
+    hardware: Annotated[str, Form(max_length=200)] = "",
 ):
     settings = request.app.state.settings
     check_csrf(request, csrf)
     rec = web_login_required(viewer)
+    meta = {"authors": authors, "publication": publication, "modality": modality,
+            "training_data": training_data, "detections": detections, "hardware": hardware}
     try:
         sub, _ = accept(request, session, rec.team_id, split, file, method=method,
-                        description=description, link=link, public=not private)
+                        description=description, link=link, public=not private, meta=meta)
     except Rejected as e:
         return page(request, "submit.html", {
             "splits": [s for s, _ in repo.list_splits(session)], "selected": split,
             "rejected": e, "max_mb": settings.max_upload_bytes / 1e6,
             "quotas": quotas_of(request, session, rec.team_id),
             "form": {"method": method, "description": description, "link": link,
-                     "private": bool(private)},
+                     "private": bool(private), **meta}, "meta_fields": META,
         }, viewer=viewer, status=422)
     return RedirectResponse(f"/submissions/{sub.id}", status_code=303)
 

@@ -49,11 +49,21 @@ def api_submit(
     description: Annotated[str, Form(max_length=5000)] = "",
     link: Annotated[str, Form(max_length=500)] = "",
     public: Annotated[bool, Form()] = True,
+    authors: Annotated[str, Form(max_length=500)] = "",
+    publication: Annotated[str, Form(max_length=500)] = "",
+    modality: Annotated[str, Form(max_length=10)] = "",
+    training_data: Annotated[str, Form(max_length=10)] = "",
+    detections: Annotated[str, Form(max_length=500)] = "",
+    hardware: Annotated[str, Form(max_length=200)] = "",
 ):
     """Upload a result file. It is validated at once (an invalid file is rejected with
-    its line-numbered errors), stored by its sha256, and queued for scoring."""
+    its line-numbered errors), stored by its sha256, and queued for scoring. The method's
+    metadata (authors, publication, modality rgb/depth/rgbd, training_data
+    synthetic/real/both, detections, hardware) is optional."""
+    meta = {"authors": authors, "publication": publication, "modality": modality,
+            "training_data": training_data, "detections": detections, "hardware": hardware}
     sub, created = accept(request, session, rec.team_id, split, file, method=method,
-                          description=description, link=link, public=public)
+                          description=description, link=link, public=public, meta=meta)
     out = sub_out(request, session, sub, rec.team_id, duplicate=not created)
     return JSONResponse(out.model_dump(), status_code=202 if created else 200)
 
