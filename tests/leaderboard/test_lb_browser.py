@@ -98,7 +98,8 @@ def test_browser_submit_and_see_ranked(live, procs, browser, bundle, tmp_path):
     assert row.count() == 1
     cells = row.locator("td").all_text_contents()
     assert cells[0] == str(api["rank"]) and cells[2] == "Browser Lab"
-    assert float(cells[3]) == pytest.approx(api["scores"]["iadd"], abs=0.01)
+    iadd = cells[3].split("[")[0]  # under it: its 95 % interval
+    assert float(iadd) == pytest.approx(api["scores"]["iadd"], abs=0.01)
     methods = page.locator("#leaderboard tbody tr td:nth-child(2) a:first-child")
     order = [m for m in methods.all_text_contents() if "Net" in m]
     assert order.index("RivalNet-precise") < order.index("BrowserNet <v2>") < \
