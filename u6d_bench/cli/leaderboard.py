@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import importlib
 import logging
+import os
 import signal
 import threading
 from pathlib import Path
@@ -96,16 +97,23 @@ def main():
 @click.option("--proxy-headers/--no-proxy-headers", default=True, show_default=True,
               help="Trust X-Forwarded-* from --forwarded-allow-ips.")
 @click.option("--forwarded-allow-ips", default="127.0.0.1", show_default=True)
+@click.option("--images", "images", multiple=True, metavar="SPLIT=ROOT",
+              help="A split whose images are public, with the dataset folder its bundle was "
+                   "built from: its submission pages show worst-case overlays (estimates "
+                   "only; not on hidden-GT splits). Repeatable; adds to $U6D_LB_IMAGES.")
 @friendly_errors
 def serve(data_dir, db_url, host, port, max_upload_mb, rate_per_minute, quota_per_day,
-          public_url, secure_cookies, web_workers, proxy_headers, forwarded_allow_ips):
+          public_url, secure_cookies, web_workers, proxy_headers, forwarded_allow_ips, images):
     """Run the web server (HTML pages and the JSON API; OpenAPI at /openapi.json)."""
     _need_stack()
     import uvicorn
 
     from u6d_bench.leaderboard import app as app_module
+    from u6d_bench.leaderboard.config import parse_images
 
+    env_images = (os.environ.get("U6D_LB_IMAGES") or "").split(";")
     settings = _settings(data_dir, db_url, max_upload_bytes=int(max_upload_mb * 1e6),
+                         images=parse_images([*env_images, *images]),
                          max_csv_bytes=int(5 * max_upload_mb * 1e6),
                          rate_per_minute=rate_per_minute, quota_per_day=quota_per_day,
                          public_url=public_url,
@@ -114,8 +122,6 @@ def serve(data_dir, db_url, host, port, max_upload_mb, rate_per_minute, quota_pe
     click.echo(f"u6d-leaderboard: data {settings.data_dir}, database {engine.dialect.name}; "
                f"http://{host}:{port}/", err=True)
     if web_workers > 1:
-        import os
-
         # uvicorn's multi-process mode imports the app by name: pass settings via env
         os.environ["U6D_LEADERBOARD_DATA"] = str(settings.data_dir)
         if db_url:
@@ -126,6 +132,7 @@ def serve(data_dir, db_url, host, port, max_upload_mb, rate_per_minute, quota_pe
         os.environ["U6D_LEADERBOARD_SECURE_COOKIES"] = "1" if secure_cookies else ""
         if public_url:
             os.environ["U6D_LEADERBOARD_PUBLIC_URL"] = public_url
+        os.environ["U6D_LB_IMAGES"] = ";".join(f"{s}={r}" for s, r in settings.images)
         uvicorn.run("u6d_bench.leaderboard.app:app_from_env", factory=True, host=host,
                     port=port, workers=web_workers, proxy_headers=proxy_headers,
                     forwarded_allow_ips=forwarded_allow_ips, log_level="info",

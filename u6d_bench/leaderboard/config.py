@@ -46,6 +46,10 @@ class Settings:
         The URL users see (behind a reverse proxy), used in the links the API returns.
     secure_cookies : bool
         Mark cookies ``Secure`` (set when served over HTTPS).
+    images : tuple of (split, root)
+        Splits whose images are public, with the dataset folder each bundle was built
+        from: their submission pages show worst-case overlays (estimates only; never on
+        hidden-GT splits). See :func:`parse_images`.
     """
 
     data_dir: Path
@@ -63,6 +67,7 @@ class Settings:
     upload_timeout_s: float = 300.0
     public_url: str | None = None
     secure_cookies: bool = False
+    images: tuple = ()
     secret: bytes = field(default=b"", repr=False)
 
     @classmethod
@@ -70,7 +75,8 @@ class Settings:
         """Settings from ``U6D_LEADERBOARD_*`` variables (what ``serve --workers N`` sets
         for its processes): ``_DATA``, ``_DB``, ``_MAX_UPLOAD`` (bytes; the CSV limit is 5x),
         ``_RATE`` (per token a minute), ``_QUOTA`` (per team, split and 24 h),
-        ``_PUBLIC_URL``, ``_SECURE_COOKIES``; the secret as :func:`load_secret` says."""
+        ``_PUBLIC_URL``, ``_SECURE_COOKIES``; ``U6D_LB_IMAGES`` (``"split=/root;split2=/root2"``,
+        :func:`parse_images`); the secret as :func:`load_secret` says."""
         env = os.environ if environ is None else environ
         kw: dict = {}
         if env.get("U6D_LEADERBOARD_MAX_UPLOAD"):
@@ -82,8 +88,13 @@ class Settings:
             kw["quota_per_day"] = int(env["U6D_LEADERBOARD_QUOTA"])
         kw["public_url"] = env.get("U6D_LEADERBOARD_PUBLIC_URL") or None
         kw["secure_cookies"] = bool(env.get("U6D_LEADERBOARD_SECURE_COOKIES"))
+        kw["images"] = parse_images((env.get("U6D_LB_IMAGES") or "").split(";"))
         return make_settings(env.get("U6D_LEADERBOARD_DATA"), env.get("U6D_LEADERBOARD_DB"),
                              **kw)
+
+    def images_root(self, split: str) -> Path | None:
+        """The public dataset folder of ``split``, or None (its images are not public)."""
+        return next((Path(r) for s, r in self.images if s == split), None)
 
     @property
     def database_url(self) -> str:
@@ -102,6 +113,24 @@ class Settings:
     @property
     def tmp_dir(self) -> Path:
         return self.data_dir / "tmp"
+
+
+def parse_images(items) -> tuple:
+    """``["split=/root", ...]`` -> ``(("split", "/root"), ...)`` (empty items skipped)."""
+    from u6d_bench.errors import U6DError
+
+    out = []
+    for item in items:
+        item = str(item).strip()
+        if not item:
+            continue
+        split, sep, root = item.partition("=")
+        if not sep or not split.strip() or not root.strip():
+            raise U6DError(f"cannot read the public images {item!r}",
+                           hint="write SPLIT=ROOT, e.g. ycbv-test=/data/bop/ycbv "
+                                "(U6D_LB_IMAGES separates them with ';').")
+        out.append((split.strip(), str(Path(root.strip()).expanduser())))
+    return tuple(out)
 
 
 def load_secret(data_dir: Path) -> bytes:

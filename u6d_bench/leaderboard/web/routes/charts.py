@@ -2,9 +2,10 @@
 
 # no `from __future__ import annotations`: FastAPI resolves the Annotated aliases
 
+import logging
 from typing import Annotated
 
-from fastapi import APIRouter, Query, Request
+from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi import Path as PathParam
 from fastapi.responses import Response
 
@@ -18,6 +19,9 @@ from u6d_bench.leaderboard.web.deps import (
     visible_or_404,
 )
 from u6d_bench.leaderboard.web.views import chart, curves_of, scores_of
+
+#: worst-case overlays per submission (``/submissions/{id}/worst/{k}.png``, k < this)
+N_WORST = 4
 
 router = APIRouter()
 
@@ -72,3 +76,65 @@ def compare_curves(fmt: Annotated[str, PathParam(pattern="^(svg|png)$")], sessio
               (f"#{sb.id} {sb.method}", scores_of(sb), curves_of(sb))]
     key = ("compare", sa.id, sa.scored_at, sa.method, sb.id, sb.scored_at, sb.method, fmt)
     return chart(request, key, fmt, lambda: charts.curves_chart(series, fmt=fmt))
+
+
+def overlays_shown(settings, s) -> bool:
+    """Whether submission ``s`` gets worst-case overlays: scored, on a split whose images
+    the server was told are public, and whose GT is public (ranking instances by their
+    error on a hidden-GT split would leak the GT, estimates only or not)."""
+    return (s.status == "scored" and not s.split.gt_hidden
+            and settings.images_root(s.split.name) is not None)
+
+
+@router.get("/submissions/{sub_id}/worst/{k}.png", tags=["charts"], response_class=Response,
+            responses={200: {"content": {"image/png": {}}}})
+def worst(sub_id: IdParam, k: Annotated[int, PathParam(ge=0, le=N_WORST - 1)],
+          request: Request, session: DB, viewer: WebViewer, api: Viewer):
+    """The k-th worst matched instance by IADD (0 = worst), cropped, with the estimate
+    only (no GT outline); 404 where the split's images are not public or its GT hidden."""
+    team = (viewer or api).team_id if (viewer or api) else None
+    s = visible_or_404(session, sub_id, team)
+    settings = request.app.state.settings
+    if not overlays_shown(settings, s):
+        raise HTTPException(404, f"no overlays for submission {sub_id}")
+    root = settings.images_root(s.split.name)
+    key = ("worst", s.id, s.scored_at, s.split.bundle_sha256, str(root), int(k))
+    cached = (settings.data_dir / "overlays"
+              / f"{s.id}-{s.split.bundle_sha256[:16]}-{s.scored_at!r}-{int(k)}.png")
+    return chart(request, key, "png", lambda: _worst_png(settings, s, int(k), root, cached))
+
+
+def _worst_png(settings, s, k: int, root, cached) -> bytes:
+    """The PNG from the disk cache, else drawn (and cached) from the stored results."""
+    import io
+    import os
+
+    from PIL import Image
+
+    from u6d_bench.errors import U6DError
+    from u6d_bench.evaluation.vis.worst import worst_estimate_crop
+    from u6d_bench.leaderboard import scoring
+    from u6d_bench.leaderboard.storage.blobs import BlobStore
+    from u6d_bench.results import read_results
+
+    try:
+        return cached.read_bytes()
+    except FileNotFoundError:
+        pass
+    bundle = scoring.load_bundle(settings.bundle_dir / f"{s.split.bundle_sha256}.u6d")
+    try:
+        table = read_results(BlobStore(settings.blob_dir).path(s.sha256), bundle=bundle)
+        pic = worst_estimate_crop(bundle, table, k, root)
+    except U6DError as e:  # images or meshes missing under the configured root
+        logging.getLogger(__name__).warning("overlay of submission %s: %s", s.id, e)
+        raise HTTPException(404, "no overlay: the images are not available") from None
+    if pic is None:
+        raise HTTPException(404, f"fewer than {k + 1} matched instances")
+    buf = io.BytesIO()
+    Image.fromarray(pic).save(buf, format="PNG", optimize=True)
+    data = buf.getvalue()
+    cached.parent.mkdir(mode=0o700, exist_ok=True)
+    tmp = cached.with_name(f"{cached.name}.{os.getpid()}.tmp")
+    tmp.write_bytes(data)
+    tmp.replace(cached)
+    return data

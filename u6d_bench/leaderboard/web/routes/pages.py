@@ -25,6 +25,7 @@ from u6d_bench.leaderboard.web.deps import (
     visible_or_404,
     web_login_required,
 )
+from u6d_bench.leaderboard.web.routes.charts import N_WORST, overlays_shown
 from u6d_bench.leaderboard.web.text import Rejected, _fmt_time
 from u6d_bench.leaderboard.web.views import (
     accept,
@@ -95,6 +96,7 @@ def submission_page(request: Request, sub_id: IdParam, session: DB, viewer: WebV
         "n_ranked": len(repo.ranks(session, s.split)) if rank else 0,
         "warnings": json.loads(s.warnings_json or "[]")[:50],
         "queue_position": repo.queued_position(session, s), "others": others,
+        "worst_k": range(N_WORST) if overlays_shown(request.app.state.settings, s) else (),
     }, viewer=viewer)
 
 
