@@ -93,7 +93,9 @@ def test_worst_overlay_is_an_estimate_only_png_on_a_public_split(tmp_path, tree_
     est = (np.abs(pic - np.array(draw.EST_COLOR)).sum(axis=2) < 30).sum()
     gt = (np.abs(pic - np.array(draw.GT_COLOR)).sum(axis=2) < 30).sum()
     assert est > 20 and gt == 0, (est, gt)
-    assert list((st.data_dir / "overlays").glob(f"{pub}-*-0.png"))  # cached on disk
+    # all four drawn from one evaluation and cached on disk
+    n_gt = len(tree_bundle["bundle"].gt)
+    assert len(list((st.data_dir / "overlays").glob(f"{pub}-*.png"))) == min(4, n_gt)
     assert client.get(f"/submissions/{pub}/worst/0.png").content == r.content
     assert client.get(f"/submissions/{pub}/worst/4.png").status_code == 422
     # the private one: its team sees it, the other team and anonymous visitors get 404
@@ -124,3 +126,12 @@ def test_images_setting_from_env_and_bad_items():
     st = Settings(data_dir=__import__("pathlib").Path("."),
                   images=parse_images("s1=/d1;s2=/d2".split(";")))
     assert str(st.images_root("s2")) == "/d2" and st.images_root("s3") is None
+
+
+def test_serve_refuses_a_bad_images_option(tmp_path):
+    from click.testing import CliRunner
+
+    from u6d_bench.cli.leaderboard import main
+
+    r = CliRunner().invoke(main, ["serve", "--data", str(tmp_path / "d"), "--images", "nosplit"])
+    assert r.exit_code != 0 and "SPLIT=ROOT" in r.output, r.output

@@ -2,7 +2,7 @@
 
 :func:`worst_estimate_crop` ranks the matched GT instances by their IADD error (the
 evaluator's own matching, :func:`~u6d_bench.evaluation.evaluate.evaluate`), takes the
-``k``-th largest and draws the estimate IADD matched to it as ``u6d-vis --worst`` does,
+``n`` largest and draws each estimate IADD matched to it as ``u6d-vis --worst`` does,
 through the gallery's hide-GT path: no GT outline, no symmetric copy, no error label.
 """
 
@@ -23,8 +23,8 @@ from u6d_bench.evaluation.vis.gallery import (
 )
 
 
-def worst_estimate_crop(bundle, results, k: int, data_root) -> np.ndarray | None:
-    """The crop around the estimate of the ``k``-th worst matched instance (by IADD).
+def worst_estimate_crops(bundle, results, n: int, data_root) -> list[np.ndarray]:
+    """The crops around the estimates of the ``n`` worst matched instances (by IADD).
 
     Parameters
     ----------
@@ -32,15 +32,15 @@ def worst_estimate_crop(bundle, results, k: int, data_root) -> np.ndarray | None
         The split; its GT must be public (a hidden-GT split is refused: ranking by error
         would leak the GT).
     results : ResultTable
-    k : int
-        0 for the worst, 1 for the second worst, ...
+    n : int
+        How many (the worst first).
     data_root : str or Path
         The dataset folder the bundle was built from (images and meshes).
 
     Returns
     -------
-    (H, W, 3) uint8 array, or None
-        None when fewer than ``k + 1`` instances were matched.
+    list of (H, W, 3) uint8 arrays
+        Fewer than ``n`` where fewer instances were matched.
     """
     from u6d_bench.evaluation.evaluate import evaluate
 
@@ -50,15 +50,17 @@ def worst_estimate_crop(bundle, results, k: int, data_root) -> np.ndarray | None
     line = np.asarray(results.line).copy()
     table = dataclasses.replace(results, line=np.arange(1, len(results) + 1))
     err = evaluate(bundle, table, metrics=["IADD"]).errors
-    rows = worst_instances(err, "iadd_m", int(k) + 1)
-    if len(rows) <= k:
-        return None
-    g = int(rows[k])
-    e = int(err["iadd_line"].to_numpy()[g]) - 1
-    s, i = int(bundle.gt.scene_id[g]), int(bundle.gt.im_id[g])
-    ds = open_images(bundle, data_root, scenes=[s])
+    rows = worst_instances(err, "iadd_m", int(n))
+    if not len(rows):
+        return []
+    ds = open_images(bundle, data_root, scenes=sorted({int(s) for s in bundle.gt.scene_id[rows]}))
     frames = {(f.scene_id, f.im_id): f for f in ds.frames()}
     ctx = _Context(bundle, table, err, {"IADD": "iadd_m"}, "IADD", MeshCache(ds.objects()),
                    frames, show_gt=False, symmetric=False, results_line=line)
-    pic, _ = _picture(ctx, s, i, np.array([e]), np.array([g]), crop=True)
-    return pic
+    lines = err["iadd_line"].to_numpy()
+    out = []
+    for g in rows.tolist():
+        s, i = int(bundle.gt.scene_id[g]), int(bundle.gt.im_id[g])
+        pic, _ = _picture(ctx, s, i, np.array([int(lines[g]) - 1]), np.array([g]), crop=True)
+        out.append(pic)
+    return out

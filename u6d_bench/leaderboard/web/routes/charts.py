@@ -3,6 +3,7 @@
 # no `from __future__ import annotations`: FastAPI resolves the Annotated aliases
 
 import logging
+import threading
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query, Request
@@ -104,37 +105,46 @@ def worst(sub_id: IdParam, k: Annotated[int, PathParam(ge=0, le=N_WORST - 1)],
     return chart(request, key, "png", lambda: _worst_png(settings, s, int(k), root, cached))
 
 
+#: one overlay rendering at a time per process (each evaluates the whole submission)
+_RENDER_LOCK = threading.Lock()
+
+
 def _worst_png(settings, s, k: int, root, cached) -> bytes:
-    """The PNG from the disk cache, else drawn (and cached) from the stored results."""
+    """The PNG from the disk cache, else all ``N_WORST`` drawn at once from the stored
+    results (one evaluation) and cached on disk; 404 where fewer instances matched."""
     import io
     import os
 
     from PIL import Image
 
     from u6d_bench.errors import U6DError
-    from u6d_bench.evaluation.vis.worst import worst_estimate_crop
+    from u6d_bench.evaluation.vis.worst import worst_estimate_crops
     from u6d_bench.leaderboard import scoring
     from u6d_bench.leaderboard.storage.blobs import BlobStore
     from u6d_bench.results import read_results
 
+    def path(j):
+        return cached.with_name(f"{cached.name.rsplit('-', 1)[0]}-{j}.png")
+
+    done = cached.with_name(cached.name.rsplit("-", 1)[0] + ".done")
+    with _RENDER_LOCK:
+        if not done.exists():
+            bundle = scoring.load_bundle(settings.bundle_dir / f"{s.split.bundle_sha256}.u6d")
+            try:
+                table = read_results(BlobStore(settings.blob_dir).path(s.sha256), bundle=bundle)
+                pics = worst_estimate_crops(bundle, table, N_WORST, root)
+            except U6DError as e:  # images or meshes missing under the configured root
+                logging.getLogger(__name__).warning("overlays of submission %s: %s", s.id, e)
+                raise HTTPException(404, "no overlay: the images are not available") from None
+            cached.parent.mkdir(mode=0o700, exist_ok=True)
+            for j, pic in enumerate(pics):
+                buf = io.BytesIO()
+                Image.fromarray(pic).save(buf, format="PNG", optimize=True)
+                tmp = path(j).with_name(f"{path(j).name}.{os.getpid()}.tmp")
+                tmp.write_bytes(buf.getvalue())
+                tmp.replace(path(j))
+            done.touch()
     try:
-        return cached.read_bytes()
+        return path(k).read_bytes()
     except FileNotFoundError:
-        pass
-    bundle = scoring.load_bundle(settings.bundle_dir / f"{s.split.bundle_sha256}.u6d")
-    try:
-        table = read_results(BlobStore(settings.blob_dir).path(s.sha256), bundle=bundle)
-        pic = worst_estimate_crop(bundle, table, k, root)
-    except U6DError as e:  # images or meshes missing under the configured root
-        logging.getLogger(__name__).warning("overlay of submission %s: %s", s.id, e)
-        raise HTTPException(404, "no overlay: the images are not available") from None
-    if pic is None:
-        raise HTTPException(404, f"fewer than {k + 1} matched instances")
-    buf = io.BytesIO()
-    Image.fromarray(pic).save(buf, format="PNG", optimize=True)
-    data = buf.getvalue()
-    cached.parent.mkdir(mode=0o700, exist_ok=True)
-    tmp = cached.with_name(f"{cached.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(data)
-    tmp.replace(cached)
-    return data
+        raise HTTPException(404, f"fewer than {k + 1} matched instances") from None
