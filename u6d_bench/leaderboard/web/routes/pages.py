@@ -25,6 +25,7 @@ from u6d_bench.leaderboard.web.deps import (
     visible_or_404,
     web_login_required,
 )
+from u6d_bench.leaderboard.web.routes.charts import N_WORST, overlays_shown
 from u6d_bench.leaderboard.web.text import META, Rejected, _fmt_time, meta_rows
 from u6d_bench.leaderboard.web.views import (
     accept,
@@ -101,6 +102,7 @@ def submission_page(request: Request, sub_id: IdParam, session: DB, viewer: WebV
         "warnings": json.loads(s.warnings_json or "[]")[:50],
         "queue_position": repo.queued_position(session, s), "others": others,
         "meta": meta_rows(s.meta_json),
+        "worst_k": range(N_WORST) if overlays_shown(request.app.state.settings, s) else (),
     }, viewer=viewer)
 
 
