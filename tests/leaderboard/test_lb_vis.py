@@ -51,3 +51,18 @@ def test_visibility_chart_on_the_submission_page(client, make_team, run_worker, 
     assert client.get(url, headers=hb).status_code == 404 and client.get(url).status_code == 404
     assert client.get(url, headers=ha).status_code == 200
     assert client.get(f"/submissions/{pub['id']}/visibility.gif").status_code in (404, 422)
+
+
+def test_per_object_chart_metric_switch(client, make_team, run_worker, bundle, tmp_path):
+    ha, _ = make_team("switch-a")
+    pub = _upload(client, ha, lb_helpers.results_csv(bundle, tmp_path / "s.csv",
+                                                     noise_mm=2.0)).json()
+    run_worker()
+    page = client.get(f"/submissions/{pub['id']}").text
+    assert 'per_object.svg?metric=iadd"' in page
+    assert f'href="/submissions/{pub["id"]}?chart=add"' in page
+    page = client.get(f"/submissions/{pub['id']}?chart=add").text
+    assert 'per_object.svg?metric=add"' in page and "<strong>ADD</strong>" in page
+    assert client.get(f"/submissions/{pub['id']}?chart=<script>").status_code == 422
+    svg = client.get(f"/submissions/{pub['id']}/per_object.svg?metric=add")
+    assert svg.status_code == 200 and b"<svg" in svg.content

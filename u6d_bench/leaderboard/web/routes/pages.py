@@ -36,6 +36,9 @@ from u6d_bench.leaderboard.web.views import (
     rank_of,
 )
 
+#: Metrics the per-object chart route draws (its ``metric`` query).
+PER_OBJECT_CHARTS = ("iadd", "add", "adds", "acpd")
+
 router = APIRouter()
 
 
@@ -81,7 +84,9 @@ def split_csv(split: SplitParam, session: DB):
 
 
 @router.get("/submissions/{sub_id}", response_class=HTMLResponse, include_in_schema=False)
-def submission_page(request: Request, sub_id: IdParam, session: DB, viewer: WebViewer):
+def submission_page(request: Request, sub_id: IdParam, session: DB, viewer: WebViewer,
+                    chart: Annotated[str, Query(pattern="^(iadd|add|adds|acpd)$")] = "iadd"):
+    """A submission's scores; ``chart`` picks the metric of the per-object chart."""
     team = viewer.team_id if viewer else None
     s = visible_or_404(session, sub_id, team)
     scores = json.loads(s.scores_json) if s.status == "scored" and s.scores_json else {}
@@ -102,6 +107,10 @@ def submission_page(request: Request, sub_id: IdParam, session: DB, viewer: WebV
         "warnings": json.loads(s.warnings_json or "[]")[:50],
         "queue_position": repo.queued_position(session, s), "others": others,
         "meta": meta_rows(s.meta_json),
+        # The per-object chart's metric switch (the AUC metrics the scores have).
+        "chart_keys": [k for k in keys if k in PER_OBJECT_CHARTS],
+        "chart": chart if chart in keys else next(
+            (k for k in keys if k in PER_OBJECT_CHARTS), "iadd"),
         "worst_k": range(N_WORST) if overlays_shown(request.app.state.settings, s) else (),
     }, viewer=viewer)
 
