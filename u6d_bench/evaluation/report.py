@@ -231,21 +231,9 @@ def format_table(scores: dict) -> str:
     Examples
     --------
     >>> import numpy as np
-    >>> from u6d_bench.datasets.bundle import Bundle
-    >>> from u6d_bench.records import GTTable, ImageTable, ObjectModel, ResultTable
-    >>> corners = np.array([[0.05, 0.05, 0.05], [-0.05, -0.05, -0.05]])  # metres
-    >>> cube = ObjectModel(obj_id=1, name="cube", points=corners, diameter_m=0.1732,
-    ...                    box_diagonal_m=0.1732)
-    >>> ids, one = np.array([0, 1]), np.ones(2, dtype=int)
-    >>> gt = GTTable(scene_id=0 * one, im_id=ids, obj_id=one, R=np.stack([np.eye(3)] * 2),
-    ...              t_m=np.array([[0.0, 0.0, 0.5], [0.0, 0.0, 0.6]]), visib_fract=np.ones(2))
-    >>> images = ImageTable(scene_id=0 * one, im_id=ids, K=np.stack([np.eye(3)] * 2),
-    ...                     width=640 * one, height=480 * one)
-    >>> bundle = Bundle(manifest={"split": "toy"}, objects={1: cube}, gt=gt, images=images)
-    >>> estimates = ResultTable(  # image 0 only, 1 cm off
-    ...     scene_id=np.array([0]), im_id=np.array([0]), obj_id=np.array([1]),
-    ...     score=np.array([1.0]), R=np.eye(3)[None], t_m=np.array([[0.01, 0.0, 0.5]]),
-    ...     time_s=np.array([0.1]), line=np.array([2]))
+    >>> from u6d_bench.datasets.examples import toy_bundle, toy_estimates
+    >>> bundle = toy_bundle()  # a 10 cm cube in 2 images
+    >>> estimates = toy_estimates()  # image 0 only, 1 cm off
     >>> from u6d_bench.evaluation import evaluate
     >>> print(format_table(evaluate(bundle, estimates, metrics=["ADD"]).scores))
     ... # doctest: +NORMALIZE_WHITESPACE
