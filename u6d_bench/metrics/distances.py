@@ -18,7 +18,7 @@ from u6d_bench.errors import U6DError
 from u6d_bench.geometry.jit import KERNEL_LOCK, use_numba
 from u6d_bench.geometry.kdtree import model_index
 from u6d_bench.metrics._common import check_poses, chunks, relative_pose, stacked_transform
-from u6d_bench.symmetry.spec import SymmetrySpec
+from u6d_bench.symmetry.spec import SymmetryCase, SymmetrySpec
 
 
 def add(R_e, t_e, R_g, t_g, points) -> np.ndarray:
@@ -123,10 +123,10 @@ def _compiled(A, c, Rs, ts, pts, use_max: bool) -> np.ndarray:
 
 
 def _elements(spec: SymmetrySpec, continuous_steps, metric: str):
-    if spec.case >= 3 and continuous_steps is None:
+    if spec.case >= SymmetryCase.AXIS and continuous_steps is None:
         raise U6DError(
             f"{metric} needs a finite symmetry set, but this object has a "
-            f"{'continuous axis' if spec.case == 3 else 'spherical'} symmetry",
+            f"{'continuous axis' if spec.case == SymmetryCase.AXIS else 'spherical'} symmetry",
             hint=f"use iadd (exact over the continuous set), or pass continuous_steps=n to "
             f"{metric} for the sampled set (BOP uses 315).",
         )

@@ -39,7 +39,7 @@ from u6d_bench.metrics._common import (
     stacked_transform,
 )
 from u6d_bench.metrics.distances import _sym_point_distances, add
-from u6d_bench.symmetry.spec import SymmetrySpec
+from u6d_bench.symmetry.spec import SymmetryCase, SymmetrySpec
 
 #: Relative accuracy of the exact continuous minimum (times the object's radius).
 REL_TOL = 1e-9
@@ -234,11 +234,11 @@ def iadd(R_e, t_e, R_g, t_g, points, spec: SymmetrySpec, continuous_steps=None) 
         Rs, ts = spec.elements(int(continuous_steps))
         return _sym_point_distances(R_e, t_e, R_g, t_g, pts, Rs, ts, "mean")
     case = spec.case
-    if case == 1:
+    if case == SymmetryCase.NONE:
         return add(R_e, t_e, R_g, t_g, pts)
-    if case == 2:
+    if case == SymmetryCase.FINITE:
         return _sym_point_distances(R_e, t_e, R_g, t_g, pts, spec.R, spec.t, "mean")
-    if case == 3:
+    if case == SymmetryCase.AXIS:
         return axis_min(R_e, t_e, R_g, t_g, pts, spec, "mean")
     check_sphere_centering(pts, spec.sphere_center)
     return sphere_center_distance(R_e, t_e, R_g, t_g, spec.sphere_center)

@@ -27,7 +27,7 @@ from u6d_bench.metrics._common import check_poses, chunks
 from u6d_bench.metrics.axis import axis_basis
 from u6d_bench.metrics.distances import _sym_point_distances
 from u6d_bench.metrics.iadd import _check_spec, axis_min, sphere_center_distance
-from u6d_bench.symmetry.spec import SymmetrySpec
+from u6d_bench.symmetry.spec import SymmetryCase, SymmetrySpec
 
 _MODES = ("bop", "exact")
 #: MSPD exact over an axis: scan resolution and golden-section iterations.
@@ -76,10 +76,10 @@ def mssd(
     """
     R_e, t_e, R_g, t_g, pts = check_poses(R_e, t_e, R_g, t_g, points)
     spec = _check_spec(spec)
-    if _check_mode(mode) == "bop" or spec.case <= 2:
+    if _check_mode(mode) == "bop" or spec.case <= SymmetryCase.FINITE:
         Rs, ts = spec.elements(bop_compat=True, max_sym_disc_step=max_sym_disc_step)
         return _sym_point_distances(R_e, t_e, R_g, t_g, pts, Rs, ts, "max")
-    if spec.case == 3:
+    if spec.case == SymmetryCase.AXIS:
         return axis_min(R_e, t_e, R_g, t_g, pts, spec, "max")
     _check_center_in_hull(pts, spec.sphere_center)
     return sphere_center_distance(R_e, t_e, R_g, t_g, spec.sphere_center)
@@ -232,10 +232,10 @@ def mspd(
     R_e, t_e, R_g, t_g, pts = check_poses(R_e, t_e, R_g, t_g, points)
     spec = _check_spec(spec)
     K = _check_K(K, len(R_e))
-    if _check_mode(mode) == "bop" or spec.case <= 2:
+    if _check_mode(mode) == "bop" or spec.case <= SymmetryCase.FINITE:
         Rs, ts = spec.elements(bop_compat=True, max_sym_disc_step=max_sym_disc_step)
         return _mspd_set(R_e, t_e, R_g, t_g, K, pts, Rs, ts)
-    if spec.case == 3:
+    if spec.case == SymmetryCase.AXIS:
         return _mspd_axis(R_e, t_e, R_g, t_g, K, pts, spec)
     raise U6DError(
         "exact MSPD is not available for a spherical symmetry (the projected error has no "

@@ -17,7 +17,7 @@ import numpy as np
 
 from u6d_bench.geometry.transforms import rotation_about_axis, rotation_angle, skew
 from u6d_bench.metrics._common import check_rotations, check_translations
-from u6d_bench.symmetry.spec import SymmetrySpec
+from u6d_bench.symmetry.spec import SymmetryCase, SymmetrySpec
 
 
 def re(R_e, R_g, spec: SymmetrySpec | None = None, continuous_steps=None) -> np.ndarray:
@@ -56,9 +56,9 @@ def re(R_e, R_g, spec: SymmetrySpec | None = None, continuous_steps=None) -> np.
     A = np.swapaxes(R_g, 1, 2) @ R_e  # R_g^T R_e; angle(R_e, R_g R_S) = angle(A R_S^T)
     if spec is None:
         return np.degrees(rotation_angle(A))
-    if spec.case == 4 and continuous_steps is None:
+    if spec.case == SymmetryCase.SPHERE and continuous_steps is None:
         return np.zeros(len(A))
-    if spec.case == 3 and continuous_steps is None:
+    if spec.case == SymmetryCase.AXIS and continuous_steps is None:
         a = spec.axis
         best = np.full(len(A), np.inf)
         for Rk in spec.R:
@@ -114,11 +114,11 @@ def te(R_e, t_e, R_g, t_g, spec: SymmetrySpec | None = None, continuous_steps=No
         return np.linalg.norm(t_e - t_g, axis=1)
     # In the ground truth's model frame: || c - t_S ||, c = R_g^T (t_e - t_g).
     c = np.einsum("bji,bj->bi", R_g, t_e - t_g)
-    if spec.case == 4 and continuous_steps is None:
+    if spec.case == SymmetryCase.SPHERE and continuous_steps is None:
         c0 = spec.sphere_center
         # t_S = c0 - R c0 over all rotations R: a sphere of radius |c0| about c0.
         return np.abs(np.linalg.norm(c - c0, axis=1) - np.linalg.norm(c0))
-    if spec.case == 3 and continuous_steps is None:
+    if spec.case == SymmetryCase.AXIS and continuous_steps is None:
         a, p0 = spec.axis, spec.axis_point
         w = c - p0
         best = np.full(len(c), np.inf)

@@ -1,5 +1,5 @@
 """Symmetry: the SymmetrySpec type, its file formats, and (``annotate``) the annotator."""
 
-from u6d_bench.symmetry.spec import SymmetrySpec
+from u6d_bench.symmetry.spec import SymmetryCase, SymmetrySpec
 
-__all__ = ["SymmetrySpec"]
+__all__ = ["SymmetryCase", "SymmetrySpec"]

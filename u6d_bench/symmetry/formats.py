@@ -15,7 +15,7 @@ import yaml
 
 from u6d_bench.errors import U6DError
 from u6d_bench.geometry.transforms import rotation_about_axis, to_matrix
-from u6d_bench.symmetry.spec import SymmetrySpec
+from u6d_bench.symmetry.spec import SymmetryCase, SymmetrySpec
 
 YAML_FORMAT = "u6d-symmetry/1"
 BOP_SPHERE_KEY = "u6d_sphere_center"
@@ -111,7 +111,7 @@ def _round(x) -> list[float]:
 def spec_to_bop(spec: SymmetrySpec) -> dict:
     """The symmetry fields of a ``models_info.json`` entry, mm (identity omitted)."""
     out: dict = {}
-    if spec.case == 4:
+    if spec.case == SymmetryCase.SPHERE:
         c_mm = spec.sphere_center * 1000.0
         out["symmetries_continuous"] = [
             {"axis": _round(e), "offset": _round(c_mm)} for e in np.eye(3)
@@ -122,7 +122,7 @@ def spec_to_bop(spec: SymmetrySpec) -> dict:
     T[:, :3, 3] *= 1000.0
     if len(T):
         out["symmetries_discrete"] = [_round(m) for m in T]
-    if spec.case == 3:
+    if spec.case == SymmetryCase.AXIS:
         out["symmetries_continuous"] = [
             {"axis": _round(spec.axis), "offset": _round(spec.axis_point * 1000.0)}
         ]
@@ -140,17 +140,19 @@ def spec_to_yaml(spec: SymmetrySpec, path=None, **meta) -> str:
     obj_meta = {k: meta.pop(k) for k in ("obj_id", "name") if k in meta}
     if obj_meta:
         doc["object"] = obj_meta
-    doc["case"] = spec.case
+    doc["case"] = int(spec.case)  # yaml.safe_dump refuses an IntEnum
     doc["group"] = spec.group_name
     doc["discrete"] = [
         {"R": [_round(r) for r in R], "t_m": _round(t)} for R, t in zip(spec.R[1:], spec.t[1:])
     ]
     doc["continuous"] = (
         {"axis": _round(spec.axis), "point_m": _round(spec.axis_point)}
-        if spec.case == 3
+        if spec.case == SymmetryCase.AXIS
         else None
     )
-    doc["sphere"] = {"center_m": _round(spec.sphere_center)} if spec.case == 4 else None
+    doc["sphere"] = (
+        {"center_m": _round(spec.sphere_center)} if spec.case == SymmetryCase.SPHERE else None
+    )
     if meta:
         doc["provenance"] = meta
     text = (
@@ -231,7 +233,7 @@ def spec_from_yaml(source, *, obj=None) -> SymmetrySpec:
         spec = SymmetrySpec.finite(T, obj=obj)
     else:
         spec = SymmetrySpec.none()
-    for key, derived in (("case", spec.case), ("group", spec.group_name)):
+    for key, derived in (("case", int(spec.case)), ("group", spec.group_name)):
         if key in doc and doc[key] is not None and str(doc[key]) != str(derived):
             raise err(
                 f"'{key}: {doc[key]}' disagrees with the elements, which give {derived}; "
@@ -292,16 +294,16 @@ def spec_from_authors(d: dict, *, obj=None) -> SymmetrySpec:
 
 def spec_to_authors(spec: SymmetrySpec) -> dict:
     """Express ``spec`` as the authors' x/y/z dict, or raise saying why it cannot."""
-    if spec.case == 1:
+    if spec.case == SymmetryCase.NONE:
         return {"x": 1, "y": 1, "z": 1}
-    if spec.case == 4:
+    if spec.case == SymmetryCase.SPHERE:
         if np.linalg.norm(spec.sphere_center) > 1e-6:
             raise U6DError(
                 "the authors' format puts axes through the model origin; this sphere's centre "
                 f"is at {np.round(spec.sphere_center, 6).tolist()} m"
             )
         return {"x": "inf", "y": "inf", "z": "inf"}
-    if spec.case == 3:
+    if spec.case == SymmetryCase.AXIS:
         k = int(np.argmax(np.abs(spec.axis)))
         if abs(abs(spec.axis[k]) - 1) > 1e-6 or np.linalg.norm(spec.axis_point) > 1e-6:
             raise U6DError(

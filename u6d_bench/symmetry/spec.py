@@ -13,6 +13,7 @@ The case is derived from the content; it is never stored separately.
 
 from __future__ import annotations
 
+import enum
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -40,6 +41,32 @@ SAME_ROT_RAD = 0.1
 SAME_T_M = 0.002
 #: Completion stops here: a finite rotation group this large is not an annotation.
 MAX_GROUP = 240
+
+
+class SymmetryCase(enum.IntEnum):
+    """The paper's four cases of an object's symmetry set.
+
+    An ``IntEnum``, so that a case still equals its number (``SymmetryCase.AXIS == 3``), orders
+    like it (``case <= SymmetryCase.FINITE``: a finite set) and ``json.dumps`` writes it as the
+    plain int; YAML writers must pass ``int(case)`` (``yaml.safe_dump`` refuses enums).
+
+    Examples
+    --------
+    >>> from u6d_bench.symmetry import SymmetryCase, SymmetrySpec
+    >>> SymmetrySpec.continuous([0, 0, 1]).case
+    <SymmetryCase.AXIS: 3>
+    >>> SymmetryCase.AXIS == 3, SymmetryCase(4).name, f"case {SymmetryCase.FINITE}"
+    (True, 'SPHERE', 'case 2')
+    """
+
+    #: No symmetry (C1): one pose is correct.
+    NONE = 1
+    #: A finite group of rigid transforms (Cn, Dn, T, O, I, ...).
+    FINITE = 2
+    #: One continuous rotation axis, optionally with a 180 degree flip (C-inf, D-inf).
+    AXIS = 3
+    #: Every rotation about a centre (SO(3)).
+    SPHERE = 4
 
 
 def _as_transforms(transforms, obj) -> np.ndarray:
@@ -109,7 +136,7 @@ class SymmetrySpec:
         >>> from u6d_bench.symmetry import SymmetrySpec
         >>> s = SymmetrySpec.none()
         >>> s.case, s.group_name, s.order
-        (1, 'C1', 1)
+        (<SymmetryCase.NONE: 1>, 'C1', 1)
         """
         return cls()
 
@@ -137,7 +164,7 @@ class SymmetrySpec:
         >>> flip = np.diag([-1.0, -1.0, 1.0, 1.0])  # half turn about z, as a 4x4 transform
         >>> s = SymmetrySpec.finite([flip])
         >>> s.case, s.group_name, s.order, s.transforms.shape
-        (2, 'C2', 2, (2, 4, 4))
+        (<SymmetryCase.FINITE: 2>, 'C2', 2, (2, 4, 4))
         """
         T = _as_transforms(transforms, obj)
         R, t = _checked_rotations(T[:, :3, :3], obj), T[:, :3, 3].copy()
@@ -166,7 +193,7 @@ class SymmetrySpec:
         >>> from u6d_bench.symmetry import SymmetrySpec
         >>> can = SymmetrySpec.continuous([0, 0, -2])  # normalised, sign made canonical
         >>> can.case, can.group_name, can.axis.tolist() == [0, 0, 1]
-        (3, 'C-inf', True)
+        (<SymmetryCase.AXIS: 3>, 'C-inf', True)
         >>> box_can = SymmetrySpec.continuous([0, 0, 1], discrete=[[[1, 0, 0, 0], [0, -1, 0, 0],
         ...                                                          [0, 0, -1, 0], [0, 0, 0, 1]]])
         >>> box_can.group_name, box_can.has_flip
@@ -217,7 +244,7 @@ class SymmetrySpec:
         >>> from u6d_bench.symmetry import SymmetrySpec
         >>> ball = SymmetrySpec.sphere([0.0, 0.0, 0.03])
         >>> ball.case, ball.group_name
-        (4, 'SO(3)')
+        (<SymmetryCase.SPHERE: 4>, 'SO(3)')
         """
         c = np.asarray(center, dtype=np.float64).reshape(-1)
         if c.shape != (3,) or not np.isfinite(c).all():
@@ -226,13 +253,13 @@ class SymmetrySpec:
 
     # ------------------------------------------------------------------ derived
     @property
-    def case(self) -> int:
-        """1 none, 2 finite group, 3 continuous axis, 4 sphere."""
+    def case(self) -> SymmetryCase:
+        """1 none, 2 finite group, 3 continuous axis, 4 sphere (a :class:`SymmetryCase`)."""
         if self.sphere_center is not None:
-            return 4
+            return SymmetryCase.SPHERE
         if self.axis is not None:
-            return 3
-        return 2 if len(self.R) > 1 else 1
+            return SymmetryCase.AXIS
+        return SymmetryCase.FINITE if len(self.R) > 1 else SymmetryCase.NONE
 
     @property
     def has_flip(self) -> bool:
@@ -242,15 +269,15 @@ class SymmetrySpec:
     @property
     def order(self) -> int | float:
         """Number of elements: finite for cases 1-2, ``inf`` otherwise."""
-        return len(self.R) if self.case <= 2 else math.inf
+        return len(self.R) if self.case <= SymmetryCase.FINITE else math.inf
 
     @cached_property
     def group_name(self) -> str:
         """Schoenflies-style name: C1, Cn, Dn, T, O, I, C-inf, D-inf, SO(3)."""
         case = self.case
-        if case == 4:
+        if case == SymmetryCase.SPHERE:
             return "SO(3)"
-        if case == 3:
+        if case == SymmetryCase.AXIS:
             return "D-inf" if self.has_flip else "C-inf"
         n = len(self.R)
         if n == 1:
@@ -360,9 +387,9 @@ class SymmetrySpec:
         """
         if self.case != other.case:
             return False
-        if self.case == 4:
+        if self.case == SymmetryCase.SPHERE:
             return bool(np.linalg.norm(self.sphere_center - other.sphere_center) <= tol_m)
-        if self.case == 3:
+        if self.case == SymmetryCase.AXIS:
             if abs(abs(self.axis @ other.axis) - 1) > tol_rad**2 + 1e-12 and np.linalg.norm(
                 np.cross(self.axis, other.axis)
             ) > tol_rad:
@@ -379,9 +406,9 @@ class SymmetrySpec:
         return bool(same.any(axis=1).all() and same.any(axis=0).all())
 
     def __repr__(self) -> str:
-        if self.case == 4:
+        if self.case == SymmetryCase.SPHERE:
             return f"SymmetrySpec(SO(3), center={np.round(self.sphere_center, 6).tolist()})"
-        if self.case == 3:
+        if self.case == SymmetryCase.AXIS:
             return (
                 f"SymmetrySpec({self.group_name}, axis={np.round(self.axis, 6).tolist()}, "
                 f"point={np.round(self.axis_point, 6).tolist()})"

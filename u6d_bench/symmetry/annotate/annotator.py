@@ -25,7 +25,7 @@ from u6d_bench.symmetry.annotate.surface import (
     smoothed,
 )
 from u6d_bench.symmetry.annotate.verification import Verifier
-from u6d_bench.symmetry.spec import SymmetrySpec
+from u6d_bench.symmetry.spec import SymmetryCase, SymmetrySpec
 
 #: Above this many faces the mesh is subsampled (with a warning).
 MAX_FACES = 2_000_000
@@ -196,7 +196,7 @@ def annotate_mesh(mesh, options: Options | None = None, *, path=None, units="m",
     geo = classify(geo_ver, c0, max_order=o.max_order, budget=budget, seed=o.seed)
     app = None
     if cf is not None:
-        if geo.spec.case == 1:
+        if geo.spec.case == SymmetryCase.NONE:
             app = geo
         else:
             ver = Verifier(ref, probes, tol, screen, colour_tol=o.colour_tol)

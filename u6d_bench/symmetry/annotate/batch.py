@@ -235,7 +235,7 @@ def label_disagreement(entry: dict | None, found) -> str | None:
     """
     import numpy as np
 
-    from u6d_bench.symmetry.spec import SymmetrySpec
+    from u6d_bench.symmetry.spec import SymmetryCase, SymmetrySpec
 
     if entry is None:
         return None
@@ -247,7 +247,7 @@ def label_disagreement(entry: dict | None, found) -> str | None:
     said = f"{given.group_name} ({', '.join(fields)})" if fields else "C1 (no symmetry fields)"
     if given.group_name != found.group_name:
         return f"models_info.json says {said}, the annotation found {found.group_name}"
-    if given.case == 3:
+    if given.case == SymmetryCase.AXIS:
         angle = np.degrees(np.arccos(min(1.0, abs(float(np.dot(given.axis, found.axis))))))
         if angle > 5.0:
             return (

@@ -36,7 +36,7 @@ from u6d_bench.symmetry.annotate.refinement import (
     screw_axis,
 )
 from u6d_bench.symmetry.annotate.verification import Verifier
-from u6d_bench.symmetry.spec import SymmetrySpec
+from u6d_bench.symmetry.spec import SymmetryCase, SymmetrySpec
 
 N_SCREEN = 256
 N_PRESCREEN = 64
@@ -183,7 +183,7 @@ def _near_misses(misses: list[Axis], res: Classification, limit: float) -> tuple
             abs(m.direction @ o.direction) > np.cos(np.radians(6)) and m.order == o.order
             for o in out
         )
-        if not implied and not dup and res.spec.case != 4:
+        if not implied and not dup and res.spec.case != SymmetryCase.SPHERE:
             out.append(m)
     return tuple(out[:3])
 

@@ -9,6 +9,7 @@ import numpy as np
 
 from u6d_bench.errors import U6DError
 from u6d_bench.symmetry.annotate.annotator import Annotation
+from u6d_bench.symmetry.spec import SymmetryCase
 
 _COLOURS = {2: "tab:blue", 3: "tab:green", 4: "tab:orange", 5: "tab:purple", 6: "tab:red"}
 
@@ -50,7 +51,7 @@ def plot_axes(annotation: Annotation, points_m: np.ndarray, path, *, title: str 
             colour, label = _COLOURS.get(int(a.order), "tab:brown"), f"C{int(a.order)}"
         ax.plot(*seg.T, color=colour, lw=2)
         ax.text(*(seg[1] * 1.0), label, color=colour, fontsize=9)
-    if c.case == 4:
+    if c.case == SymmetryCase.SPHERE:
         ax.scatter(*(c.sphere_center * 1000.0), color="red", s=40)
         ax.text(*(c.sphere_center * 1000.0), "SO(3) centre", color="red")
     for setter, k in ((ax.set_xlim, 0), (ax.set_ylim, 1), (ax.set_zlim, 2)):

@@ -11,10 +11,15 @@ import numpy as np
 from u6d_bench.errors import U6DError
 from u6d_bench.symmetry.annotate.annotator import Annotation, Options
 from u6d_bench.symmetry.annotate.classification import Classification
-from u6d_bench.symmetry.spec import SymmetrySpec
+from u6d_bench.symmetry.spec import SymmetryCase, SymmetrySpec
 
 FORMATS = ("yaml", "bop", "authors")
-CASES = {1: "no symmetry", 2: "finite group", 3: "continuous axis", 4: "sphere"}
+CASES = {
+    SymmetryCase.NONE: "no symmetry",
+    SymmetryCase.FINITE: "finite group",
+    SymmetryCase.AXIS: "continuous axis",
+    SymmetryCase.SPHERE: "sphere",
+}
 
 
 def _fmt_vec(v, scale=1.0, digits=4) -> str:
@@ -24,9 +29,9 @@ def _fmt_vec(v, scale=1.0, digits=4) -> str:
 def describe(c: Classification, diameter_m: float) -> list[str]:
     """Lines describing one classification (group, axes, residuals)."""
     spec = c.spec
-    size = f"|G| = {len(spec.R)}" if spec.case <= 2 else "infinite"
+    size = f"|G| = {len(spec.R)}" if spec.case <= SymmetryCase.FINITE else "infinite"
     lines = [f"{spec.group_name} (case {spec.case}: {CASES[spec.case]}, {size})"]
-    if spec.case == 4:
+    if spec.case == SymmetryCase.SPHERE:
         lines.append(f"  centre {_fmt_vec(spec.sphere_center, 1000, 2)} mm")
     by_order: dict = {}
     for a in c.axes:
@@ -93,8 +98,8 @@ def classification_dict(c: Classification, diameter_m: float) -> dict:
     spec = c.spec
     return {
         "group": spec.group_name,
-        "case": spec.case,
-        "order": len(spec.R) if spec.case <= 2 else "inf",
+        "case": int(spec.case),  # a plain int: YAML writers refuse enums
+        "order": len(spec.R) if spec.case <= SymmetryCase.FINITE else "inf",
         "residual_rel": round(c.residual_m / diameter_m, 6),
         "complete": c.complete,
         "note": c.note,
@@ -189,11 +194,11 @@ def snap_to_model_axes(spec: SymmetrySpec, tol_m: float, tol_deg: float = 1.0) -
     from u6d_bench.geometry.transforms import orthonormalize, to_matrix
 
     eps = np.radians(tol_deg)
-    if spec.case == 4:
+    if spec.case == SymmetryCase.SPHERE:
         if np.linalg.norm(spec.sphere_center) < tol_m:
             return SymmetrySpec.sphere((0, 0, 0))
         return spec
-    if spec.case == 3:
+    if spec.case == SymmetryCase.AXIS:
         k = int(np.argmax(np.abs(spec.axis)))
         if np.linalg.norm(np.cross(spec.axis, np.eye(3)[k])) > eps:
             return spec
