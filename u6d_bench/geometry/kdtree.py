@@ -39,6 +39,7 @@ import hashlib
 import os
 from collections import OrderedDict
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -65,7 +66,7 @@ def _points_key(points: np.ndarray) -> str:
     return h.hexdigest()
 
 
-def _build_tree(points: np.ndarray):
+def _build_tree(points: np.ndarray) -> tuple[Any, str]:
     try:
         from pykdtree.kdtree import KDTree
 
@@ -84,7 +85,9 @@ class ModelIndex:
     """
 
     points: np.ndarray
-    tree: object = field(repr=False)
+    #: pykdtree's KDTree or scipy's cKDTree (``backend`` says which; their query keywords
+    #: differ, so no common type).
+    tree: Any = field(repr=False)
     backend: str = "pykdtree"
     _grid: tuple | None = field(default=None, repr=False)
     _order: np.ndarray | None = field(default=None, repr=False)

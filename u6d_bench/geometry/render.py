@@ -85,7 +85,9 @@ def _check(vertices, faces, K, width, height):
     return V, F, K
 
 
-def screen_coords(V_cam: np.ndarray, K: np.ndarray, pixel_offset: float = PIXEL_OFFSET):
+def screen_coords(
+    V_cam: np.ndarray, K: np.ndarray, pixel_offset: float = PIXEL_OFFSET
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Image coordinates of camera-frame vertices, shifted so that pixel ``(x, y)``
     samples ``(x, y)``: ``(u, v, z)``, each (V,)."""
     z = V_cam[:, 2]

@@ -8,6 +8,7 @@ boundaries (BOP ``symmetries_discrete``) and in :class:`~u6d_bench.symmetry.Symm
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 def transform_points(R: np.ndarray, t: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -71,7 +72,7 @@ def stacked_transform(points: np.ndarray, A: np.ndarray, c: np.ndarray) -> np.nd
     return out
 
 
-def rotation_about_axis(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+def rotation_about_axis(axis: ArrayLike, angle: ArrayLike) -> np.ndarray:
     """Rodrigues rotation matrices.
 
     Parameters
@@ -98,7 +99,9 @@ def rotation_about_axis(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return c * eye + s * K + (1.0 - c) * outer
 
 
-def rotation_about_line(axis: np.ndarray, point: np.ndarray, angle: np.ndarray):
+def rotation_about_line(
+    axis: ArrayLike, point: ArrayLike, angle: ArrayLike
+) -> tuple[np.ndarray, np.ndarray]:
     """Rotation by ``angle`` about the line through ``point`` along ``axis``.
 
     Returns ``R`` (...,3,3) and ``t`` (...,3) with ``x -> R x + t`` fixing the line.

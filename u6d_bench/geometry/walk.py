@@ -150,7 +150,7 @@ def _delaunay_edges(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] 
     if len(v) < 2:
         return None
     _, nn = cKDTree(p[v]).query(p[v], k=2)
-    need = v * n + v[nn[:, 1]]
+    need = v * n + v[np.asarray(nn)[:, 1]]  # k=2: (len(v), 2) indices
     if not np.isin(need, own * n + nbrs).all():
         return None
     return own, nbrs, np.flatnonzero(~used)

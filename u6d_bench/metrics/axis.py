@@ -309,9 +309,8 @@ def minimise(problems: AxisProblems, group: np.ndarray, n_groups: int, kind: str
         if not keep.any():
             break
         sel = np.flatnonzero(keep)
-        iv_p, a, b, fa, fb, da, db, m, h, tc = (
-            x[sel] for x in (iv_p, a, b, fa, fb, da, db, m, h, tc)
-        )
+        iv_p = iv_p[sel]
+        a, b, fa, fb, da, db, m, h, tc = (x[sel] for x in (a, b, fa, fb, da, db, m, h, tc))
         if rnd % 3 == 2:
             tc = 0.5 * h
         tc = np.clip(tc, 0.01 * h, 0.99 * h)

@@ -69,6 +69,7 @@ def axis_problems(R_e, t_e, R_g, t_g, pts, spec: SymmetrySpec):
 
     Returns ``(problems, group)``: one problem per (pose, discrete element).
     """
+    assert spec.axis is not None, "axis_problems needs a case-3 spec"
     Q = _axis.axis_basis(spec.axis)
     p0 = np.asarray(spec.axis_point, dtype=np.float64)
     A, c = relative_pose(R_g, t_g, R_e, t_e)

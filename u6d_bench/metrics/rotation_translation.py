@@ -60,6 +60,7 @@ def re(R_e, R_g, spec: SymmetrySpec | None = None, continuous_steps=None) -> np.
         return np.zeros(len(A))
     if spec.case == SymmetryCase.AXIS and continuous_steps is None:
         a = spec.axis
+        assert a is not None  # case 3 always has an axis
         best = np.full(len(A), np.inf)
         for Rk in spec.R:
             # angle(A (Rot_theta Rk)^T) = angle(M Rot_theta^T), M = A Rk^T.
@@ -116,6 +117,7 @@ def te(R_e, t_e, R_g, t_g, spec: SymmetrySpec | None = None, continuous_steps=No
     c = np.einsum("bji,bj->bi", R_g, t_e - t_g)
     if spec.case == SymmetryCase.SPHERE and continuous_steps is None:
         c0 = spec.sphere_center
+        assert c0 is not None  # case 4 always has a centre
         # t_S = c0 - R c0 over all rotations R: a sphere of radius |c0| about c0.
         return np.abs(np.linalg.norm(c - c0, axis=1) - np.linalg.norm(c0))
     if spec.case == SymmetryCase.AXIS and continuous_steps is None:

@@ -348,13 +348,14 @@ def parse_text(text: str) -> Parsed:
         problems.append(Problem(
             first + 1, "", "", "no header line: columns assumed in BOP's order",
             f"add the header line {HEADER}.", WARNING, "no_header"))
-        cols = COLUMNS
+        cols: tuple[str, ...] = COLUMNS
         body, start = text[pos:], first
     else:
-        cols = _header(fields, first + 1, problems)
-        if cols is None:
+        named = _header(fields, first + 1, problems)
+        if named is None:
             out.fatal = True
             return out
+        cols = named
         body, start = text[end + 1 :], first + 1
     out.columns = cols
     widths = [WIDTHS.get(c, 1) for c in cols]

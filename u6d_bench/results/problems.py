@@ -116,8 +116,9 @@ class ValidationReport:
             Show at most this many findings of one kind (the summary still counts all);
             None shows everything.
         """
-        out, shown = [], Counter()
-        hidden = Counter()
+        out: list[str] = []
+        shown: Counter[str] = Counter()
+        hidden: Counter[str] = Counter()
         for p in sorted(self.errors + self.warnings, key=lambda p: (p.line, p.severity)):
             if max_per_kind is not None and shown[p.kind] >= max_per_kind:
                 hidden[p.kind] += 1

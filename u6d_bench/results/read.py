@@ -38,6 +38,7 @@ def read_results(
     report = validate_file(path, bundle=bundle)
     _say_projected_rotations(path, report)
     if report.ok:
+        assert report.table is not None  # no error, so nothing fatal: the table was made
         return report.table
     first = report.errors[0]
     n_lines = len(report.invalid_lines)

@@ -154,6 +154,7 @@ class ResultWriter:
                 hint="delete it (or pass resume=False) to start again.",
             )
         t = report.table
+        assert t is not None  # a valid report always carries its table
         self.images = set(zip(t.scene_id.tolist(), t.im_id.tolist()))
         self.rows_written = len(t)
 
