@@ -54,9 +54,9 @@ def spec_from_bop(entry: dict, *, obj=None) -> SymmetrySpec:
                 f"symmetries_discrete[{i}] must be 16 finite numbers (row-major 4x4), got {row!r}",
                 obj=obj,
             )
-        m = m.reshape(4, 4).copy()
-        m[:3, 3] /= 1000.0
-        T.append(m)
+        M = m.reshape(4, 4).copy()
+        M[:3, 3] /= 1000.0
+        T.append(M)
     cont = entry.get("symmetries_continuous") or []
     axes = []
     for i, c in enumerate(cont):
@@ -112,6 +112,7 @@ def spec_to_bop(spec: SymmetrySpec) -> dict:
     """The symmetry fields of a ``models_info.json`` entry, mm (identity omitted)."""
     out: dict = {}
     if spec.case == SymmetryCase.SPHERE:
+        assert spec.sphere_center is not None  # what makes it case 4
         c_mm = spec.sphere_center * 1000.0
         out["symmetries_continuous"] = [
             {"axis": _round(e), "offset": _round(c_mm)} for e in np.eye(3)
@@ -123,6 +124,7 @@ def spec_to_bop(spec: SymmetrySpec) -> dict:
     if len(T):
         out["symmetries_discrete"] = [_round(m) for m in T]
     if spec.case == SymmetryCase.AXIS:
+        assert spec.axis is not None and spec.axis_point is not None  # case 3
         out["symmetries_continuous"] = [
             {"axis": _round(spec.axis), "offset": _round(spec.axis_point * 1000.0)}
         ]
@@ -270,10 +272,10 @@ def spec_from_authors(d: dict, *, obj=None) -> SymmetrySpec:
     if len(inf_axes) >= 2:
         return SymmetrySpec.sphere((0, 0, 0), obj=obj)
     gens = []
-    for k, n in orders.items():
-        if n not in (0, 1, math.inf):
+    for k, order in orders.items():
+        if order not in (0, 1, math.inf):
             e = np.eye(3)[_AXES[k]]
-            gens.append(to_matrix(rotation_about_axis(e, 2 * np.pi / n), np.zeros(3)))
+            gens.append(to_matrix(rotation_about_axis(e, 2 * np.pi / order), np.zeros(3)))
     if inf_axes:
         a = np.eye(3)[_AXES[inf_axes[0]]]
         flips = [g for g in gens if (g[:3, :3] @ a) @ a < 0]
@@ -297,6 +299,7 @@ def spec_to_authors(spec: SymmetrySpec) -> dict:
     if spec.case == SymmetryCase.NONE:
         return {"x": 1, "y": 1, "z": 1}
     if spec.case == SymmetryCase.SPHERE:
+        assert spec.sphere_center is not None  # what makes it case 4
         if np.linalg.norm(spec.sphere_center) > 1e-6:
             raise U6DError(
                 "the authors' format puts axes through the model origin; this sphere's centre "
@@ -304,6 +307,7 @@ def spec_to_authors(spec: SymmetrySpec) -> dict:
             )
         return {"x": "inf", "y": "inf", "z": "inf"}
     if spec.case == SymmetryCase.AXIS:
+        assert spec.axis is not None and spec.axis_point is not None  # case 3
         k = int(np.argmax(np.abs(spec.axis)))
         if abs(abs(spec.axis[k]) - 1) > 1e-6 or np.linalg.norm(spec.axis_point) > 1e-6:
             raise U6DError(
@@ -311,8 +315,8 @@ def spec_to_authors(spec: SymmetrySpec) -> dict:
                 f"origin; this one is {np.round(spec.axis, 4).tolist()} through "
                 f"{np.round(spec.axis_point, 6).tolist()} m"
             )
-        out = {"x": 1, "y": 1, "z": 1}
-        out["xyz"[k]] = "inf"
+        axes: dict[str, int | str] = {"x": 1, "y": 1, "z": 1}
+        axes["xyz"[k]] = "inf"
         if spec.has_flip:
             from u6d_bench.geometry.transforms import axis_of_rotation
 
@@ -322,8 +326,8 @@ def spec_to_authors(spec: SymmetrySpec) -> dict:
                 raise U6DError(
                     "the flip of this D-inf spec is not about a model axis through the origin"
                 )
-            out["xyz"[j]] = 2
-        return out
+            axes["xyz"[j]] = 2
+        return axes
     from u6d_bench.geometry.transforms import axis_of_rotation, rotation_angle
 
     if np.linalg.norm(spec.t, axis=1).max() > 1e-6:
@@ -376,31 +380,31 @@ def bop_symmetry_transformations(
     """
     if not isinstance(entry, dict):
         raise U6DError(f"models_info entry must be an object, got {type(entry).__name__}", obj=obj)
-    Rd, td = [np.eye(3)], [np.zeros(3)]
+    Rds, tds = [np.eye(3)], [np.zeros(3)]
     for i, row in enumerate(entry.get("symmetries_discrete") or []):
         try:
             m = np.asarray(row, dtype=np.float64).reshape(4, 4)
         except (TypeError, ValueError):
             raise U6DError(f"symmetries_discrete[{i}] must be 16 numbers, got {row!r}",
                            obj=obj) from None
-        Rd.append(m[:3, :3])
-        td.append(m[:3, 3])
-    Rd, td = np.array(Rd), np.array(td)
+        Rds.append(m[:3, :3])
+        tds.append(m[:3, 3])
+    Rd, td = np.array(Rds), np.array(tds)
     cont = entry.get("symmetries_continuous") or []
     if not cont:
         return Rd, td
     n = int(np.ceil(np.pi / max_sym_disc_step))
     angles = np.arange(n) * (2.0 * np.pi / n)
-    Rc, tc = [], []
+    Rcs, tcs = [], []
     for i, c in enumerate(cont):
         if not isinstance(c, dict) or "axis" not in c:
             raise U6DError(f"symmetries_continuous[{i}] must have an 'axis'", obj=obj)
         a = _vec3(c["axis"], f"symmetries_continuous[{i}].axis", obj)
         off = _vec3(c.get("offset", [0, 0, 0]), f"symmetries_continuous[{i}].offset", obj)
         R = rotation_about_axis(a, angles)
-        Rc.append(R)
-        tc.append(off - R @ off)
-    Rc, tc = np.concatenate(Rc), np.concatenate(tc)
+        Rcs.append(R)
+        tcs.append(off - R @ off)
+    Rc, tc = np.concatenate(Rcs), np.concatenate(tcs)
     R = np.einsum("cij,djk->dcik", Rc, Rd).reshape(-1, 3, 3)
     t = (np.einsum("cij,dj->dci", Rc, td) + tc[None]).reshape(-1, 3)
     return R, t

@@ -352,12 +352,9 @@ class SymmetrySpec:
         if n < 1:
             raise U6DError(f"continuous_steps must be >= 1, got {n}")
         angles = 2.0 * np.pi * np.arange(n) / n
-        Rc, tc = [], []
-        for a, p in axes:
-            R, t = rotation_about_line(a, p, angles)
-            Rc.append(R)
-            tc.append(t)
-        Rc, tc = np.concatenate(Rc), np.concatenate(tc)
+        lines = [rotation_about_line(a, p, angles) for a, p in axes]
+        Rc = np.concatenate([R for R, _ in lines])
+        tc = np.concatenate([t for _, t in lines])
         if not bop_compat and len(axes) > 1:
             Rc, tc = _dedupe(Rc, tc)
         R, t = compose(Rc[None], tc[None], self.R[:, None], self.t[:, None])
@@ -365,6 +362,7 @@ class SymmetrySpec:
 
     def _continuous_axes(self) -> list[tuple[np.ndarray, np.ndarray]]:
         if self.axis is not None:
+            assert self.axis_point is not None  # an axis always comes with its point
             return [(self.axis, self.axis_point)]
         if self.sphere_center is not None:
             return [(e, self.sphere_center) for e in np.eye(3)]
@@ -388,10 +386,14 @@ class SymmetrySpec:
         if self.case != other.case:
             return False
         if self.case == SymmetryCase.SPHERE:
+            assert self.sphere_center is not None and other.sphere_center is not None
             return bool(np.linalg.norm(self.sphere_center - other.sphere_center) <= tol_m)
         if self.case == SymmetryCase.AXIS:
-            if abs(abs(self.axis @ other.axis) - 1) > tol_rad**2 + 1e-12 and np.linalg.norm(
-                np.cross(self.axis, other.axis)
+            a, b = self.axis, other.axis
+            assert a is not None and b is not None
+            assert self.axis_point is not None and other.axis_point is not None
+            if abs(abs(a @ b) - 1) > tol_rad**2 + 1e-12 and np.linalg.norm(
+                np.cross(a, b)
             ) > tol_rad:
                 return False
             if np.linalg.norm(self.axis_point - other.axis_point) > tol_m:
@@ -407,8 +409,10 @@ class SymmetrySpec:
 
     def __repr__(self) -> str:
         if self.case == SymmetryCase.SPHERE:
+            assert self.sphere_center is not None  # what makes it case 4
             return f"SymmetrySpec(SO(3), center={np.round(self.sphere_center, 6).tolist()})"
         if self.case == SymmetryCase.AXIS:
+            assert self.axis is not None and self.axis_point is not None
             return (
                 f"SymmetrySpec({self.group_name}, axis={np.round(self.axis, 6).tolist()}, "
                 f"point={np.round(self.axis_point, 6).tolist()})"

@@ -175,10 +175,13 @@ def annotate_mesh(mesh, options: Options | None = None, *, path=None, units="m",
             hint="check the file; a flat or collapsed mesh has no orientation to annotate.",
         )
 
-    def colour(idx, bary):
-        return colour_fn(idx if face_sel is None else face_sel[idx], bary)
+    cf = None
+    if colour_fn is not None:
 
-    cf = None if colour_fn is None else colour
+        def colour(idx, bary):
+            return colour_fn(idx if face_sel is None else face_sel[idx], bary)
+
+        cf = colour
     raw = sample(V, Fs, o.n_reference, rng, cf, area)
     planes = local_planes(raw)
     ref = smoothed(raw, planes)

@@ -86,7 +86,9 @@ def _visible(folder: Path) -> list[Path]:
 
 
 def _bop(folder: Path, entries: list[Path], names: dict[int, str]) -> Discovery:
-    items, skipped, other = [], [], 0
+    items: list[Item] = []
+    skipped: list[tuple[Path, str]] = []
+    other = 0
     for p in entries:
         m = _BOP.match(p.stem)
         if _is_mesh(p) and m:
@@ -156,14 +158,14 @@ def discover(folder, names: dict[int, str] | None = None) -> Discovery:
     if _is_bop(folder):
         return _bop(folder, _visible(folder), names)
     if _is_bop(folder / "models"):
-        found = _bop(folder / "models", _visible(folder / "models"), names)
+        inner = _bop(folder / "models", _visible(folder / "models"), names)
         rest = [
             (p, "outside the BOP models/ folder")
             for p in _visible(folder)
             if p.name != "models" and (p.is_dir() or _is_mesh(p))
         ]
         return Discovery(
-            found.items, rest + found.skipped, found.other_files, "bop", folder / "models"
+            inner.items, rest + inner.skipped, inner.other_files, "bop", folder / "models"
         )
     found: list = []
     skipped: list = []
@@ -248,6 +250,7 @@ def label_disagreement(entry: dict | None, found) -> str | None:
     if given.group_name != found.group_name:
         return f"models_info.json says {said}, the annotation found {found.group_name}"
     if given.case == SymmetryCase.AXIS:
+        assert given.axis is not None and found.axis is not None  # both case 3 (same group)
         angle = np.degrees(np.arccos(min(1.0, abs(float(np.dot(given.axis, found.axis))))))
         if angle > 5.0:
             return (

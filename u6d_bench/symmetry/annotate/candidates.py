@@ -52,6 +52,7 @@ def _peaks(dirs: np.ndarray, values: np.ndarray, k: int, top: int, largest=True)
     """Local extrema of a function sampled on unit directions (k nearest neighbours)."""
     tree = cKDTree(dirs)
     _, nb = tree.query(dirs, k=k + 1)
+    nb = np.asarray(nb)  # (n, k + 1) indices; the stubs also allow a scalar
     v = values if largest else -values
     is_peak = (v[:, None] >= v[nb[:, 1:]]).all(axis=1)
     idx = np.flatnonzero(is_peak)

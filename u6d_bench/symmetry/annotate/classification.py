@@ -111,7 +111,9 @@ def continuous_test_angles(max_order: int, k: int = 3) -> np.ndarray:
 
 @dataclass
 class _State:
-    best: Classification | None = None
+    """The best classification so far (returned when the time budget runs out)."""
+
+    best: Classification
 
 
 def _rot(axis, point, angle):
@@ -554,16 +556,16 @@ def _extension(verifier: Verifier, E, center) -> np.ndarray | None:
     for k in np.argsort(-orders, kind="stable"):
         if all(abs(dirs[k] @ d) < np.cos(np.radians(5)) for d, _ in lines):
             lines.append((dirs[k], int(orders[k])))
-    Rs, ts = [], []
+    Rl, tl = [], []
     for d, m in lines:
         for f in (2,) if kind == "T" else (2, 3, 5):
             if m * f <= MAX_EXTEND_ORDER and (kind != "T" or m == 2):
                 R, t = rotation_about_line(d, center, 2 * np.pi / (m * f))
-                Rs.append(R)
-                ts.append(t)
-    if not Rs:
+                Rl.append(R)
+                tl.append(t)
+    if not Rl:
         return None
-    Rs, ts = np.array(Rs), np.array(ts)
+    Rs, ts = np.array(Rl), np.array(tl)
     quick = verifier.score(Rs, ts, N_SCREEN, 90) < verifier.screen_tol
     if not quick.any():
         return None

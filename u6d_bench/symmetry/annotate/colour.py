@@ -6,13 +6,19 @@ where the mesh carries no usable colour (a texture without its image, a constant
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 #: A colour channel varying by less than this (in [0, 1]) over the mesh is "no colour".
 CONSTANT_STD = 0.01
 
 
-def colour_source(mesh) -> tuple[object | None, str]:
+#: ``fn(face_idx (n,), bary (n, 3)) -> (n, 3)`` RGB in [0, 1].
+ColourFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def colour_source(mesh) -> tuple[ColourFn | None, str]:
     """Find the mesh's colour.
 
     Parameters
@@ -27,6 +33,8 @@ def colour_source(mesh) -> tuple[object | None, str]:
         Which source was used, or why none was (for the summary).
     """
     visual = getattr(mesh, "visual", None)
+    if visual is None:
+        return None, "no colour"
     kind = getattr(visual, "kind", None)
     faces = np.asarray(mesh.faces, dtype=np.int64)
     if kind == "vertex":

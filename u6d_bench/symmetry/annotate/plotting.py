@@ -52,8 +52,10 @@ def plot_axes(annotation: Annotation, points_m: np.ndarray, path, *, title: str 
         ax.plot(*seg.T, color=colour, lw=2)
         ax.text(*(seg[1] * 1.0), label, color=colour, fontsize=9)
     if c.case == SymmetryCase.SPHERE:
-        ax.scatter(*(c.sphere_center * 1000.0), color="red", s=40)
-        ax.text(*(c.sphere_center * 1000.0), "SO(3) centre", color="red")
+        assert c.sphere_center is not None  # what makes it case 4
+        c_mm = c.sphere_center * 1000.0
+        ax.scatter(*c_mm, color="red", s=40)
+        ax.text(*c_mm, "SO(3) centre", color="red")
     for setter, k in ((ax.set_xlim, 0), (ax.set_ylim, 1), (ax.set_zlim, 2)):
         setter(centre[k] - half, centre[k] + half)
     ax.set_xlabel("x (mm)")

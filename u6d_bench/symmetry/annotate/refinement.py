@@ -46,7 +46,7 @@ def icp(verifier: Verifier, R: np.ndarray, t: np.ndarray, *, n: int = 600, iters
         r = np.einsum("ni,ni->n", Y - q, nrm)
         # Trim: far points belong to parts the candidate does not map yet.
         keep = d < max(3.0 * np.median(d), 2.0 * verifier.tol)
-        if keep.sum() < 12:
+        if np.count_nonzero(keep) < 12:
             break
         A = np.concatenate([np.cross(Y[keep], nrm[keep]), nrm[keep]], axis=1)
         x, *_ = np.linalg.lstsq(A, -r[keep], rcond=None)

@@ -195,10 +195,12 @@ def snap_to_model_axes(spec: SymmetrySpec, tol_m: float, tol_deg: float = 1.0) -
 
     eps = np.radians(tol_deg)
     if spec.case == SymmetryCase.SPHERE:
+        assert spec.sphere_center is not None  # what makes it case 4
         if np.linalg.norm(spec.sphere_center) < tol_m:
             return SymmetrySpec.sphere((0, 0, 0))
         return spec
     if spec.case == SymmetryCase.AXIS:
+        assert spec.axis is not None and spec.axis_point is not None  # case 3
         k = int(np.argmax(np.abs(spec.axis)))
         if np.linalg.norm(np.cross(spec.axis, np.eye(3)[k])) > eps:
             return spec

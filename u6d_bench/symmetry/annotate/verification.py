@@ -102,6 +102,7 @@ class Verifier:
         r[far] = far_r
         cd = None
         if self.uses_colour:
+            assert self.probes.colours is not None and self.ref.colours is not None
             cp = np.broadcast_to(self.probes.colours[:n][None], Y.shape).reshape(-1, 3)
             cd = np.linalg.norm(cp - self.ref.colours[idx], axis=1)
             cd[far] = 1.0
