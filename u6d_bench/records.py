@@ -1,4 +1,4 @@
-"""The small records every layer passes around: objects, frames, GT and estimates.
+"""The small records every layer passes around: objects, frames, GT, estimates, bundles.
 
 Per-instance dataclasses (``GTInstance``, ``Estimate``) are for loaders and estimators
 that produce a few at a time; the evaluator works on the column tables (``GTTable``,
@@ -8,6 +8,7 @@ All lengths are metres; ``t_m`` in names says so.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -184,3 +185,206 @@ class ResultTable:
             time_s=np.array([e.time_s for e in estimates], dtype=np.float64).reshape(n),
             line=np.zeros(n, dtype=np.int64),
         )
+
+
+# ---------------------------------------------------------------------- the bundle
+#: manifest fields that say how and where a bundle was built, not what it holds: written
+#: to the bundle's ``provenance.json``, outside its content id (docs/datasets.md)
+PROVENANCE_KEYS = ("command", "source_root", "package_version", "spec_sources")
+
+
+@dataclass(frozen=True, eq=False)
+class Manifest(Mapping):
+    """A bundle's manifest: typed fields, and read access by key like the dict it was.
+
+    ``content`` is ``manifest.json`` as stored (what the bundle's id covers);
+    ``provenance`` is ``provenance.json`` (command line, dataset folder, package
+    version, where each symmetry spec came from; not covered). Key access
+    (``manifest["counts"]``, ``manifest.get("source_root")``) looks in both, so code
+    written for the single manifest dict of older bundles keeps working.
+
+    Parameters
+    ----------
+    split : str
+        The name the bundle registers under (e.g. ``novel``).
+    source : str
+        The dataset kind it was built from (graspnet, ycbv, bop, synthetic).
+    source_split : str or None
+        The loader's split (e.g. ``test``).
+    camera : str
+        The camera, where the dataset has several.
+    format_version : int
+        The bundle format version.
+    package_version : str
+        The u6d-bench version that built it (provenance).
+    counts : dict
+        objects, images, scenes, gt_instances.
+    members : dict
+        member name -> sha256 of its bytes (every member but the two manifests).
+    command : str
+        The command line that built it (provenance).
+    source_root : str or None
+        The dataset folder it was built from (provenance).
+    content : dict
+        Every field of ``manifest.json``.
+    provenance : dict
+        Every field of ``provenance.json`` (empty for bundles written before it existed,
+        whose ``manifest.json`` holds these fields itself).
+    """
+
+    split: str = ""
+    source: str = ""
+    source_split: str | None = None
+    camera: str = ""
+    format_version: int = 0
+    package_version: str = ""
+    counts: dict = field(default_factory=dict)
+    members: dict = field(default_factory=dict)
+    command: str = ""
+    source_root: str | None = None
+    content: dict = field(default_factory=dict, repr=False)
+    provenance: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        flat = {**self.provenance, **self.content}
+        # directly constructed (no content dict): the typed fields are the mapping
+        for name in ("split", "source", "source_split", "camera", "format_version",
+                     "package_version", "counts", "members", "command", "source_root"):
+            value = getattr(self, name)
+            if name not in flat and value not in ("", None, 0, {}):
+                flat[name] = value
+        object.__setattr__(self, "_flat", flat)
+
+    @classmethod
+    def from_dict(cls, content: Mapping, provenance: Mapping | None = None) -> Manifest:
+        """A manifest from ``manifest.json`` (and ``provenance.json``) as read.
+
+        An old single manifest (provenance fields inside ``content``) works too."""
+        content, provenance = dict(content), dict(provenance or {})
+        flat = {**provenance, **content}
+
+        def text(key: str) -> str:
+            v = flat.get(key)
+            return "" if v is None else str(v)
+
+        version = flat.get("format_version")
+        return cls(
+            split=text("split"),
+            source=text("source"),
+            source_split=None if flat.get("source_split") is None else text("source_split"),
+            camera=text("camera"),
+            format_version=version if isinstance(version, int) else 0,
+            package_version=text("package_version"),
+            counts=dict(flat.get("counts") or {}),
+            members=dict(flat.get("members") or {}),
+            command=text("command"),
+            source_root=flat.get("source_root") or None,
+            content=content,
+            provenance=provenance,
+        )
+
+    def to_dict(self) -> dict:
+        """Every field, content and provenance, as one dict (the old manifest's shape)."""
+        return dict(self._flat)
+
+    def __getitem__(self, key: str):
+        return self._flat[key]
+
+    def __iter__(self):
+        return iter(self._flat)
+
+    def __len__(self) -> int:
+        return len(self._flat)
+
+
+@dataclass(frozen=True, eq=False)
+class Bundle:
+    """A loaded, checksum-verified bundle (read by :func:`u6d_bench.datasets.load_bundle`).
+
+    Parameters
+    ----------
+    manifest : Manifest
+        The manifest (a plain dict is turned into a :class:`Manifest`).
+    objects : dict[int, ObjectModel]
+        Every object of the split: ``points`` (N, 3) m, ``diameter_m``, ``box_diagonal_m``,
+        ``spec`` (model frame, metres).
+    gt : GTTable
+        All GT instances, sorted by (scene_id, im_id, obj_id).
+    images : ImageTable
+        Every image of the split (also those without GT), sorted by (scene_id, im_id).
+    path : Path or None
+        The file it was read from.
+    sha256 : str
+        The bundle's id, which names exactly what a score was computed on: the sha256 of
+        its ``manifest.json``, which lists the sha256 of every content member, so it
+        covers the content only (GT, images, objects, points, specs, BOP tables, depth),
+        never the provenance (command, folders, package version). Bundles written before
+        ``provenance.json`` existed keep their old id, the sha256 of the file.
+    bop : object
+        The raw BOP inputs of the BOP modes (a ``BopTables``; None: not a BOP tree, or a
+        format-1 bundle).
+    """
+
+    manifest: Manifest
+    objects: dict[int, ObjectModel]
+    gt: GTTable
+    images: ImageTable
+    path: Path | None = None
+    sha256: str = ""
+    bop: object = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.manifest, Manifest):
+            object.__setattr__(self, "manifest", Manifest.from_dict(self.manifest or {}))
+
+    @property
+    def split(self) -> str:
+        """The name the bundle registers under (e.g. ``novel``)."""
+        return self.manifest.split
+
+    @property
+    def source(self) -> str:
+        """The dataset kind it was built from (graspnet, ycbv, bop, synthetic)."""
+        return self.manifest.source
+
+    @property
+    def camera(self) -> str:
+        return self.manifest.camera
+
+    @cached_property
+    def names(self) -> dict[int, str]:
+        """obj_id -> name."""
+        return {i: o.name for i, o in self.objects.items()}
+
+    @cached_property
+    def image_keys(self) -> np.ndarray:
+        """(I, 2) int64 of (scene_id, im_id), the images table's order."""
+        return np.stack([self.images.scene_id, self.images.im_id], axis=1)
+
+    @cached_property
+    def gt_keys(self) -> np.ndarray:
+        """(G, 3) int64 of (scene_id, im_id, obj_id), the GT table's order."""
+        return np.stack([self.gt.scene_id, self.gt.im_id, self.gt.obj_id], axis=1)
+
+    def image_K(self, scene_id: int, im_id: int) -> np.ndarray:
+        """The (3, 3) intrinsics of one image (U6DError if the image is not in the split)."""
+        hit = np.flatnonzero((self.images.scene_id == scene_id) & (self.images.im_id == im_id))
+        if len(hit) == 0:
+            from u6d_bench.errors import U6DError
+
+            raise U6DError(
+                f"image scene_id={scene_id} im_id={im_id} is not in split {self.split!r}",
+                path=self.path,
+            )
+        return self.images.K[hit[0]]
+
+    def summary(self) -> dict:
+        """Counts for ``u6d-bench info``."""
+        per_obj = {int(i): int(n) for i, n in zip(*np.unique(self.gt.obj_id, return_counts=True))}
+        return {
+            "objects": len(self.objects),
+            "images": len(self.images),
+            "scenes": int(len(np.unique(self.images.scene_id))),
+            "gt_instances": len(self.gt),
+            "gt_per_object": per_obj,
+        }

@@ -88,6 +88,8 @@ def test_a_format_1_bundle_still_loads_and_the_bop_modes_name_the_rebuild(tmp_pa
     old = tmp_path / "old.u6d"
     with zipfile.ZipFile(tmp_path / "b.u6d") as zin, zipfile.ZipFile(old, "w") as zout:
         man = json.loads(zin.read("manifest.json"))
+        man.update(json.loads(zin.read("provenance.json")))  # then one manifest held it all
+        del man["provenance_member"]
         man["format_version"] = 1
         man["members"] = {k: v for k, v in man["members"].items() if not k.startswith("bop/")}
         zout.writestr("manifest.json", json.dumps(man))

@@ -129,7 +129,8 @@ def test_manifest_lists_every_member(tmp_path):
     _write(tmp_path / "a.u6d")
     with zipfile.ZipFile(tmp_path / "a.u6d") as zf:
         man = json.loads(zf.read("manifest.json"))
-        assert set(man["members"]) == set(zf.namelist()) - {"manifest.json"}
+        # provenance.json is outside the checksums (and the id): test_bundle_identity.py
+        assert set(man["members"]) == set(zf.namelist()) - {"manifest.json", "provenance.json"}
     assert verify_bundle(tmp_path / "a.u6d")["extra"] == {"a": 1}
 
 

@@ -88,7 +88,7 @@ def test_cli_build_info_verify_register(gn, tmp_path):
     )
     assert r.exit_code == 0, r.output
     assert "split 'novel', 2 images, 4 GT instances, 2 objects" in r.output
-    man = json.loads(zipfile.ZipFile(out).read("manifest.json"))
+    man = json.loads(zipfile.ZipFile(out).read("provenance.json"))  # outside the bundle's id
     assert man["command"] == (
         f"u6d-bench build graspnet {gn} --split novel -o {out} --points 300 "
         "--assume-asymmetric --scenes 160"

@@ -9,8 +9,10 @@ from pathlib import Path
 import click
 
 from u6d_bench.cli._common import friendly_errors
+from u6d_bench.datasets.registry import kind_names
 
-KINDS = ("graspnet", "ycbv", "bop", "synthetic")
+#: the dataset kinds, from the one table (u6d_bench.datasets.registry); no loader imported
+KINDS = kind_names()
 
 
 def _canonical_command(kind, root, opts: dict) -> str:
@@ -119,18 +121,20 @@ def build(
       u6d-bench build bop /data/bop/lmo --split test -o lmo-test.u6d
       u6d-bench build synthetic ./synth -o synthetic.u6d --register
     """
-    from u6d_bench.datasets.base import open_dataset, parse_ranges
+    from u6d_bench.datasets.base import parse_ranges
     from u6d_bench.datasets.build import build_bundle
-    from u6d_bench.datasets.bundle import register_bundle
+    from u6d_bench.datasets.registry import get_kind, open_dataset
+    from u6d_bench.datasets.store import register_bundle
 
+    takes = get_kind(kind).options  # a loader-specific flag is ignored by the others
     options = {}
     if scenes:
         options["scenes"] = parse_ranges(scenes)
     if objects_:
         options["obj_ids"] = parse_ranges(objects_)
-    if models and kind in ("bop", "synthetic"):
+    if models and "models" in takes:
         options["models"] = models
-    if no_xml_check and kind == "graspnet":
+    if no_xml_check and "check_annotations" in takes:
         options["check_annotations"] = False
     ds = open_dataset(kind, root, split=split, camera=camera, **options)
     command = _canonical_command(
@@ -185,7 +189,7 @@ def build(
 
 def _resolve(arg: Path) -> Path:
     """A bundle path, or the registered bundle of a split name (e.g. ``novel``)."""
-    from u6d_bench.datasets.bundle import find_bundle
+    from u6d_bench.datasets.store import find_bundle
 
     if arg.exists() or arg.suffix == ".u6d" or len(arg.parts) > 1:
         return arg
@@ -194,6 +198,13 @@ def _resolve(arg: Path) -> Path:
 
 def _fmt_m(x: float) -> str:
     return f"{x * 1000:.1f} mm"
+
+
+def _id_kind(manifest) -> str:
+    """What the id covers (bundles written before provenance.json: the whole file)."""
+    if manifest.provenance or manifest.get("provenance_member"):
+        return "content id: sha256 of manifest.json; provenance not covered"
+    return "file sha256: an older bundle, without a content id"
 
 
 @click.command(name="info")
@@ -234,7 +245,7 @@ def info(bundle, as_json, members):
         click.echo(json.dumps(out, indent=1, sort_keys=True, default=str))
         return
     click.echo(f"bundle   {bundle}")
-    click.echo(f"sha256   {b.sha256}")
+    click.echo(f"sha256   {b.sha256}  ({_id_kind(b.manifest)})")
     for key in sorted(man):
         if key in ("counts", "spec_sources"):
             continue
@@ -273,13 +284,13 @@ def verify(bundles):
 
     Each BUNDLE is a .u6d file or the name of a registered split.
     """
-    from u6d_bench.datasets.bundle import sha256_file, verify_bundle
+    from u6d_bench.datasets.bundle import inspect_bundle
 
     for path in map(_resolve, bundles):
-        man = verify_bundle(path)
+        man, bid = inspect_bundle(path)  # bid: the id info, scores.json and the leaderboard use
         click.echo(
-            f"ok  {path}: split {man.get('split')!r}, {len(man['members'])} members verified, "
-            f"sha256 {sha256_file(path)}"
+            f"ok  {path}: split {man.split!r}, {len(man.members)} members verified, "
+            f"sha256 {bid}"
         )
 
 
@@ -298,7 +309,7 @@ def register(bundle, name, data_dir, list_):
 
     The bundle is verified and copied to <data dir>/bundles/<split>.u6d.
     """
-    from u6d_bench.datasets.bundle import _bundles_dir, list_bundles, register_bundle
+    from u6d_bench.datasets.store import _bundles_dir, list_bundles, register_bundle
     from u6d_bench.errors import U6DError
 
     if bundle is not None:

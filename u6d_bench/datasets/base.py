@@ -1,4 +1,4 @@
-"""What every dataset loader provides, and :func:`open_dataset` to pick one by kind.
+"""What every dataset loader provides (pick one by kind: :mod:`u6d_bench.datasets.registry`).
 
 A loader turns one on-disk layout into the shared records: ``objects()`` ->
 ``{obj_id: ObjectModel}``, ``frames()`` -> the split's images as :class:`Frame` (no image
@@ -39,7 +39,8 @@ class Dataset(ABC):
         Restrict objects and GT to these ids (each must be an object of the split).
     """
 
-    #: the ``kind`` accepted by :func:`open_dataset` and ``u6d-bench build``
+    #: the ``kind`` accepted by ``open_dataset`` and ``u6d-bench build`` (its entry in
+    #: :data:`u6d_bench.datasets.registry.KINDS`)
     kind: ClassVar[str] = ""
 
     def __init__(
@@ -233,69 +234,15 @@ def parse_ranges(text: str) -> list[int]:
     return out
 
 
-def dataset_kinds() -> dict[str, type[Dataset]]:
-    """kind -> loader class."""
-    from u6d_bench.datasets.bop import BopDataset
-    from u6d_bench.datasets.graspnet import GraspNetDataset
-    from u6d_bench.datasets.synthetic import SyntheticDataset
-    from u6d_bench.datasets.ycbv import YCBVDataset
-
-    return {c.kind: c for c in (GraspNetDataset, YCBVDataset, BopDataset, SyntheticDataset)}
+# ---------------------------------------------------------------------- old import paths
+#: picking a loader by kind lives in :mod:`u6d_bench.datasets.registry`, which imports this
+#: module; re-exported lazily so that this module never imports the loaders back
+_REGISTRY_NAMES = ("dataset_kinds", "open_dataset", "dataset_for_bundle")
 
 
-def open_dataset(
-    kind: str,
-    root: str | Path,
-    split: str | None = None,
-    camera: str | None = None,
-    **options,
-) -> Dataset:
-    """A loader for ``root`` of the given kind (graspnet, ycbv, bop, synthetic).
+def __getattr__(name: str):
+    if name in _REGISTRY_NAMES:
+        from u6d_bench.datasets import registry
 
-    ``options`` go to the loader (``scenes``, ``obj_ids``, and the loader's own).
-    """
-    kinds = dataset_kinds()
-    if kind not in kinds:
-        raise U6DError(
-            f"unknown dataset kind {kind!r}", hint=f"use one of {', '.join(sorted(kinds))}."
-        )
-    return kinds[kind](root, split=split, camera=camera, **options)
-
-
-def dataset_for_bundle(bundle, root: str | Path | None = None, **options) -> Dataset:
-    """The loader of the dataset tree a bundle was built from (to read its images).
-
-    Parameters
-    ----------
-    bundle : Bundle
-    root : str or Path, optional
-        The dataset root on this machine (default: the manifest's ``source_root``).
-    options
-        Passed on to the loader (they override what the manifest says).
-
-    Returns
-    -------
-    Dataset
-        Same kind, split, camera and scenes as the bundle (so a bundle of a subset opens
-        the same subset).
-    """
-    man = bundle.manifest
-    root = root if root is not None else man.get("source_root")
-    if not root:
-        raise U6DError(
-            "the bundle does not say where its dataset is",
-            path=bundle.path,
-            hint="give the dataset root (--data).",
-        )
-    kind = man.get("source", "")
-    kw: dict = {"scenes": sorted(int(s) for s in np.unique(bundle.images.scene_id))}
-    if kind in ("bop", "synthetic"):
-        if man.get("dataset"):
-            kw["name"] = man["dataset"]
-        if man.get("models"):
-            kw["models"] = man["models"]
-        kw["targets"] = bool(man.get("targets"))
-    kw.update(options)
-    return open_dataset(
-        kind, root, split=man.get("source_split") or None, camera=man.get("camera") or None, **kw
-    )
+        return getattr(registry, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

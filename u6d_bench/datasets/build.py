@@ -22,10 +22,11 @@ from pathlib import Path
 import numpy as np
 
 from u6d_bench.datasets.base import Dataset
-from u6d_bench.datasets.bundle import Bundle, default_data_dir, load_bundle, write_bundle
+from u6d_bench.datasets.bundle import load_bundle, write_bundle
+from u6d_bench.datasets.store import default_data_dir
 from u6d_bench.errors import U6DError, U6DWarning
 from u6d_bench.geometry.mesh import box_diagonal, diameter, sample_surface
-from u6d_bench.records import GTTable, ImageTable, ObjectModel
+from u6d_bench.records import Bundle, GTTable, ImageTable, ObjectModel
 from u6d_bench.symmetry.spec import SymmetrySpec
 
 _SPEC_FILE_RE = re.compile(r"^(\d+)(?:_.*)?\.ya?ml$")

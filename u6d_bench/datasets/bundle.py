@@ -4,9 +4,17 @@ A bundle is a zip archive with fixed member order, fixed timestamps and fixed
 permissions, so that building the same split twice gives identical bytes:
 
 ``manifest.json``
-    format, format_version, package_version, source (dataset kind), split (the name the
-    bundle registers under), source_split, camera, command, counts, ``members``: the
-    sha256 of every other member, and free provenance fields of the builder.
+    format, format_version, source (dataset kind), split (the name the bundle registers
+    under), source_split, camera, counts, ``members``: the sha256 of every member but the
+    two manifests, and the loader's description of what it read (model frame, scenes...).
+    Its sha256 is the bundle's **id** (:attr:`Bundle.sha256`, named by ``scores.json``
+    and the leaderboard): it covers the content only, so the same tree built from any
+    folder into any file name has the same id.
+``provenance.json``
+    how and where it was built: command, source_root, package_version, spec_sources
+    (:data:`~u6d_bench.records.PROVENANCE_KEYS`). Not covered by the id nor listed in
+    ``members`` (zip's CRC-32 still catches a damaged copy); ``manifest.json`` names it
+    (``provenance_member``).
 ``objects.json``
     per object: obj_id, name, units of the source mesh, mesh (path relative to the
     dataset root), diameter_m, box_diagonal_m, points (member name), n_points,
@@ -29,8 +37,12 @@ command that rebuilds them.
     depth images and meshes for VSD (:mod:`u6d_bench.datasets.depth_store`); the depth
     images are read and checksum-verified lazily, when VSD asks for them.
 
-Registered bundles live in ``<data dir>/bundles/<split>.u6d``; the data directory is
-``$U6D_DATA``, default ``~/.u6d``.
+Bundles written before ``provenance.json`` existed (one manifest holding the command
+and the folder) still load; their id stays what it was, the sha256 of the file.
+
+:class:`~u6d_bench.records.Bundle` and :class:`~u6d_bench.records.Manifest` live in
+:mod:`u6d_bench.records` (re-exported here); the local registry of bundles (``--split``)
+is :mod:`u6d_bench.datasets.store` (its functions are re-exported here too).
 """
 
 from __future__ import annotations
@@ -40,110 +52,27 @@ import io
 import json
 import os
 import re
-import shutil
 import tempfile
 import zipfile
-from dataclasses import dataclass
-from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
 from u6d_bench.errors import U6DError
-from u6d_bench.records import GTTable, ImageTable, ObjectModel
+from u6d_bench.records import PROVENANCE_KEYS, Bundle, GTTable, ImageTable, Manifest, ObjectModel
 from u6d_bench.symmetry.spec import SymmetrySpec
 
 FORMAT = "u6d-bundle"
 FORMAT_VERSION = 2
 SUFFIX = ".u6d"
 MANIFEST = "manifest.json"
+PROVENANCE = "provenance.json"
 OBJECTS = "objects.json"
 #: zip members get this timestamp (the earliest zip can store) so bytes never depend on time.
 _ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
 _GT_COLUMNS = ("scene_id", "im_id", "obj_id", "R", "t_m", "visib_fract")
 _IMAGE_COLUMNS = ("scene_id", "im_id", "K", "width", "height")
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
-
-
-@dataclass(frozen=True, eq=False)
-class Bundle:
-    """A loaded, checksum-verified bundle.
-
-    Parameters
-    ----------
-    manifest : dict
-        The manifest (see the module docstring).
-    objects : dict[int, ObjectModel]
-        Every object of the split: ``points`` (N, 3) m, ``diameter_m``, ``box_diagonal_m``,
-        ``spec`` (model frame, metres).
-    gt : GTTable
-        All GT instances, sorted by (scene_id, im_id, obj_id).
-    images : ImageTable
-        Every image of the split (also those without GT), sorted by (scene_id, im_id).
-    path : Path or None
-        The file it was read from.
-    sha256 : str
-        sha256 of the bundle file's bytes (names exactly what a score was computed on).
-    """
-
-    manifest: dict
-    objects: dict[int, ObjectModel]
-    gt: GTTable
-    images: ImageTable
-    path: Path | None = None
-    sha256: str = ""
-    #: the raw BOP inputs of the BOP modes (None: not a BOP tree, or a format-1 bundle)
-    bop: object = None
-
-    @property
-    def split(self) -> str:
-        """The name the bundle registers under (e.g. ``novel``)."""
-        return str(self.manifest.get("split", ""))
-
-    @property
-    def source(self) -> str:
-        """The dataset kind it was built from (graspnet, ycbv, bop, synthetic)."""
-        return str(self.manifest.get("source", ""))
-
-    @property
-    def camera(self) -> str:
-        return str(self.manifest.get("camera", ""))
-
-    @cached_property
-    def names(self) -> dict[int, str]:
-        """obj_id -> name."""
-        return {i: o.name for i, o in self.objects.items()}
-
-    @cached_property
-    def image_keys(self) -> np.ndarray:
-        """(I, 2) int64 of (scene_id, im_id), the images table's order."""
-        return np.stack([self.images.scene_id, self.images.im_id], axis=1)
-
-    @cached_property
-    def gt_keys(self) -> np.ndarray:
-        """(G, 3) int64 of (scene_id, im_id, obj_id), the GT table's order."""
-        return np.stack([self.gt.scene_id, self.gt.im_id, self.gt.obj_id], axis=1)
-
-    def image_K(self, scene_id: int, im_id: int) -> np.ndarray:
-        """The (3, 3) intrinsics of one image (U6DError if the image is not in the split)."""
-        hit = np.flatnonzero((self.images.scene_id == scene_id) & (self.images.im_id == im_id))
-        if len(hit) == 0:
-            raise U6DError(
-                f"image scene_id={scene_id} im_id={im_id} is not in split {self.split!r}",
-                path=self.path,
-            )
-        return self.images.K[hit[0]]
-
-    def summary(self) -> dict:
-        """Counts for ``u6d-bench info``."""
-        per_obj = {int(i): int(n) for i, n in zip(*np.unique(self.gt.obj_id, return_counts=True))}
-        return {
-            "objects": len(self.objects),
-            "images": len(self.images),
-            "scenes": int(len(np.unique(self.images.scene_id))),
-            "gt_instances": len(self.gt),
-            "gt_per_object": per_obj,
-        }
 
 
 # ---------------------------------------------------------------------- helpers
@@ -307,11 +236,14 @@ def bundle_members(
     *, objects: dict[int, ObjectModel], gt: GTTable, images: ImageTable, manifest: dict,
     bop=None,
     extra_members: dict[str, bytes] | None = None,
+    provenance: dict | None = None,
 ) -> dict[str, bytes]:
-    """The bundle's members as bytes, manifest last (it holds the others' sha256).
+    """The bundle's members as bytes, the two manifests last (one holds the others' sha256).
 
     ``extra_members``: further members (e.g. the ``vsd/`` depth members), listed in the
-    manifest's checksums like the others."""
+    manifest's checksums like the others. The :data:`~u6d_bench.records.PROVENANCE_KEYS`
+    of ``manifest`` and the fields of ``provenance`` go to ``provenance.json``, outside
+    the bundle's id; everything else of ``manifest`` is content."""
     from u6d_bench import __version__
 
     _validate_tables(objects, gt, images)
@@ -346,17 +278,20 @@ def bundle_members(
 
         members.update(tables_to_members(bop))
     for name, blob in (extra_members or {}).items():
-        if name in members or name == MANIFEST:
+        if name in members or name in (MANIFEST, PROVENANCE):
             raise U6DError(f"extra bundle member {name} clashes with a standard member")
         members[name] = blob
-    man = dict(manifest)
+    man = {k: v for k, v in manifest.items() if k not in PROVENANCE_KEYS}
+    prov = {k: manifest[k] for k in PROVENANCE_KEYS if k in manifest}
+    prov.update(provenance or {})
+    prov.setdefault("command", "")
+    prov["package_version"] = __version__
     man.setdefault("source", "")
     man.setdefault("camera", "")
-    man.setdefault("command", "")
     man["split"] = _check_name(str(man.get("split", "")))
     man["format"] = FORMAT
     man["format_version"] = FORMAT_VERSION
-    man["package_version"] = __version__
+    man["provenance_member"] = PROVENANCE
     man["counts"] = {
         "objects": len(objects),
         "images": len(images),
@@ -366,6 +301,7 @@ def bundle_members(
     man["members"] = {name: _sha256_bytes(data) for name, data in sorted(members.items())}
     try:
         members[MANIFEST] = _json_bytes(man)
+        members[PROVENANCE] = _json_bytes(prov)
     except (TypeError, ValueError) as e:
         raise U6DError(f"manifest is not JSON-serialisable: {e}") from None
     return members
@@ -380,6 +316,7 @@ def write_bundle(
     manifest: dict,
     extra_members: dict[str, bytes] | None = None,
     bop=None,
+    provenance: dict | None = None,
 ) -> Path:
     """Write a bundle atomically (temporary file + rename) with deterministic bytes.
 
@@ -395,10 +332,16 @@ def write_bundle(
         Every image of the split; every GT image must be listed.
     manifest : dict
         At least ``split`` (a plain name); usually ``source``, ``source_split``,
-        ``camera``, ``command``. The format fields, counts and member checksums are added.
+        ``camera``, ``command``, ``source_root``. The format fields, counts and member
+        checksums are added; the provenance fields (``command``, ``source_root``,
+        ``spec_sources``, the package version) go to ``provenance.json``.
+    extra_members : dict[str, bytes], optional
+        Further content members (the ``vsd/`` depth members).
     bop : BopTables, optional
         The raw BOP inputs (:func:`~u6d_bench.datasets.bop_tables.read_bop_tables`),
         stored under ``bop/`` for the BOP modes.
+    provenance : dict, optional
+        Further provenance fields (not covered by the bundle's id).
 
     Returns
     -------
@@ -407,8 +350,8 @@ def write_bundle(
     """
     path = Path(path)
     members = bundle_members(objects=objects, gt=gt, images=images, manifest=manifest, bop=bop,
-                             extra_members=extra_members)
-    order = [MANIFEST, *sorted(n for n in members if n != MANIFEST)]
+                             extra_members=extra_members, provenance=provenance)
+    order = [MANIFEST, PROVENANCE, *sorted(n for n in members if n not in (MANIFEST, PROVENANCE))]
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise U6DError(
@@ -491,7 +434,9 @@ _LAZY_PREFIX = "vsd/depth/"
 
 
 def _verify(zf: zipfile.ZipFile, path: Path, *, lazy: bool = False
-            ) -> tuple[dict, dict[str, bytes]]:
+            ) -> tuple[Manifest, dict[str, bytes], str]:
+    """(manifest, the members read, the content id: "" for a bundle written before
+    ``provenance.json``, whose id is the file's sha256)."""
     raw = _read_member(zf, MANIFEST, path)
     try:
         man = json.loads(raw.decode("utf-8"))
@@ -516,7 +461,8 @@ def _verify(zf: zipfile.ZipFile, path: Path, *, lazy: bool = False
     listed = man.get("members")
     if not isinstance(listed, dict):
         raise U6DError(f"{MANIFEST} has no member checksums", path=path, hint="rebuild it.")
-    present = set(zf.namelist()) - {MANIFEST}
+    split_out = man.get("provenance_member") == PROVENANCE
+    present = set(zf.namelist()) - {MANIFEST} - ({PROVENANCE} if split_out else set())
     extra = sorted(present - set(listed))
     if extra:
         raise U6DError(
@@ -540,21 +486,66 @@ def _verify(zf: zipfile.ZipFile, path: Path, *, lazy: bool = False
                 "or copy it again.",
             )
         data[name] = blob
-    return man, data
+    prov: dict = {}
+    if split_out:
+        # not in the checksums (it is outside the id); zip's CRC-32 still catches damage
+        blob = _read_member(zf, PROVENANCE, path)
+        try:
+            prov = json.loads(blob.decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as e:
+            raise U6DError(f"{PROVENANCE} is not valid JSON ({e})", path=path,
+                           hint="rebuild the bundle.") from None
+        if not isinstance(prov, dict):
+            raise U6DError(f"{PROVENANCE} is not a JSON object", path=path,
+                           hint="rebuild the bundle.")
+    return Manifest.from_dict(man, prov), data, _sha256_bytes(raw) if split_out else ""
 
 
 def verify_bundle(path: str | Path) -> dict:
     """Check a bundle's format and every member's sha256; return its manifest.
+
+    Returns
+    -------
+    dict
+        The manifest's content and provenance fields together (the old single manifest's
+        shape).
 
     Raises
     ------
     U6DError
         Naming the file and the first member that fails.
     """
+    return inspect_bundle(path)[0].to_dict()
+
+
+def inspect_bundle(path: str | Path) -> tuple[Manifest, str]:
+    """Verify a bundle (every member's sha256) and return its manifest and id.
+
+    Raises
+    ------
+    U6DError
+        As :func:`verify_bundle`.
+    """
     path = Path(path)
     with _open_zip(path) as zf:
-        man, _ = _verify(zf, path)
-    return man
+        man, _, content_id = _verify(zf, path)
+    return man, content_id or sha256_file(path)
+
+
+def bundle_id(path: str | Path) -> str:
+    """A bundle's id (:attr:`~u6d_bench.records.Bundle.sha256`), after verifying it.
+
+    The sha256 of its ``manifest.json``, which lists the sha256 of every content member
+    and holds no provenance: the same content gives the same id whatever the folder it
+    was built from and the file's name. For a bundle written before ``provenance.json``
+    existed, the sha256 of the file (its id then).
+
+    Raises
+    ------
+    U6DError
+        As :func:`verify_bundle`.
+    """
+    return inspect_bundle(path)[1]
 
 
 def _load_npy(blob: bytes, name: str, path: Path) -> np.ndarray:
@@ -582,12 +573,12 @@ def load_bundle(path: str | Path) -> Bundle:
     """
     path = Path(path)
     with _open_zip(path) as zf:
-        man, data = _verify(zf, path, lazy=True)
+        man, data, content_id = _verify(zf, path, lazy=True)
     try:
         odoc = json.loads(data[OBJECTS].decode("utf-8"))["objects"]
     except (KeyError, UnicodeDecodeError, json.JSONDecodeError, TypeError) as e:
         raise U6DError(f"{OBJECTS} is malformed ({e})", path=path) from None
-    root = man.get("source_root")
+    root = man.source_root
     objects: dict[int, ObjectModel] = {}
     for d in odoc:
         try:
@@ -628,94 +619,23 @@ def load_bundle(path: str | Path) -> Bundle:
         gt=gt,
         images=images,
         path=path,
-        sha256=sha256_file(path),
+        sha256=content_id or sha256_file(path),
         bop=tables_from_members(data, path),
     )
 
 
-# ---------------------------------------------------------------------- registry
-def default_data_dir() -> Path:
-    """``$U6D_DATA`` if set, else ``~/.u6d``."""
-    env = os.environ.get("U6D_DATA")
-    return Path(env).expanduser() if env else Path("~/.u6d").expanduser()
 
 
-def _bundles_dir(data_dir: str | Path | None) -> Path:
-    return (Path(data_dir).expanduser() if data_dir is not None else default_data_dir()) / "bundles"
+# ---------------------------------------------------------------------- old import paths
+#: the local registry moved to :mod:`u6d_bench.datasets.store`; imported lazily because
+#: store itself reads bundles through this module
+_STORE_NAMES = ("default_data_dir", "list_bundles", "register_bundle", "find_bundle",
+                "_bundles_dir")
 
 
-def list_bundles(data_dir: str | Path | None = None) -> dict[str, Path]:
-    """Registered bundles: split name -> path (empty if none)."""
-    d = _bundles_dir(data_dir)
-    if not d.is_dir():
-        return {}
-    return {p.stem: p for p in sorted(d.glob(f"*{SUFFIX}")) if p.is_file()}
+def __getattr__(name: str):
+    if name in _STORE_NAMES:
+        from u6d_bench.datasets import store
 
-
-def register_bundle(
-    path: str | Path, data_dir: str | Path | None = None, *, name: str | None = None
-) -> Path:
-    """Verify a bundle and copy it to ``<data dir>/bundles/<split>.u6d`` (atomically).
-
-    Parameters
-    ----------
-    path : str or Path
-        The bundle to register.
-    data_dir : str or Path, optional
-        Default :func:`default_data_dir`.
-    name : str, optional
-        Register under this name instead of the manifest's ``split``.
-
-    Returns
-    -------
-    Path
-        The registered copy.
-    """
-    path = Path(path)
-    man = verify_bundle(path)
-    name = _check_name(name if name is not None else str(man.get("split", "")))
-    dest_dir = _bundles_dir(data_dir)
-    try:
-        dest_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise U6DError(
-            f"cannot create the data directory ({e.strerror})",
-            path=dest_dir,
-            hint="set U6D_DATA to a writable folder.",
-        ) from None
-    dest = dest_dir / f"{name}{SUFFIX}"
-    if dest.exists() and dest.resolve() == path.resolve():
-        return dest
-    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest_dir)
-    os.close(fd)
-    try:
-        shutil.copyfile(path, tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, dest)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return dest
-
-
-def find_bundle(split: str, data_dir: str | Path | None = None) -> Path:
-    """The registered bundle for ``split``.
-
-    Raises
-    ------
-    U6DError
-        Listing the registered splits and how to add one.
-    """
-    known = list_bundles(data_dir)
-    if split in known:
-        return known[split]
-    where = _bundles_dir(data_dir)
-    listed = ", ".join(sorted(known)) if known else "none"
-    raise U6DError(
-        f"no bundle registered for split {split!r} in {where} (registered: {listed})",
-        hint="build one with `u6d-bench build ... -o X.u6d` and `u6d-bench register X.u6d`, "
-        "set U6D_DATA to the data directory that holds it, or pass --bundle PATH.",
-    )
+        return getattr(store, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -10,13 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from u6d_bench.records import GTTable, ImageTable, ObjectModel, ResultTable
+from u6d_bench.records import Bundle, GTTable, ImageTable, ObjectModel, ResultTable
 
 
 def toy_bundle():
-    """A two-image, one-object split (:class:`~u6d_bench.datasets.bundle.Bundle`)."""
-    from u6d_bench.datasets.bundle import Bundle
-
+    """A two-image, one-object split (:class:`~u6d_bench.records.Bundle`)."""
     corners = np.array([[0.05, 0.05, 0.05], [-0.05, -0.05, -0.05]])  # metres
     cube = ObjectModel(obj_id=1, name="cube", points=corners, diameter_m=0.1732,
                        box_diagonal_m=0.1732)
