@@ -57,7 +57,7 @@ def _per_object(obj_ids: np.ndarray, bundle, value) -> np.ndarray:
 
 
 def _pair_metric(key, bundle, results, matched) -> np.ndarray:
-    from u6d_bench.evaluation.evaluate import pair_errors
+    from u6d_bench.evaluation.pairs import pair_errors
 
     out = np.full(len(matched), np.inf)
     g = np.flatnonzero(matched >= 0)
@@ -91,12 +91,11 @@ def matched_estimates(errors, results) -> np.ndarray:
 
 
 def _top_score_matches(errors, results) -> np.ndarray:
-    from u6d_bench.evaluation.match import assign, candidates
+    from u6d_bench.evaluation.match import assign
+    from u6d_bench.evaluation.pairs import join
 
     gk = errors[["scene_id", "im_id", "obj_id"]].to_numpy(dtype=np.int64)
-    ek = np.stack([results.scene_id, results.im_id, results.obj_id], 1)
-    tb = np.concatenate([results.t_m.reshape(-1, 3), results.R.reshape(-1, 9)], 1)
-    cand = candidates(gt_keys=gk, est_keys=ek, score=results.score, tiebreak=tb)
+    cand = join(gk, results)
     return assign(cand, np.zeros(len(cand.pair_est)), len(gk))[1]
 
 
@@ -144,7 +143,7 @@ def error_analysis(errors, bundle, results, scores: dict) -> dict:
         auc per metric in percent), ``symmetry_gap`` (per object ADD and IADD AUC and the
         gap), ``missing_vs_wrong`` (counts, re in degrees and te in mm quartiles).
     """
-    from u6d_bench.evaluation.evaluate import _proper
+    from u6d_bench.evaluation.pairs import _proper
     from u6d_bench.metrics.rotation_translation import re as rot_err
     from u6d_bench.metrics.rotation_translation import te as trans_err
 

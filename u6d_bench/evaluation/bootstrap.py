@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from u6d_bench.errors import U6DError
+from u6d_bench.keys import key_codes
 
 DEFAULT_RESAMPLES = 1000
 DEFAULT_SEED = 0
@@ -104,8 +105,7 @@ def image_codes(scene_id: np.ndarray, im_id: np.ndarray) -> tuple[np.ndarray, in
     keys = np.stack([np.asarray(scene_id, np.int64), np.asarray(im_id, np.int64)], 1)
     if len(keys) == 0:
         return np.zeros(0, np.int64), 0
-    _, code = np.unique(keys, axis=0, return_inverse=True)
-    code = code.reshape(-1)
+    (code,) = key_codes(keys)
     return code, int(code.max()) + 1
 
 

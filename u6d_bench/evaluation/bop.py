@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from u6d_bench.errors import U6DError
+from u6d_bench.keys import key_codes
 
 #: The toolkit commit these functions were checked against (tests/conformance).
 TOOLKIT_COMMIT = "cea62d651c7e395b2e1962b9749e4e89693c6ac4"
@@ -103,17 +104,7 @@ def tables_of(bundle):
 # ---------------------------------------------------------------------- shared steps
 def _codes(keys: np.ndarray, *others: np.ndarray):
     """Compact codes of integer key rows, shared across several arrays of rows."""
-    arrs = [np.asarray(k, np.int64) for k in (keys, *others)]
-    allk = np.concatenate([a.reshape(len(a), a.shape[1] if a.ndim == 2 else 1) for a in arrs])
-    if len(allk) == 0:
-        return [np.zeros(0, np.int64) for _ in (keys, *others)]
-    _, code = np.unique(allk, axis=0, return_inverse=True)
-    code = code.reshape(-1)
-    out, s = [], 0
-    for k in (keys, *others):
-        out.append(code[s : s + len(k)])
-        s += len(k)
-    return out
+    return key_codes(keys, *others)
 
 
 def _rank_in_group(group: np.ndarray, *sort_keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -422,7 +413,7 @@ def _average_time(results, rows: np.ndarray) -> float:
     if len(rows) == 0 or (t < 0).any():
         return -1.0
     img = np.stack([results.scene_id[rows], results.im_id[rows]], 1)
-    _, first = np.unique(img, axis=0, return_index=True)
+    _, first = key_codes(img, return_index=True)
     return float(np.mean(t[np.sort(first)]))
 
 

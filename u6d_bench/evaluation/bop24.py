@@ -29,6 +29,7 @@ from u6d_bench.evaluation.bop import (
     pair_errors,
     tables_of,
 )
+from u6d_bench.keys import key_codes
 
 
 def calc_ap(tp_in_order: np.ndarray, n_gt: int) -> float:
@@ -216,8 +217,7 @@ def _capped_order(results, cap: int) -> np.ndarray:
         return np.zeros(0, np.int64)
     score = np.asarray(results.score, np.float64)
     img = np.stack([results.scene_id, results.im_id], 1).astype(np.int64)
-    _, first, code = np.unique(img, axis=0, return_index=True, return_inverse=True)
-    code = code.reshape(-1)
+    (code,), first = key_codes(img, return_index=True)
     img_rank = np.argsort(np.argsort(first, kind="stable"), kind="stable")[code]
     order = np.lexsort((np.arange(E), -score, img_rank))
     _, rank = _rank_in_group(code, -score, np.arange(E))

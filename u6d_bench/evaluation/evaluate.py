@@ -25,7 +25,12 @@ from pathlib import Path
 import numpy as np
 
 from u6d_bench.errors import U6DError
-from u6d_bench.evaluation.match import Candidates, assign, candidates
+
+# Candidates, candidates, _call, _proper and pair_errors are re-exported: the old paths.
+from u6d_bench.evaluation.match import Candidates, assign, candidates  # noqa: F401
+from u6d_bench.evaluation.pairs import _call, _proper, join, pair_errors  # noqa: F401
+from u6d_bench.evaluation.pairs import gt_keys as _gt_keys
+from u6d_bench.keys import key_codes
 from u6d_bench.records import ResultTable
 
 #: Command-line names -> metric registry keys.
@@ -90,100 +95,6 @@ class Evaluation:
     #: Per-GT arrays the bootstrap resamples beyond ``errors`` (BOP19: ``bop19_valid``,
     #: ``bop19_hits_MSSD``/``_MSPD``, the fraction of thresholds matched).
     per_gt: dict = field(default_factory=dict)
-
-
-def _call(key: str, fn, info, R_e, t_e, R_g, t_g, obj, K, continuous_steps):
-    spec = obj.spec
-    if key == "re":
-        return fn(R_e, R_g, spec)
-    if key == "te":
-        return fn(R_e, t_e, R_g, t_g, spec)
-    args = [R_e, t_e, R_g, t_g, obj.points]
-    kw = {}
-    if info.needs_spec:
-        args.append(spec)
-        if key in ("acpd", "mcpd", "iadd") and continuous_steps:
-            kw["continuous_steps"] = continuous_steps
-    if info.needs_K:
-        args.append(K)
-    return fn(*args, **kw)
-
-
-def pair_errors(
-    keys: Sequence[str], bundle, results: ResultTable, pair_est: np.ndarray,
-    pair_gt: np.ndarray, *, continuous_steps: int | None = None,
-    progress: Callable[[int], None] | None = None, timings: dict | None = None,
-) -> tuple[dict[str, np.ndarray], dict[str, dict[int, str]]]:
-    """Each metric's error on each (estimate, GT) pair, batched per object.
-
-    Returns
-    -------
-    errors : dict key -> (P,) float
-        In the metric's unit (m, px or deg); NaN where the metric is not defined.
-    excluded : dict key -> {obj_id: reason}
-    """
-    from u6d_bench.metrics.registry import get_metric
-
-    gt = bundle.gt
-    gt_R = _proper(gt.R)
-    est_R = _proper(results.R)
-    obj = gt.obj_id[pair_gt]
-    out = {k: np.full(len(pair_est), np.nan) for k in keys}
-    excluded: dict[str, dict[int, str]] = {k: {} for k in keys}
-    spent = {k: 0.0 for k in keys}
-    need_K = any(get_metric(k)[0].needs_K for k in keys)
-    K_all = None
-    if need_K and len(pair_est):
-        img = np.stack([bundle.images.scene_id, bundle.images.im_id], 1)
-        code = {(int(a), int(b)): i for i, (a, b) in enumerate(img.tolist())}
-        idx = np.array([code[(int(a), int(b))] for a, b in
-                        zip(gt.scene_id[pair_gt].tolist(), gt.im_id[pair_gt].tolist())])
-        K_all = bundle.images.K[idx]
-    for oid in np.unique(obj):
-        o = bundle.objects[int(oid)]
-        sel = np.flatnonzero(obj == oid)
-        for k in keys:
-            info, fn = get_metric(k)
-            if k in FINITE_ONLY and o.spec.case > 2 and not continuous_steps:
-                excluded[k][int(oid)] = (
-                    f"{display_name(k)} needs a finite symmetry group; object has "
-                    f"{o.spec.group_name} (use IADD, or pass continuous_steps to sample)")
-                continue
-            t0 = time.perf_counter()
-            for s in range(0, len(sel), CHUNK):
-                part = sel[s : s + CHUNK]
-                e, g = pair_est[part], pair_gt[part]
-                try:
-                    vals = _call(k, fn, info, est_R[e], results.t_m[e], gt_R[g],
-                                 gt.t_m[g], o, None if K_all is None else K_all[part],
-                                 continuous_steps)
-                except U6DError as err:
-                    if err.obj is None:
-                        err = U6DError(err.message, obj=f"{int(oid)} ({o.name})",
-                                       hint=err.hint)
-                    raise err from None
-                out[k][part] = np.asarray(vals, dtype=np.float64)
-                if progress is not None:
-                    progress(len(part))
-            spent[k] += time.perf_counter() - t0
-    if timings is not None:
-        timings.update({f"metric {display_name(k)}": v for k, v in spent.items()})
-    return out, excluded
-
-
-def _proper(R: np.ndarray) -> np.ndarray:
-    """Rotations re-orthonormalised where rounding left them slightly off (the metrics
-    refuse non-rotations; LM-O's GT, rounded to 8 digits, is off by up to ~3e-4)."""
-    from u6d_bench.geometry.transforms import orthonormality_error, orthonormalize
-
-    R = np.asarray(R, dtype=np.float64)
-    if len(R) == 0:
-        return R
-    off = orthonormality_error(R) > 1e-9
-    if off.any():
-        R = R.copy()
-        R[off] = orthonormalize(R[off])
-    return R
 
 
 def _unit(key: str) -> str:
@@ -272,14 +183,9 @@ def evaluate(
     keys = list(dict.fromkeys(metric_key(m) for m in names))
     gt = bundle.gt
     G = len(gt)
-    gt_keys = np.stack([gt.scene_id, gt.im_id, gt.obj_id], 1)
-    est_keys = np.stack([results.scene_id, results.im_id, results.obj_id], 1)
-    tiebreak = np.concatenate([results.t_m.reshape(-1, 3), results.R.reshape(-1, 9)], 1)
-    cand_kwargs = dict(gt_keys=gt_keys, est_keys=est_keys, score=results.score,
-                       tiebreak=tiebreak)
     timings: dict[str, float] = {}
     t_start = time.perf_counter()
-    cand: Candidates = candidates(**cand_kwargs)
+    cand = join(_gt_keys(gt), results)
     timings["candidates"] = time.perf_counter() - t_start
     P = len(cand.pair_est)
     total = P * len(keys)
@@ -326,12 +232,10 @@ def evaluate(
     n_kept = len(cand.kept)
     extra_mask = cand.extra
     gt_group_size = cand.group_size
-    est_group_has_gt = np.zeros(len(results), dtype=bool)
-    if len(results):
-        from u6d_bench.evaluation.match import group_codes
-
-        _, eg = group_codes(gt_keys, est_keys)
-        est_group_has_gt = gt_group_size[eg] > 0
+    est_group_has_gt = gt_group_size[cand.est_group] > 0
+    # The images with estimates, encoded once for their count and their times.
+    (_, img_first) = key_codes(np.stack([results.scene_id, results.im_id], 1),
+                               return_index=True)
     counts = {
         "gt": G,
         "estimates": len(results),
@@ -341,8 +245,7 @@ def evaluate(
         "extra_beyond_top_n": int((extra_mask & est_group_has_gt).sum()),
         "extra_without_gt": int((extra_mask & ~est_group_has_gt).sum()),
         "images_in_split": len(bundle.images),
-        "images_with_estimates": int(len(np.unique(est_keys[:, :2], axis=0))) if len(
-            results) else 0,
+        "images_with_estimates": len(img_first),
     }
     # Which GT instances got an estimate (the same set for every metric's matching
     # unless several instances share a group; then take the first metric's choice).
@@ -410,8 +313,7 @@ def evaluate(
 
     times = None
     if len(results):
-        img_codes, first = np.unique(est_keys[:, :2], axis=0, return_index=True)
-        t_img = results.time_s[first]
+        t_img = results.time_s[img_first]
         times = float(np.mean(t_img)) if (t_img >= 0).all() else None
 
     m = bundle.manifest

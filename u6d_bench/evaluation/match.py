@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from u6d_bench.keys import key_codes
+
 
 @dataclass(frozen=True, eq=False)
 class Candidates:
@@ -41,6 +43,8 @@ class Candidates:
         GT instances per group code.
     gt_group : (G,) int
         Group code of each GT row.
+    est_group : (E,) int
+        Group code of each estimate row (None where built without it).
     """
 
     pair_est: np.ndarray
@@ -51,6 +55,7 @@ class Candidates:
     extra: np.ndarray
     group_size: np.ndarray
     gt_group: np.ndarray
+    est_group: np.ndarray | None = None
 
 
 def group_codes(gt_keys: np.ndarray, est_keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -65,17 +70,9 @@ def group_codes(gt_keys: np.ndarray, est_keys: np.ndarray) -> tuple[np.ndarray, 
     >>> [c.tolist() for c in group_codes(gt, est)]
     [[0, 1], [1, 1, 2]]
     """
-    both = np.concatenate([np.asarray(gt_keys, np.int64).reshape(-1, 3),
-                           np.asarray(est_keys, np.int64).reshape(-1, 3)])
-    if len(both) == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    if both.min() >= 0 and both.max() < 2**21:
-        packed = (both[:, 0] << 42) | (both[:, 1] << 21) | both[:, 2]
-        _, code = np.unique(packed, return_inverse=True)
-    else:
-        _, code = np.unique(both, axis=0, return_inverse=True)
-    code = code.reshape(-1)
-    return code[: len(gt_keys)], code[len(gt_keys) :]
+    gt_code, est_code = key_codes(np.asarray(gt_keys, np.int64).reshape(-1, 3),
+                                  np.asarray(est_keys, np.int64).reshape(-1, 3))
+    return gt_code, est_code
 
 
 def estimate_order(group: np.ndarray, score: np.ndarray, tiebreak: np.ndarray) -> np.ndarray:
@@ -147,6 +144,7 @@ def candidates(
     return Candidates(
         pair_est=pair_est, pair_gt=pair_gt, pair_group=est_group[pair_est], kept=kept,
         rank=rank, extra=extra, group_size=group_size, gt_group=gt_group,
+        est_group=est_group,
     )
 
 

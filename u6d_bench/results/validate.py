@@ -19,6 +19,7 @@ from u6d_bench.geometry.transforms import (
     read_rotation_rule,
     rotation_deviation,
 )
+from u6d_bench.keys import key_codes
 from u6d_bench.records import ResultTable
 from u6d_bench.results.parse import HEADER, Parsed, parse_file
 from u6d_bench.results.problems import ERROR, WARNING, Problem, ValidationReport, shorten
@@ -48,25 +49,11 @@ def _fmt(v: np.ndarray) -> str:
 def _key_codes(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Codes 0..m-1 of the rows of two int arrays (n, k) such that equal rows share one.
 
-    Ids are small in every dataset: pack them into one int64 (21 bits each), which is far
-    faster than sorting rows; fall back to ``np.unique(axis=0)`` otherwise.
+    Packed into one int64 per row (:func:`u6d_bench.keys.key_codes`), far faster than
+    sorting rows.
     """
-    a, b = np.asarray(a, dtype=np.int64), np.asarray(b, dtype=np.int64)
-    a = a[:, None] if a.ndim == 1 else a
-    b = b[:, None] if b.ndim == 1 else b
-    k = a.shape[1]
-    both = np.concatenate([a, b])
-    if len(both) == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    if both.min() >= 0 and both.max() < 2**21 and k <= 3:
-        code = np.zeros(len(both), dtype=np.int64)
-        for j in range(k):
-            code = (code << 21) | both[:, j]
-        _, code = np.unique(code, return_inverse=True)  # compact: 0 .. distinct - 1
-    else:
-        _, code = np.unique(both, axis=0, return_inverse=True)
-        code = code.reshape(-1)
-    return code[: len(a)], code[len(a) :]
+    code_a, code_b = key_codes(a, b)
+    return code_a, code_b
 
 
 def _duplicates(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
