@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from contextlib import ExitStack
 from pathlib import Path
 
 import click
@@ -99,11 +100,15 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
     """
     from u6d_bench.cli.validate import load_split
     from u6d_bench.errors import U6DError
-    from u6d_bench.evaluation import evaluate, write_comparison, write_report
+    from u6d_bench.evaluation import (
+        InvalidResultFile,
+        evaluate_file,
+        write_comparison,
+        write_report,
+    )
     from u6d_bench.evaluation.compare import short_labels
-    from u6d_bench.evaluation.evaluate import metric_key, sha256_of
+    from u6d_bench.evaluation.evaluate import metric_key
     from u6d_bench.evaluation.report import format_comparison, format_table
-    from u6d_bench.results import validate_file
     from u6d_bench.results.units import KIND as UNITS_KIND
 
     if not split and not bundle:
@@ -136,8 +141,45 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
         resampling = resample_images(b.gt.scene_id, b.gt.im_id, ci_resamples, seed)
     evaluations, outs, replicas, invalid = {}, {}, {}, {}
     for path, label in zip(paths, labels):
-        report = validate_file(path, bundle=b)
-        if not report.ok and (report.fatal or report.table is None or not skip_invalid_rows):
+        try:
+            with ExitStack() as stack:
+                bars: list = []
+
+                def accepted(report, path=path, label=label, stack=stack, bars=bars):
+                    dropped = report.n_rows - len(report.table)
+                    if dropped:
+                        click.echo(f"warning: {path}: dropped {dropped} invalid rows of "
+                                   f"{report.n_rows} (--skip-invalid-rows)", err=True)
+                    if report.warnings and talk:
+                        click.echo(f"{path}: {len(report.warnings)} warnings (u6d-validate "
+                                   "lists them)", err=True)
+                    big = talk and len(report.table) >= LARGE_JOB_ROWS
+                    hint = missing_numba_hint() if big else None
+                    if hint:
+                        click.echo(f"note: {hint}", err=True)
+                    if talk:  # the bar opens once the file is accepted, closes after scoring
+                        bars.append(stack.enter_context(click.progressbar(
+                            length=1, label=f"scoring {label}", file=sys.stderr,
+                            show_pos=True)))
+
+                def progress(done, total, bars=bars):
+                    if bars:
+                        bars[0].length = total
+                        bars[0].update(done - bars[0].pos)
+
+                ev = evaluate_file(path, b, skip_invalid_rows=skip_invalid_rows,
+                                   units_ok=units_ok, on_accepted=accepted,
+                                   progress=progress if talk else None, **options)
+        except InvalidResultFile as refused:
+            report = refused.report
+            if refused.reason == "units":
+                units = [w for w in report.warnings if w.kind == UNITS_KIND]
+                click.echo(units[0].format(path), err=True)
+                click.echo(f"error: {path}: not scored, its translations look like another "
+                           "unit (every estimate would fail). Fix t, or pass --units-ok to "
+                           "score it as it is.", err=True)
+                invalid[path] = "units"
+                continue
             click.echo(report.format(max_per_kind=5), err=True)
             hint = "" if report.fatal or report.table is None else (
                 " (or pass --skip-invalid-rows to drop them)")
@@ -146,38 +188,6 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
                        err=True)
             invalid[path] = "invalid"
             continue
-        units = [w for w in report.warnings if w.kind == UNITS_KIND]
-        if units and not units_ok:
-            click.echo(units[0].format(path), err=True)
-            click.echo(f"error: {path}: not scored, its translations look like another unit "
-                       "(every estimate would fail). Fix t, or pass --units-ok to score it "
-                       "as it is.", err=True)
-            invalid[path] = "units"
-            continue
-        table = report.table
-        dropped = report.n_rows - len(table)
-        if dropped:
-            click.echo(f"warning: {path}: dropped {dropped} invalid rows of {report.n_rows} "
-                       "(--skip-invalid-rows)", err=True)
-        if report.warnings and talk:
-            click.echo(f"{path}: {len(report.warnings)} warnings (u6d-validate lists them)",
-                       err=True)
-        info = {"path": str(path), "sha256": sha256_of(path), "rows": report.n_rows,
-                "valid_rows": len(table), "dropped_invalid_rows": dropped,
-                "skip_invalid_rows": bool(skip_invalid_rows), "warnings": len(report.warnings)}
-        hint = missing_numba_hint() if talk and len(table) >= LARGE_JOB_ROWS else None
-        if hint:
-            click.echo(f"note: {hint}", err=True)
-        if talk:
-            with click.progressbar(length=1, label=f"scoring {label}", file=sys.stderr,
-                                   show_pos=True) as bar:
-                def progress(done, total, bar=bar):
-                    bar.length = total
-                    bar.update(done - bar.pos)
-
-                ev = evaluate(b, table, results_info=info, progress=progress, **options)
-        else:
-            ev = evaluate(b, table, results_info=info, **options)
         if resampling is not None:
             from u6d_bench.evaluation.bootstrap import confidence_intervals, replicates
 

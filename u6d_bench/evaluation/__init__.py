@@ -9,6 +9,7 @@ scores.json, errors.csv, curves.png and per_object.png; :class:`Scores` is the
 from u6d_bench.evaluation.evaluate import (
     DEFAULT_METRICS,
     Evaluation,
+    InvalidResultFile,
     evaluate,
     evaluate_file,
     score_results,
@@ -29,6 +30,7 @@ __all__ = [
     "Counts",
     "DEFAULT_METRICS",
     "Evaluation",
+    "InvalidResultFile",
     "MetricScore",
     "ObjectAUC",
     "ObjectSummary",

@@ -77,6 +77,53 @@ def protocols(bundle, results, *, bop19: bool = False, bop24: bool = False,
     return out
 
 
+def protocol_scores(bundle, results, *, bop19: bool = False, bop24: bool = False,
+                    vsd: bool | None = None, data_root=None,
+                    timings: dict | None = None) -> tuple[dict, dict]:
+    """The scores.json entries of the protocols asked, and what the bootstrap resamples.
+
+    Parameters
+    ----------
+    vsd, data_root
+        As for :func:`u6d_bench.evaluation.evaluate` (see :func:`vsd_step`).
+
+    Returns
+    -------
+    entries : dict
+        ``{"bop19": ..., "bop24": ...}`` for the protocols asked.
+    per_gt : dict
+        ``"bop19"``: per GT instance (validity, hits per error); ``"bop24"``: per
+        detection; both taken out of the entries.
+    """
+    timings = {} if timings is None else timings
+    vsd_fn = vsd_step(bundle, vsd, data_root, timings) if bop19 else None
+    entries = protocols(bundle, results, bop19=bop19, bop24=bop24, timings=timings, vsd=vsd_fn)
+    per_gt = {}
+    if "bop19" in entries:
+        per_gt["bop19"] = entries["bop19"].pop("_per_gt")
+    if "bop24" in entries:
+        per_gt["bop24"] = entries["bop24"].pop("_per_det")
+    return entries, per_gt
+
+
+def vsd_step(bundle, vsd: bool | None, data_root, timings: dict):
+    """BOP19's VSD step, or None when it is skipped.
+
+    ``vsd`` True: required (a U6DError naming the fixes when there is no depth); False:
+    skipped; None: computed when depth is there (the bundle's ``vsd/`` members or
+    ``data_root``, a BOP tree).
+    """
+    if vsd is False:
+        return None
+    from u6d_bench.datasets.depth_store import INDEX, open_depth
+    from u6d_bench.evaluation.vsd_inputs import bop19_vsd
+
+    has = data_root is not None or INDEX in (bundle.manifest.get("members") or {})
+    if not has and vsd is None:
+        return None
+    return bop19_vsd(open_depth(bundle, data_root), timings=timings)
+
+
 def tables_of(bundle):
     """The bundle's raw BOP tables, or a U6DError saying how to rebuild it."""
     t = getattr(bundle, "bop", None)

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from u6d_bench.errors import U6DError
+from u6d_bench.evaluation.bop import vsd_step as _vsd_callable  # noqa: F401 (old name)
 
 # Candidates, candidates, _call, _proper and pair_errors are re-exported: the old paths.
 from u6d_bench.evaluation.match import Candidates, assign, candidates  # noqa: F401
@@ -32,6 +33,7 @@ from u6d_bench.evaluation.pairs import _call, _proper, join, pair_errors  # noqa
 from u6d_bench.evaluation.pairs import gt_keys as _gt_keys
 from u6d_bench.keys import key_codes
 from u6d_bench.records import ResultTable
+from u6d_bench.results.read import InvalidResultFile
 
 #: Command-line names -> metric registry keys.
 ALIASES = {
@@ -354,34 +356,17 @@ def evaluate(
     scores["analysis"] = error_analysis(errors, bundle, results, scores)
     per_gt_extra: dict = {}
     if bop19 or bop24:
-        from u6d_bench.evaluation.bop import protocols
+        from u6d_bench.evaluation.bop import protocol_scores
 
-        vsd_fn = _vsd_callable(bundle, vsd, data_root, timings) if bop19 else None
-        scores.update(protocols(bundle, results, bop19=bop19, bop24=bop24, timings=timings,
-                                vsd=vsd_fn))
-        if "bop19" in scores:
-            per_gt_extra["bop19"] = scores["bop19"].pop("_per_gt")
-        if "bop24" in scores:
-            per_gt_extra["bop24"] = scores["bop24"].pop("_per_det")
+        entries, per_gt_extra = protocol_scores(bundle, results, bop19=bop19, bop24=bop24,
+                                                vsd=vsd, data_root=data_root, timings=timings)
+        scores.update(entries)
     from u6d_bench.evaluation.stats import add_statistics
 
     add_statistics(scores, errors)  # recall at 0.1 d, ADD(-S), error statistics
     timings["total"] = time.perf_counter() - t_start
     return Evaluation(errors=errors, scores=scores, aucs=aucs, timings=timings,
                       per_gt=per_gt_extra)
-
-
-def _vsd_callable(bundle, vsd: bool | None, data_root, timings: dict):
-    """BOP19's VSD step, or None when it is skipped (see :func:`evaluate`)."""
-    if vsd is False:
-        return None
-    from u6d_bench.datasets.depth_store import INDEX, open_depth
-    from u6d_bench.evaluation.vsd_inputs import bop19_vsd
-
-    has = data_root is not None or INDEX in (bundle.manifest.get("members") or {})
-    if not has and vsd is None:
-        return None
-    return bop19_vsd(open_depth(bundle, data_root), timings=timings)
 
 
 def sha256_of(path: str | Path) -> str:
@@ -439,12 +424,29 @@ def score_results(
 
 
 def evaluate_file(
-    results_path: str | Path, bundle, *, skip_invalid_rows: bool = False, **options
+    results_path: str | Path, bundle, *, skip_invalid_rows: bool = False,
+    units_ok: bool = True, on_accepted: Callable[[object], None] | None = None, **options
 ) -> Evaluation:
-    """:func:`score_results`, returning the whole :class:`Evaluation`."""
-    import warnings
+    """:func:`score_results`, returning the whole :class:`Evaluation`.
 
-    from u6d_bench.results import validate_file
+    The file is parsed once: validated, then its valid rows scored.
+
+    Parameters
+    ----------
+    units_ok : bool
+        Score a file whose translations look like another unit than mm (a validation
+        warning); False refuses it (``InvalidResultFile`` with ``reason="units"``).
+    on_accepted : callable(ValidationReport), optional
+        Called once the file is accepted, before scoring (``u6d-eval`` says there how
+        many rows it dropped and how many warnings there are).
+
+    Raises
+    ------
+    InvalidResultFile
+        The file is refused; ``.report`` holds every problem found.
+    """
+    from u6d_bench.results import checked_table, validate_file
+    from u6d_bench.results.units import KIND as UNITS_KIND
 
     if isinstance(bundle, (str, Path)):
         from u6d_bench.datasets.bundle import load_bundle
@@ -452,14 +454,17 @@ def evaluate_file(
         bundle = load_bundle(bundle)
     path = Path(results_path)
     report = validate_file(path, bundle=bundle)
-    if not report.ok:
-        from u6d_bench.results import read_results
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            # raises with the first problem unless rows may be dropped
-            read_results(path, bundle=bundle, skip_invalid_rows=skip_invalid_rows)
-    table = report.table
+    # raises with the first problem unless rows may be dropped
+    table = checked_table(report, skip_invalid_rows=skip_invalid_rows, warn=False)
+    units = [w for w in report.warnings if w.kind == UNITS_KIND]
+    if units and not units_ok:
+        raise InvalidResultFile(
+            f"not scored, its translations look like another unit: {units[0].message}",
+            report=report, reason="units", path=path, line=units[0].line,
+            hint=f"{units[0].fix} (every estimate would fail), or score it as it is "
+                 "(--units-ok).")
+    if on_accepted is not None:
+        on_accepted(report)
     info = {
         "path": str(path),
         "sha256": sha256_of(path),
@@ -469,5 +474,4 @@ def evaluate_file(
         "skip_invalid_rows": bool(skip_invalid_rows),
         "warnings": len(report.warnings),
     }
-    ev = evaluate(bundle, table, results_info=info, **options)
-    return ev
+    return evaluate(bundle, table, results_info=info, **options)

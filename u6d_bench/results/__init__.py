@@ -7,16 +7,18 @@ Inside the library everything is metres (:class:`~u6d_bench.records.ResultTable`
 
 from u6d_bench.results.parse import COLUMNS, HEADER
 from u6d_bench.results.problems import Problem, ValidationReport
-from u6d_bench.results.read import read_results
+from u6d_bench.results.read import InvalidResultFile, checked_table, read_results
 from u6d_bench.results.validate import validate_file
 from u6d_bench.results.write import ResultWriter, format_rows, write_results
 
 __all__ = [
     "COLUMNS",
     "HEADER",
+    "InvalidResultFile",
     "Problem",
     "ResultWriter",
     "ValidationReport",
+    "checked_table",
     "format_rows",
     "read_results",
     "validate_file",

@@ -7,7 +7,33 @@ from pathlib import Path
 
 from u6d_bench.errors import U6DError, U6DWarning
 from u6d_bench.records import ResultTable
+from u6d_bench.results.problems import ValidationReport
 from u6d_bench.results.validate import validate_file
+
+
+class InvalidResultFile(U6DError):
+    """A result file refused: its problems are in the validation report it carries.
+
+    The message names the file and the line of the first problem (as every
+    :class:`~u6d_bench.errors.U6DError`); callers that list every problem, as
+    ``u6d-eval`` does, read them from ``report``.
+
+    Attributes
+    ----------
+    report : ValidationReport
+        What :func:`~u6d_bench.results.validate_file` found (``.errors``, ``.warnings``,
+        ``.table`` with the valid rows, or None for a whole-file error).
+    reason : str
+        "invalid" (errors in the file) or "units" (t looks like another unit than mm:
+        a warning that the caller chose to refuse).
+    """
+
+    def __init__(self, message: str, *, report: ValidationReport | None = None,
+                 reason: str = "invalid", **where) -> None:
+        # report has a default so that the exception survives pickling (multiprocessing)
+        self.report = report
+        self.reason = reason
+        super().__init__(message, **where)
 
 
 def read_results(
@@ -32,11 +58,42 @@ def read_results(
 
     Raises
     ------
-    U6DError
-        The file is invalid (first problem named, with its line).
+    InvalidResultFile
+        The file is invalid (first problem named, with its line; ``.report`` has all).
     """
     report = validate_file(path, bundle=bundle)
-    _say_projected_rotations(path, report)
+    return checked_table(report, skip_invalid_rows=skip_invalid_rows, path=path)
+
+
+def checked_table(
+    report: ValidationReport, *, skip_invalid_rows: bool = False, warn: bool = True,
+    path: str | Path | None = None,
+) -> ResultTable:
+    """The rows a validation report accepts, or :class:`InvalidResultFile`.
+
+    What :func:`read_results` does after parsing, for callers that hold the report (the
+    file is parsed once).
+
+    Parameters
+    ----------
+    report : ValidationReport
+        From :func:`~u6d_bench.results.validate_file`.
+    skip_invalid_rows : bool
+        Accept the valid rows of a file with row errors.
+    warn : bool
+        Say with a :class:`~u6d_bench.errors.U6DWarning` how many rows were dropped and
+        which rotations were projected.
+    path : str or Path, optional
+        The file as the user named it, for the messages (default ``report.path``).
+
+    Raises
+    ------
+    InvalidResultFile
+        With errors, unless they are row errors and ``skip_invalid_rows``.
+    """
+    path = report.path if path is None else path
+    if warn:
+        _say_projected_rotations(path, report)
     if report.ok:
         return report.table
     first = report.errors[0]
@@ -49,14 +106,15 @@ def read_results(
         else:
             hint += (f"Run `u6d-validate {path}` for every problem, or pass "
                      f"--skip-invalid-rows to drop the {n_lines} invalid rows.")
-        raise U6DError(f"invalid result file: {first.message}{more}", path=path,
-                       line=first.line, hint=hint)
-    warnings.warn(
-        f"{path}: dropped {report.n_rows - len(report.table)} invalid rows of "
-        f"{report.n_rows} (first: line {first.line}: {first.message})",
-        U6DWarning,
-        stacklevel=2,
-    )
+        raise InvalidResultFile(f"invalid result file: {first.message}{more}", report=report,
+                                path=path, line=first.line, hint=hint)
+    if warn:
+        warnings.warn(
+            f"{path}: dropped {report.n_rows - len(report.table)} invalid rows of "
+            f"{report.n_rows} (first: line {first.line}: {first.message})",
+            U6DWarning,
+            stacklevel=3,
+        )
     return report.table
 
 
@@ -68,5 +126,5 @@ def _say_projected_rotations(path, report) -> None:
             f"{path}: {len(hits)} rotation(s) off orthonormal by more than rounding; "
             f"first: line {hits[0].line}: {hits[0].message}",
             U6DWarning,
-            stacklevel=3,
+            stacklevel=4,
         )
