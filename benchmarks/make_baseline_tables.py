@@ -172,11 +172,11 @@ def run_all(work: Path, wanted: list[str], say=print) -> tuple[dict, dict, list[
     """Run the demo and the other methods; return (scores, median times, notes)."""
     from u6d_bench.baselines.registry import list_estimators
     from u6d_bench.baselines.runner import merge_objects, plan_tasks, run_predictions
-    from u6d_bench.cli.demo import run_demo
     from u6d_bench.datasets.base import open_dataset
     from u6d_bench.datasets.bundle import load_bundle
     from u6d_bench.evaluation import evaluate
     from u6d_bench.results import read_results
+    from u6d_bench.workflows.demo import run_demo
 
     say(f"u6d-bench demo -o {work} (tiny preset, seed 0) ...")
     demo = run_demo(work, plots=False, say=say)
