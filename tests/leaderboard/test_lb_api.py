@@ -60,16 +60,15 @@ def test_submit_score_rank(client, make_team, run_worker, bundle, tmp_path, sett
     # names; the bootstrap with the CLI's default resamples and seed)
     from u6d_bench.evaluation.bootstrap import confidence_intervals, resample_images
     from u6d_bench.evaluation.evaluate import evaluate_file
+    from u6d_bench.evaluation.report import plain_json
     from u6d_bench.leaderboard.scoring import coarsen, redact
     from u6d_bench.leaderboard.storage.models import Split
-    from u6d_bench.leaderboard.worker import _json_default, _sanitize
 
     full = client.get(f"/api/v1/submissions/{s1['id']}/scores").json()
     ev = evaluate_file(stored, bundle)
     ev.scores["confidence_intervals"] = confidence_intervals(
         ev, resample_images(bundle.gt.scene_id, bundle.gt.im_id, 1000, 0))
-    expected = _sanitize(json.loads(json.dumps(redact(ev.scores, "good.csv"),
-                                               default=_json_default)))
+    expected = plain_json(redact(ev.scores, "good.csv"))
     # the split's GT is hidden (the default): AUCs rounded, counts, no errors
     assert full == coarsen(expected) and "median_error" not in json.dumps(full)
     with stack[2]() as s:  # a split whose GT is public shows u6d-eval's numbers unchanged

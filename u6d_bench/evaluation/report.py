@@ -18,32 +18,32 @@ import numpy as np
 from u6d_bench.errors import U6DError
 
 
-def _json_default(o):
+def plain_json(o, *, path=str):
+    """``o`` as plain JSON data: dicts (str keys), lists, Python numbers, inf/NaN -> None.
+
+    numpy scalars and arrays become Python numbers and lists, a Path becomes
+    ``path(p)`` (the leaderboard stores ``Path.name`` only: no server paths); any other
+    type is left for ``json.dumps`` to refuse. :func:`scores_json` and the leaderboard
+    worker encode with it, so that a score means the same in a file and in the database.
+    """
+    if isinstance(o, dict):
+        return {str(k): plain_json(v, path=path) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [plain_json(v, path=path) for v in o]
+    if isinstance(o, np.ndarray):
+        return plain_json(o.tolist(), path=path)
+    if isinstance(o, (float, np.floating)):
+        return float(o) if math.isfinite(o) else None
     if isinstance(o, np.integer):
         return int(o)
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
     if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
-
-
-def _clean(o):
-    """inf/NaN -> None (strict JSON), recursively."""
-    if isinstance(o, float) or isinstance(o, np.floating):
-        return float(o) if math.isfinite(o) else None
-    if isinstance(o, dict):
-        return {str(k): _clean(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_clean(v) for v in o]
+        return path(o)
     return o
 
 
 def scores_json(scores: dict) -> str:
     """``scores`` as strict, stable JSON text (keys in insertion order)."""
-    return json.dumps(_clean(scores), indent=1, default=_json_default, allow_nan=False) + "\n"
+    return json.dumps(plain_json(scores), indent=1, allow_nan=False) + "\n"
 
 
 def _atomic_write(path: Path, data: bytes) -> None:

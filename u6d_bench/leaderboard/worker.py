@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import os
 import secrets
 import socket
@@ -142,7 +141,7 @@ def _finish(conn, job_id, sub_id, token, status, *, error="", scores=None, curve
     if scores is not None:
         head = scoring.headline(scores)
         values.update(
-            scores_json=json.dumps(scores, allow_nan=False, default=_json_default),
+            scores_json=json.dumps(scores, allow_nan=False),
             curves_json=None if curves is None else json.dumps(curves, allow_nan=False),
             replicates_json=None if replicates is None else json.dumps(replicates),
             bundle_sha256=bundle_sha,
@@ -154,30 +153,11 @@ def _finish(conn, job_id, sub_id, token, status, *, error="", scores=None, curve
     return True
 
 
-def _json_default(o):
-    import numpy as np
+def _plain(o):
+    """Strict JSON data (evaluation.report's encoding); paths reduced to their names."""
+    from u6d_bench.evaluation.report import plain_json
 
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.floating):
-        f = float(o)
-        return f if math.isfinite(f) else None
-    if isinstance(o, np.ndarray):
-        return _sanitize(o.tolist())
-    if isinstance(o, Path):
-        return o.name
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
-
-
-def _sanitize(v):
-    """NaN/inf -> None (strict JSON), recursively."""
-    if isinstance(v, float):
-        return v if math.isfinite(v) else None
-    if isinstance(v, dict):
-        return {str(k): _sanitize(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_sanitize(x) for x in v]
-    return v
+    return plain_json(o, path=lambda p: p.name)
 
 
 def finish_job(engine: Engine, claim: Claim, *, scores: dict | None = None,
@@ -188,9 +168,9 @@ def finish_job(engine: Engine, claim: Claim, *, scores: dict | None = None,
     if scores is not None:
         scores = dict(scores)
         replicates = scores.pop(ranking.REPLICATES_KEY, None)
-        scores = _sanitize(json.loads(json.dumps(scores, default=_json_default)))
+        scores = _plain(scores)
     if curves is not None:
-        curves = _sanitize(json.loads(json.dumps(curves, default=_json_default)))
+        curves = _plain(curves)
     with engine.begin() as conn:
         return _finish(conn, claim.job_id, claim.submission_id, claim.claim_token, status,
                        error=error, scores=scores, curves=curves, bundle_sha=bundle_sha,
