@@ -109,28 +109,31 @@ def fit_table(rows: list[list[str]], width: int = WIDTH) -> list[str]:
 
 def comparison_rows(all_scores: Mapping[str, dict]) -> list[list[str]]:
     """Scores as rows, files as columns: the cells of :func:`format_comparison`."""
-    labels = list(all_scores)
-    metrics = list(dict.fromkeys(m for s in all_scores.values() for m in s["metrics"]))
+    from u6d_bench.evaluation.scores import Scores
+
+    typed = {lab: Scores.from_json(s) for lab, s in all_scores.items()}
+    labels = list(typed)
+    metrics = list(dict.fromkeys(m for s in typed.values() for m in s.metrics))
     rows = [["score"] + labels]
     for m in metrics:
         cells = []
-        for lab in labels:
-            e = all_scores[lab]["metrics"].get(m)
-            cells.append("-" if e is None or e.get("auc_pooled") is None else
-                         f"{e['auc_pooled']:.2f} ({e['auc_mean_per_object']:.2f})")
+        for s in typed.values():
+            e = s.metrics.get(m)
+            cells.append("-" if e is None or e.auc_pooled is None else
+                         f"{e.auc_pooled:.2f} ({e.auc_mean_per_object:.2f})")
         if any(c != "-" for c in cells):
             rows.append([f"{m} AUC"] + cells)
     for m in metrics:
-        cells = [_fmt(all_scores[lab]["metrics"].get(m, {}).get("recall_0.1d"))
-                 for lab in labels]
+        cells = [_fmt(s.metrics[m].other.get("recall_0.1d") if m in s.metrics else None)
+                 for s in typed.values()]
         if any(c != "-" for c in cells):
             rows.append([f"{m} <0.1d"] + cells)
-    adds = [all_scores[lab].get("add_or_add_s", {}).get("recall_0.1d") for lab in labels]
+    adds = [s.other.get("add_or_add_s", {}).get("recall_0.1d") for s in typed.values()]
     if any(v is not None for v in adds):
         rows.append(["ADD(-S) <0.1d"] + [_fmt(v) for v in adds])
     rows.extend(bop_rows(all_scores))
     for k in ("matched", "missing", "extra"):
-        rows.append([k] + [str(all_scores[lab]["counts"][k]) for lab in labels])
+        rows.append([k] + [str(getattr(s.counts, k)) for s in typed.values()])
     return rows
 
 
