@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from u6d_bench.errors import U6DError
+from u6d_bench.keys import key_codes
 
 #: The toolkit commit these functions were checked against (tests/conformance).
 TOOLKIT_COMMIT = "cea62d651c7e395b2e1962b9749e4e89693c6ac4"
@@ -76,6 +77,53 @@ def protocols(bundle, results, *, bop19: bool = False, bop24: bool = False,
     return out
 
 
+def protocol_scores(bundle, results, *, bop19: bool = False, bop24: bool = False,
+                    vsd: bool | None = None, data_root=None,
+                    timings: dict | None = None) -> tuple[dict, dict]:
+    """The scores.json entries of the protocols asked, and what the bootstrap resamples.
+
+    Parameters
+    ----------
+    vsd, data_root
+        As for :func:`u6d_bench.evaluation.evaluate` (see :func:`vsd_step`).
+
+    Returns
+    -------
+    entries : dict
+        ``{"bop19": ..., "bop24": ...}`` for the protocols asked.
+    per_gt : dict
+        ``"bop19"``: per GT instance (validity, hits per error); ``"bop24"``: per
+        detection; both taken out of the entries.
+    """
+    timings = {} if timings is None else timings
+    vsd_fn = vsd_step(bundle, vsd, data_root, timings) if bop19 else None
+    entries = protocols(bundle, results, bop19=bop19, bop24=bop24, timings=timings, vsd=vsd_fn)
+    per_gt = {}
+    if "bop19" in entries:
+        per_gt["bop19"] = entries["bop19"].pop("_per_gt")
+    if "bop24" in entries:
+        per_gt["bop24"] = entries["bop24"].pop("_per_det")
+    return entries, per_gt
+
+
+def vsd_step(bundle, vsd: bool | None, data_root, timings: dict):
+    """BOP19's VSD step, or None when it is skipped.
+
+    ``vsd`` True: required (a U6DError naming the fixes when there is no depth); False:
+    skipped; None: computed when depth is there (the bundle's ``vsd/`` members or
+    ``data_root``, a BOP tree).
+    """
+    if vsd is False:
+        return None
+    from u6d_bench.datasets.depth_store import INDEX, open_depth
+    from u6d_bench.evaluation.vsd_inputs import bop19_vsd
+
+    has = data_root is not None or INDEX in (bundle.manifest.get("members") or {})
+    if not has and vsd is None:
+        return None
+    return bop19_vsd(open_depth(bundle, data_root), timings=timings)
+
+
 def tables_of(bundle):
     """The bundle's raw BOP tables, or a U6DError saying how to rebuild it."""
     t = getattr(bundle, "bop", None)
@@ -103,17 +151,7 @@ def tables_of(bundle):
 # ---------------------------------------------------------------------- shared steps
 def _codes(keys: np.ndarray, *others: np.ndarray):
     """Compact codes of integer key rows, shared across several arrays of rows."""
-    arrs = [np.asarray(k, np.int64) for k in (keys, *others)]
-    allk = np.concatenate([a.reshape(len(a), a.shape[1] if a.ndim == 2 else 1) for a in arrs])
-    if len(allk) == 0:
-        return [np.zeros(0, np.int64) for _ in (keys, *others)]
-    _, code = np.unique(allk, axis=0, return_inverse=True)
-    code = code.reshape(-1)
-    out, s = [], 0
-    for k in (keys, *others):
-        out.append(code[s : s + len(k)])
-        s += len(k)
-    return out
+    return key_codes(keys, *others)
 
 
 def _rank_in_group(group: np.ndarray, *sort_keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -422,7 +460,7 @@ def _average_time(results, rows: np.ndarray) -> float:
     if len(rows) == 0 or (t < 0).any():
         return -1.0
     img = np.stack([results.scene_id[rows], results.im_id[rows]], 1)
-    _, first = np.unique(img, axis=0, return_index=True)
+    _, first = key_codes(img, return_index=True)
     return float(np.mean(t[np.sort(first)]))
 
 

@@ -25,8 +25,15 @@ from pathlib import Path
 import numpy as np
 
 from u6d_bench.errors import U6DError
-from u6d_bench.evaluation.match import Candidates, assign, candidates
+from u6d_bench.evaluation.bop import vsd_step as _vsd_callable  # noqa: F401 (old name)
+
+# Candidates, candidates, _call, _proper and pair_errors are re-exported: the old paths.
+from u6d_bench.evaluation.match import Candidates, assign, candidates  # noqa: F401
+from u6d_bench.evaluation.pairs import _call, _proper, join, pair_errors  # noqa: F401
+from u6d_bench.evaluation.pairs import gt_keys as _gt_keys
+from u6d_bench.keys import key_codes
 from u6d_bench.records import ResultTable
+from u6d_bench.results.read import InvalidResultFile
 
 #: Command-line names -> metric registry keys.
 ALIASES = {
@@ -90,100 +97,6 @@ class Evaluation:
     #: Per-GT arrays the bootstrap resamples beyond ``errors`` (BOP19: ``bop19_valid``,
     #: ``bop19_hits_MSSD``/``_MSPD``, the fraction of thresholds matched).
     per_gt: dict = field(default_factory=dict)
-
-
-def _call(key: str, fn, info, R_e, t_e, R_g, t_g, obj, K, continuous_steps):
-    spec = obj.spec
-    if key == "re":
-        return fn(R_e, R_g, spec)
-    if key == "te":
-        return fn(R_e, t_e, R_g, t_g, spec)
-    args = [R_e, t_e, R_g, t_g, obj.points]
-    kw = {}
-    if info.needs_spec:
-        args.append(spec)
-        if key in ("acpd", "mcpd", "iadd") and continuous_steps:
-            kw["continuous_steps"] = continuous_steps
-    if info.needs_K:
-        args.append(K)
-    return fn(*args, **kw)
-
-
-def pair_errors(
-    keys: Sequence[str], bundle, results: ResultTable, pair_est: np.ndarray,
-    pair_gt: np.ndarray, *, continuous_steps: int | None = None,
-    progress: Callable[[int], None] | None = None, timings: dict | None = None,
-) -> tuple[dict[str, np.ndarray], dict[str, dict[int, str]]]:
-    """Each metric's error on each (estimate, GT) pair, batched per object.
-
-    Returns
-    -------
-    errors : dict key -> (P,) float
-        In the metric's unit (m, px or deg); NaN where the metric is not defined.
-    excluded : dict key -> {obj_id: reason}
-    """
-    from u6d_bench.metrics.registry import get_metric
-
-    gt = bundle.gt
-    gt_R = _proper(gt.R)
-    est_R = _proper(results.R)
-    obj = gt.obj_id[pair_gt]
-    out = {k: np.full(len(pair_est), np.nan) for k in keys}
-    excluded: dict[str, dict[int, str]] = {k: {} for k in keys}
-    spent = {k: 0.0 for k in keys}
-    need_K = any(get_metric(k)[0].needs_K for k in keys)
-    K_all = None
-    if need_K and len(pair_est):
-        img = np.stack([bundle.images.scene_id, bundle.images.im_id], 1)
-        code = {(int(a), int(b)): i for i, (a, b) in enumerate(img.tolist())}
-        idx = np.array([code[(int(a), int(b))] for a, b in
-                        zip(gt.scene_id[pair_gt].tolist(), gt.im_id[pair_gt].tolist())])
-        K_all = bundle.images.K[idx]
-    for oid in np.unique(obj):
-        o = bundle.objects[int(oid)]
-        sel = np.flatnonzero(obj == oid)
-        for k in keys:
-            info, fn = get_metric(k)
-            if k in FINITE_ONLY and o.spec.case > 2 and not continuous_steps:
-                excluded[k][int(oid)] = (
-                    f"{display_name(k)} needs a finite symmetry group; object has "
-                    f"{o.spec.group_name} (use IADD, or pass continuous_steps to sample)")
-                continue
-            t0 = time.perf_counter()
-            for s in range(0, len(sel), CHUNK):
-                part = sel[s : s + CHUNK]
-                e, g = pair_est[part], pair_gt[part]
-                try:
-                    vals = _call(k, fn, info, est_R[e], results.t_m[e], gt_R[g],
-                                 gt.t_m[g], o, None if K_all is None else K_all[part],
-                                 continuous_steps)
-                except U6DError as err:
-                    if err.obj is None:
-                        err = U6DError(err.message, obj=f"{int(oid)} ({o.name})",
-                                       hint=err.hint)
-                    raise err from None
-                out[k][part] = np.asarray(vals, dtype=np.float64)
-                if progress is not None:
-                    progress(len(part))
-            spent[k] += time.perf_counter() - t0
-    if timings is not None:
-        timings.update({f"metric {display_name(k)}": v for k, v in spent.items()})
-    return out, excluded
-
-
-def _proper(R: np.ndarray) -> np.ndarray:
-    """Rotations re-orthonormalised where rounding left them slightly off (the metrics
-    refuse non-rotations; LM-O's GT, rounded to 8 digits, is off by up to ~3e-4)."""
-    from u6d_bench.geometry.transforms import orthonormality_error, orthonormalize
-
-    R = np.asarray(R, dtype=np.float64)
-    if len(R) == 0:
-        return R
-    off = orthonormality_error(R) > 1e-9
-    if off.any():
-        R = R.copy()
-        R[off] = orthonormalize(R[off])
-    return R
 
 
 def _unit(key: str) -> str:
@@ -272,14 +185,9 @@ def evaluate(
     keys = list(dict.fromkeys(metric_key(m) for m in names))
     gt = bundle.gt
     G = len(gt)
-    gt_keys = np.stack([gt.scene_id, gt.im_id, gt.obj_id], 1)
-    est_keys = np.stack([results.scene_id, results.im_id, results.obj_id], 1)
-    tiebreak = np.concatenate([results.t_m.reshape(-1, 3), results.R.reshape(-1, 9)], 1)
-    cand_kwargs = dict(gt_keys=gt_keys, est_keys=est_keys, score=results.score,
-                       tiebreak=tiebreak)
     timings: dict[str, float] = {}
     t_start = time.perf_counter()
-    cand: Candidates = candidates(**cand_kwargs)
+    cand = join(_gt_keys(gt), results)
     timings["candidates"] = time.perf_counter() - t_start
     P = len(cand.pair_est)
     total = P * len(keys)
@@ -326,12 +234,10 @@ def evaluate(
     n_kept = len(cand.kept)
     extra_mask = cand.extra
     gt_group_size = cand.group_size
-    est_group_has_gt = np.zeros(len(results), dtype=bool)
-    if len(results):
-        from u6d_bench.evaluation.match import group_codes
-
-        _, eg = group_codes(gt_keys, est_keys)
-        est_group_has_gt = gt_group_size[eg] > 0
+    est_group_has_gt = gt_group_size[cand.est_group] > 0
+    # The images with estimates, encoded once for their count and their times.
+    (_, img_first) = key_codes(np.stack([results.scene_id, results.im_id], 1),
+                               return_index=True)
     counts = {
         "gt": G,
         "estimates": len(results),
@@ -341,8 +247,7 @@ def evaluate(
         "extra_beyond_top_n": int((extra_mask & est_group_has_gt).sum()),
         "extra_without_gt": int((extra_mask & ~est_group_has_gt).sum()),
         "images_in_split": len(bundle.images),
-        "images_with_estimates": int(len(np.unique(est_keys[:, :2], axis=0))) if len(
-            results) else 0,
+        "images_with_estimates": len(img_first),
     }
     # Which GT instances got an estimate (the same set for every metric's matching
     # unless several instances share a group; then take the first metric's choice).
@@ -410,8 +315,7 @@ def evaluate(
 
     times = None
     if len(results):
-        img_codes, first = np.unique(est_keys[:, :2], axis=0, return_index=True)
-        t_img = results.time_s[first]
+        t_img = results.time_s[img_first]
         times = float(np.mean(t_img)) if (t_img >= 0).all() else None
 
     m = bundle.manifest
@@ -452,34 +356,17 @@ def evaluate(
     scores["analysis"] = error_analysis(errors, bundle, results, scores)
     per_gt_extra: dict = {}
     if bop19 or bop24:
-        from u6d_bench.evaluation.bop import protocols
+        from u6d_bench.evaluation.bop import protocol_scores
 
-        vsd_fn = _vsd_callable(bundle, vsd, data_root, timings) if bop19 else None
-        scores.update(protocols(bundle, results, bop19=bop19, bop24=bop24, timings=timings,
-                                vsd=vsd_fn))
-        if "bop19" in scores:
-            per_gt_extra["bop19"] = scores["bop19"].pop("_per_gt")
-        if "bop24" in scores:
-            per_gt_extra["bop24"] = scores["bop24"].pop("_per_det")
+        entries, per_gt_extra = protocol_scores(bundle, results, bop19=bop19, bop24=bop24,
+                                                vsd=vsd, data_root=data_root, timings=timings)
+        scores.update(entries)
     from u6d_bench.evaluation.stats import add_statistics
 
     add_statistics(scores, errors)  # recall at 0.1 d, ADD(-S), error statistics
     timings["total"] = time.perf_counter() - t_start
     return Evaluation(errors=errors, scores=scores, aucs=aucs, timings=timings,
                       per_gt=per_gt_extra)
-
-
-def _vsd_callable(bundle, vsd: bool | None, data_root, timings: dict):
-    """BOP19's VSD step, or None when it is skipped (see :func:`evaluate`)."""
-    if vsd is False:
-        return None
-    from u6d_bench.datasets.depth_store import INDEX, open_depth
-    from u6d_bench.evaluation.vsd_inputs import bop19_vsd
-
-    has = data_root is not None or INDEX in (bundle.manifest.get("members") or {})
-    if not has and vsd is None:
-        return None
-    return bop19_vsd(open_depth(bundle, data_root), timings=timings)
 
 
 def sha256_of(path: str | Path) -> str:
@@ -537,12 +424,29 @@ def score_results(
 
 
 def evaluate_file(
-    results_path: str | Path, bundle, *, skip_invalid_rows: bool = False, **options
+    results_path: str | Path, bundle, *, skip_invalid_rows: bool = False,
+    units_ok: bool = True, on_accepted: Callable[[object], None] | None = None, **options
 ) -> Evaluation:
-    """:func:`score_results`, returning the whole :class:`Evaluation`."""
-    import warnings
+    """:func:`score_results`, returning the whole :class:`Evaluation`.
 
-    from u6d_bench.results import validate_file
+    The file is parsed once: validated, then its valid rows scored.
+
+    Parameters
+    ----------
+    units_ok : bool
+        Score a file whose translations look like another unit than mm (a validation
+        warning); False refuses it (``InvalidResultFile`` with ``reason="units"``).
+    on_accepted : callable(ValidationReport), optional
+        Called once the file is accepted, before scoring (``u6d-eval`` says there how
+        many rows it dropped and how many warnings there are).
+
+    Raises
+    ------
+    InvalidResultFile
+        The file is refused; ``.report`` holds every problem found.
+    """
+    from u6d_bench.results import checked_table, validate_file
+    from u6d_bench.results.units import KIND as UNITS_KIND
 
     if isinstance(bundle, (str, Path)):
         from u6d_bench.datasets.bundle import load_bundle
@@ -550,14 +454,17 @@ def evaluate_file(
         bundle = load_bundle(bundle)
     path = Path(results_path)
     report = validate_file(path, bundle=bundle)
-    if not report.ok:
-        from u6d_bench.results import read_results
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            # raises with the first problem unless rows may be dropped
-            read_results(path, bundle=bundle, skip_invalid_rows=skip_invalid_rows)
-    table = report.table
+    # raises with the first problem unless rows may be dropped
+    table = checked_table(report, skip_invalid_rows=skip_invalid_rows, warn=False)
+    units = [w for w in report.warnings if w.kind == UNITS_KIND]
+    if units and not units_ok:
+        raise InvalidResultFile(
+            f"not scored, its translations look like another unit: {units[0].message}",
+            report=report, reason="units", path=path, line=units[0].line,
+            hint=f"{units[0].fix} (every estimate would fail), or score it as it is "
+                 "(--units-ok).")
+    if on_accepted is not None:
+        on_accepted(report)
     info = {
         "path": str(path),
         "sha256": sha256_of(path),
@@ -567,5 +474,4 @@ def evaluate_file(
         "skip_invalid_rows": bool(skip_invalid_rows),
         "warnings": len(report.warnings),
     }
-    ev = evaluate(bundle, table, results_info=info, **options)
-    return ev
+    return evaluate(bundle, table, results_info=info, **options)
