@@ -26,44 +26,25 @@ import numpy as np
 
 from u6d_bench.errors import U6DError
 from u6d_bench.evaluation.match import Candidates, assign, candidates
+
+# The metric catalogue is the one description of every metric; ALIASES, DISPLAY,
+# DEFAULT_METRICS, FINITE_ONLY, metric_key and display_name stay importable from here.
+from u6d_bench.metrics.registry import ALIASES as ALIASES
+from u6d_bench.metrics.registry import DEFAULT_METRICS as DEFAULT_METRICS
+from u6d_bench.metrics.registry import DISPLAY as DISPLAY
+from u6d_bench.metrics.registry import FINITE_ONLY as FINITE_ONLY
+from u6d_bench.metrics.registry import (
+    call_metric,
+    default_metrics,
+    display_name,
+    metric_key,
+)
 from u6d_bench.records import ResultTable
 
-#: Command-line names -> metric registry keys.
-ALIASES = {
-    "ADD": "add", "ADD-S": "add_s", "ADDS": "add_s", "ADI": "add_s", "IADD": "iadd",
-    "ACPD": "acpd", "MCPD": "mcpd", "MSSD": "mssd", "MSPD": "mspd", "RE": "re", "TE": "te",
-}
-DISPLAY = {"add": "ADD", "add_s": "ADD-S", "iadd": "IADD", "acpd": "ACPD", "mcpd": "MCPD",
-           "mssd": "MSSD", "mspd": "MSPD", "re": "RE", "te": "TE"}
-DEFAULT_METRICS = ("ADD", "ADD-S", "IADD", "ACPD")
-#: Metrics defined on finite symmetry sets only (skipped for axes/spheres unless sampled).
-FINITE_ONLY = {"acpd", "mcpd"}
 #: Pairs per metric call: bounds memory (pairs x points x 3 floats) and paces progress.
 CHUNK = 20000
 FORMAT = "u6d-scores"
 FORMAT_VERSION = 1
-
-
-def metric_key(name: str) -> str:
-    """Registry key of a metric given by its command-line or registry name.
-
-    Examples
-    --------
-    >>> from u6d_bench.evaluation.evaluate import metric_key
-    >>> metric_key("ADD-S"), metric_key("adi"), metric_key("iadd")
-    ('add_s', 'add_s', 'iadd')
-    """
-    from u6d_bench.metrics.registry import METRICS
-
-    key = ALIASES.get(name.strip().upper().replace("_", "-"), name.strip().lower())
-    if key not in METRICS:
-        known = ", ".join(list(DISPLAY.values()) + [k for k in METRICS if k not in DISPLAY])
-        raise U6DError(f"unknown metric {name!r}", hint=f"choose from {known}.")
-    return key
-
-
-def display_name(key: str) -> str:
-    return DISPLAY.get(key, key.upper().replace("_", "-"))
 
 
 @dataclass(frozen=True, eq=False)
@@ -93,20 +74,8 @@ class Evaluation:
 
 
 def _call(key: str, fn, info, R_e, t_e, R_g, t_g, obj, K, continuous_steps):
-    spec = obj.spec
-    if key == "re":
-        return fn(R_e, R_g, spec)
-    if key == "te":
-        return fn(R_e, t_e, R_g, t_g, spec)
-    args = [R_e, t_e, R_g, t_g, obj.points]
-    kw = {}
-    if info.needs_spec:
-        args.append(spec)
-        if key in ("acpd", "mcpd", "iadd") and continuous_steps:
-            kw["continuous_steps"] = continuous_steps
-    if info.needs_K:
-        args.append(K)
-    return fn(*args, **kw)
+    return call_metric(info, fn, R_e, t_e, R_g, t_g, obj.points, obj.spec, K,
+                       continuous_steps)
 
 
 def pair_errors(
@@ -144,10 +113,9 @@ def pair_errors(
         sel = np.flatnonzero(obj == oid)
         for k in keys:
             info, fn = get_metric(k)
-            if k in FINITE_ONLY and o.spec.case > 2 and not continuous_steps:
-                excluded[k][int(oid)] = (
-                    f"{display_name(k)} needs a finite symmetry group; object has "
-                    f"{o.spec.group_name} (use IADD, or pass continuous_steps to sample)")
+            why = info.unsupported_reason(o.spec, continuous_steps)
+            if why is not None:
+                excluded[k][int(oid)] = why
                 continue
             t0 = time.perf_counter()
             for s in range(0, len(sel), CHUNK):
@@ -190,6 +158,12 @@ def _unit(key: str) -> str:
     from u6d_bench.metrics.registry import METRICS
 
     return METRICS[key].unit
+
+
+def _has_auc(key: str) -> bool:
+    from u6d_bench.metrics.registry import METRICS
+
+    return METRICS[key].auc is not None
 
 
 def evaluate(
@@ -268,7 +242,7 @@ def evaluate(
     if not (math.isfinite(max_threshold_m) and max_threshold_m > 0):
         raise U6DError(f"max threshold must be a positive number of metres, got "
                        f"{max_threshold_m}")
-    names = list(metrics) if metrics else list(DEFAULT_METRICS)
+    names = list(metrics) if metrics else list(default_metrics())
     keys = list(dict.fromkeys(metric_key(m) for m in names))
     gt = bundle.gt
     G = len(gt)
@@ -388,7 +362,7 @@ def evaluate(
             "median_error": float(np.median(fin)) if len(fin) else None,
             "mean_error_matched": float(np.mean(fin)) if len(fin) else None,
         }
-        if unit == "m":
+        if _has_auc(k):
             if auc == "relative":
                 res = relative_auc(e[use], gt.obj_id[use], thresholds)
             else:

@@ -9,7 +9,13 @@ code, BOP and the YCB-Video toolbox.
 from u6d_bench.metrics.distances import acpd, add, add_s, mcpd
 from u6d_bench.metrics.iadd import iadd
 from u6d_bench.metrics.maximum import mspd, mssd
-from u6d_bench.metrics.registry import METRICS, MetricInfo, get_metric
+from u6d_bench.metrics.registry import (
+    METRICS,
+    MetricInfo,
+    get_metric,
+    register_metric,
+    unregister_metric,
+)
 from u6d_bench.metrics.rotation_translation import re, te
 
 __all__ = [
@@ -24,5 +30,7 @@ __all__ = [
     "mspd",
     "mssd",
     "re",
+    "register_metric",
     "te",
+    "unregister_metric",
 ]
