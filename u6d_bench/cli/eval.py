@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from u6d_bench.cli._common import friendly_errors, version_option
+from u6d_bench.cli._metrics_option import MetricsOption
 from u6d_bench.geometry.jit import missing_numba_hint
 
 #: From this many rows on, `u6d-eval` suggests the compiled kernels when numba is missing.
@@ -26,10 +27,8 @@ def _stem(path: Path) -> str:
 @click.option("--split", help="Registered split to score against (e.g. novel).")
 @click.option("--bundle", type=click.Path(dir_okay=False),
               help="Bundle file to score against (overrides --split).")
-@click.option("--metrics", default="ADD,ADD-S,IADD,ACPD", show_default=True,
-              help="Comma-separated: ADD, ADD-S, IADD, ACPD, MCPD, MSSD, MSPD, RE, TE (or any "
-                   "registry name, e.g. mssd_exact). ACPD/MCPD skip objects without a finite "
-                   "symmetry group.")
+@click.option("--metrics", cls=MetricsOption, show_default=True,
+              help="From the metric catalogue (see u6d_bench.cli._metrics_option).")
 @click.option("--auc", "auc_kind", type=click.Choice(["relative", "absolute"]),
               default="relative", show_default=True,
               help="relative: per-object threshold (0.5 x box diagonal, the paper's); "

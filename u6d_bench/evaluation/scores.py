@@ -425,10 +425,13 @@ class Scores:
         """
         if name in self.metrics:
             return self.metrics[name]
+        from u6d_bench.metrics.registry import METRICS
+
         want = name.strip().upper().replace("_", "-")
         for m in self.metrics.values():
+            info = METRICS.get(m.key)  # its spellings (ADDS, ADI, ...) from the catalogue
             if want in (m.name.upper(), m.key.upper().replace("_", "-")) or (
-                    want in ("ADDS", "ADI") and m.key == "add_s"):
+                    info is not None and want in info.spellings):
                 return m
         raise U6DError(f"metric {name!r} was not evaluated",
                        hint=f"evaluated: {', '.join(self.metrics) or 'none'}; pass "

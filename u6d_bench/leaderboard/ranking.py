@@ -78,7 +78,8 @@ def check_rank_by(rank_by: str, bundle) -> str:
 def columns(split, rows) -> list[tuple[str, str, str]]:
     """``[(key, label, submission column)]`` of a ranking: the AUCs, and the BOP scores
     where the split is ranked by one or a row has it."""
-    out = [(k, scoring.HEADLINE[k][0], COLUMN[k]) for k in scoring.HEADLINE]
+    # a headline metric registered at run time has no submission column to rank by
+    out = [(k, label, COLUMN[k]) for k, (label, _) in scoring.HEADLINE.items() if k in COLUMN]
     for key, (label, _, _, col) in BOP.items():
         if getattr(split, "rank_by", None) == key or any(
                 getattr(s, col, None) is not None for _, s in rows):

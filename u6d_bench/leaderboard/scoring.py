@@ -14,18 +14,39 @@ import math
 import os
 import tempfile
 import zlib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from u6d_bench.errors import U6DError
 
+
+class _Headline(Mapping):
+    """Leaderboard columns: key -> (label, the metric's names in scores.json), read from
+    the metric catalogue on each use (``MetricInfo.leaderboard``), so a metric registered
+    at run time is a headline choice too; today IADD, ADD, ADD-S, ACPD as iadd, add,
+    adds, acpd (keys stored in databases and URLs)."""
+
+    def _build(self) -> dict[str, tuple[str, tuple[str, ...]]]:
+        from u6d_bench.metrics.registry import headline_metrics
+
+        return {k: (i.display, (i.display,)) for k, i in headline_metrics().items()}
+
+    def __getitem__(self, key):
+        return self._build()[key]
+
+    def __iter__(self):
+        return iter(self._build())
+
+    def __len__(self) -> int:
+        return len(self._build())
+
+    def __repr__(self) -> str:
+        return repr(self._build())
+
+
 #: leaderboard columns: key -> (label, the metric's name in scores.json)
-HEADLINE = {
-    "iadd": ("IADD", ("IADD",)),
-    "add": ("ADD", ("ADD",)),
-    "adds": ("ADD-S", ("ADD-S",)),
-    "acpd": ("ACPD", ("ACPD",)),
-}
+HEADLINE: Mapping[str, tuple[str, tuple[str, ...]]] = _Headline()
 CHUNK = 1 << 20
 
 

@@ -300,6 +300,24 @@ def register_metric(info: MetricInfo, function: Callable | None = None, *,
     ------
     U6DError
         The key or a spelling is taken, or nothing says where the function is.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from u6d_bench.metrics import MetricInfo, register_metric, unregister_metric
+    >>> def centroid(R_e, t_e, R_g, t_g, points):  # distance of the moved centroids
+    ...     c = points.mean(axis=0)
+    ...     return np.linalg.norm((R_e - R_g) @ c + (t_e - t_g), axis=1)
+    >>> info = register_metric(MetricInfo(
+    ...     "centroid", "m", False, False, (1, 2, 3, 4), "", "Centroid distance."),
+    ...     centroid)
+    >>> info.display, info.auc, info.function.split(":")[-1]
+    ('CENTROID', 'metres', 'centroid')
+    >>> from u6d_bench.metrics.registry import metric_key
+    >>> metric_key("Centroid")
+    'centroid'
+    >>> unregister_metric("centroid").name
+    'centroid'
     """
     if function is None and ":" not in info.function:
         raise U6DError(f"metric {info.name!r}: no function",
@@ -324,7 +342,22 @@ def register_metric(info: MetricInfo, function: Callable | None = None, *,
 
 
 def unregister_metric(name: str) -> MetricInfo:
-    """Remove a metric from the catalogue (the inverse of :func:`register_metric`)."""
+    """Remove a metric from the catalogue (the inverse of :func:`register_metric`).
+
+    Returns
+    -------
+    MetricInfo
+        The removed entry.
+
+    Examples
+    --------
+    >>> from u6d_bench.metrics import METRICS, register_metric, unregister_metric
+    >>> from dataclasses import replace
+    >>> _ = register_metric(replace(METRICS["add"], name="add_copy", display="ADD-COPY",
+    ...                             default=False, leaderboard=None))
+    >>> "add_copy" in METRICS, unregister_metric("add_copy").display, "add_copy" in METRICS
+    (True, 'ADD-COPY', False)
+    """
     if name not in METRICS:
         raise U6DError(f"unknown metric {name!r}")
     _FUNCTIONS.pop(name, None)
@@ -432,7 +465,7 @@ def call_metric(info: MetricInfo, fn: Callable, R_e, t_e, R_g, t_g, points, spec
 
 def catalogue_markdown() -> str:
     """The catalogue as the Markdown table in ``docs/metrics.md`` (between the
-    ``generated:metric-catalogue`` markers; ``python -m u6d_bench.metrics.registry``
+    ``generated:metric-catalogue`` markers; ``benchmarks/make_metric_table.py``
     rewrites it)."""
     def cases(i: MetricInfo) -> str:
         exact = ", ".join(str(c) for c in i.cases)
@@ -458,18 +491,11 @@ END = "<!-- END generated:metric-catalogue -->"
 
 
 def replace_docs_table(doc: str, table: str | None = None) -> str:
-    """``doc`` (the text of docs/metrics.md) with the generated block replaced."""
+    """``doc`` (the text of docs/metrics.md) with the generated block replaced by
+    ``table`` (default: :func:`catalogue_markdown`)."""
     head, sep, rest = doc.partition(BEGIN)
     _, sep2, tail = rest.partition(END)
     if not sep or not sep2:
         raise U6DError(f"the docs have no {BEGIN} ... {END} block")
     return f"{head}{BEGIN}\n{catalogue_markdown() if table is None else table}\n{END}{tail}"
 
-
-if __name__ == "__main__":  # python -m u6d_bench.metrics.registry [docs/metrics.md]
-    import sys
-    from pathlib import Path
-
-    path = Path(sys.argv[1] if len(sys.argv) > 1 else "docs/metrics.md")
-    path.write_text(replace_docs_table(path.read_text(encoding="utf-8")), encoding="utf-8")
-    print(f"wrote the metric catalogue table into {path}")

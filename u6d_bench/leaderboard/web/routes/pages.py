@@ -102,6 +102,8 @@ def submission_page(request: Request, sub_id: IdParam, session: DB, viewer: WebV
         "labels": {k: scoring.HEADLINE[k][0] for k in scoring.HEADLINE},
         "means": {k: scoring.mean_per_object_auc(scoring.metric_entry(scores, k))
                   for k in keys},
+        # of a headline metric without a submission column (registered at run time)
+        "pooled": {k: scoring.pooled_auc(scoring.metric_entry(scores, k)) for k in keys},
         "per_object": sorted(per.items()), "rank": rank, "own": team == s.team_id,
         "n_ranked": n_ranked, "rank_per_method": per_method,
         "warnings": json.loads(s.warnings_json or "[]")[:50],
