@@ -32,45 +32,24 @@ from u6d_bench.evaluation.match import Candidates, assign, candidates  # noqa: F
 from u6d_bench.evaluation.pairs import _call, _proper, join, pair_errors  # noqa: F401
 from u6d_bench.evaluation.pairs import gt_keys as _gt_keys
 from u6d_bench.keys import key_codes
+# The metric catalogue is the one description of every metric; ALIASES, DISPLAY,
+# DEFAULT_METRICS, FINITE_ONLY, metric_key and display_name stay importable from here.
+from u6d_bench.metrics.registry import ALIASES as ALIASES
+from u6d_bench.metrics.registry import DEFAULT_METRICS as DEFAULT_METRICS
+from u6d_bench.metrics.registry import DISPLAY as DISPLAY
+from u6d_bench.metrics.registry import FINITE_ONLY as FINITE_ONLY
+from u6d_bench.metrics.registry import (
+    default_metrics,
+    display_name,
+    metric_key,
+)
 from u6d_bench.records import ResultTable
 from u6d_bench.results.read import InvalidResultFile
 
-#: Command-line names -> metric registry keys.
-ALIASES = {
-    "ADD": "add", "ADD-S": "add_s", "ADDS": "add_s", "ADI": "add_s", "IADD": "iadd",
-    "ACPD": "acpd", "MCPD": "mcpd", "MSSD": "mssd", "MSPD": "mspd", "RE": "re", "TE": "te",
-}
-DISPLAY = {"add": "ADD", "add_s": "ADD-S", "iadd": "IADD", "acpd": "ACPD", "mcpd": "MCPD",
-           "mssd": "MSSD", "mspd": "MSPD", "re": "RE", "te": "TE"}
-DEFAULT_METRICS = ("ADD", "ADD-S", "IADD", "ACPD")
-#: Metrics defined on finite symmetry sets only (skipped for axes/spheres unless sampled).
-FINITE_ONLY = {"acpd", "mcpd"}
 #: Pairs per metric call: bounds memory (pairs x points x 3 floats) and paces progress.
 CHUNK = 20000
 FORMAT = "u6d-scores"
 FORMAT_VERSION = 1
-
-
-def metric_key(name: str) -> str:
-    """Registry key of a metric given by its command-line or registry name.
-
-    Examples
-    --------
-    >>> from u6d_bench.evaluation.evaluate import metric_key
-    >>> metric_key("ADD-S"), metric_key("adi"), metric_key("iadd")
-    ('add_s', 'add_s', 'iadd')
-    """
-    from u6d_bench.metrics.registry import METRICS
-
-    key = ALIASES.get(name.strip().upper().replace("_", "-"), name.strip().lower())
-    if key not in METRICS:
-        known = ", ".join(list(DISPLAY.values()) + [k for k in METRICS if k not in DISPLAY])
-        raise U6DError(f"unknown metric {name!r}", hint=f"choose from {known}.")
-    return key
-
-
-def display_name(key: str) -> str:
-    return DISPLAY.get(key, key.upper().replace("_", "-"))
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,6 +82,12 @@ def _unit(key: str) -> str:
     from u6d_bench.metrics.registry import METRICS
 
     return METRICS[key].unit
+
+
+def _has_auc(key: str) -> bool:
+    from u6d_bench.metrics.registry import METRICS
+
+    return METRICS[key].auc is not None
 
 
 def evaluate(
@@ -181,7 +166,7 @@ def evaluate(
     if not (math.isfinite(max_threshold_m) and max_threshold_m > 0):
         raise U6DError(f"max threshold must be a positive number of metres, got "
                        f"{max_threshold_m}")
-    names = list(metrics) if metrics else list(DEFAULT_METRICS)
+    names = list(metrics) if metrics else list(default_metrics())
     keys = list(dict.fromkeys(metric_key(m) for m in names))
     gt = bundle.gt
     G = len(gt)
@@ -293,7 +278,7 @@ def evaluate(
             "median_error": float(np.median(fin)) if len(fin) else None,
             "mean_error_matched": float(np.mean(fin)) if len(fin) else None,
         }
-        if unit == "m":
+        if _has_auc(k):
             if auc == "relative":
                 res = relative_auc(e[use], gt.obj_id[use], thresholds)
             else:

@@ -79,20 +79,10 @@ def _image_rows(images, scene_id: np.ndarray, im_id: np.ndarray) -> np.ndarray:
 
 
 def _call(key: str, fn, info, R_e, t_e, R_g, t_g, obj, K, continuous_steps):
-    spec = obj.spec
-    if key == "re":
-        return fn(R_e, R_g, spec)
-    if key == "te":
-        return fn(R_e, t_e, R_g, t_g, spec)
-    args = [R_e, t_e, R_g, t_g, obj.points]
-    kw = {}
-    if info.needs_spec:
-        args.append(spec)
-        if key in ("acpd", "mcpd", "iadd") and continuous_steps:
-            kw["continuous_steps"] = continuous_steps
-    if info.needs_K:
-        args.append(K)
-    return fn(*args, **kw)
+    from u6d_bench.metrics.registry import call_metric
+
+    return call_metric(info, fn, R_e, t_e, R_g, t_g, obj.points, obj.spec, K,
+                       continuous_steps)
 
 
 def pair_errors(
@@ -108,10 +98,10 @@ def pair_errors(
         In the metric's unit (m, px or deg); NaN where the metric is not defined.
     excluded : dict key -> {obj_id: reason}
     """
-    # The metric names live in evaluate.py (imported here, not at the top: evaluate.py
-    # imports this module).
-    from u6d_bench.evaluation.evaluate import CHUNK, FINITE_ONLY, display_name
-    from u6d_bench.metrics.registry import get_metric
+    # CHUNK lives in evaluate.py (imported here, not at the top: evaluate.py imports this
+    # module).
+    from u6d_bench.evaluation.evaluate import CHUNK
+    from u6d_bench.metrics.registry import display_name, get_metric
 
     gt = bundle.gt
     gt_R = _proper(gt.R)
@@ -130,10 +120,9 @@ def pair_errors(
         sel = np.flatnonzero(obj == oid)
         for k in keys:
             info, fn = get_metric(k)
-            if k in FINITE_ONLY and o.spec.case > 2 and not continuous_steps:
-                excluded[k][int(oid)] = (
-                    f"{display_name(k)} needs a finite symmetry group; object has "
-                    f"{o.spec.group_name} (use IADD, or pass continuous_steps to sample)")
+            why = info.unsupported_reason(o.spec, continuous_steps)
+            if why is not None:
+                excluded[k][int(oid)] = why
                 continue
             t0 = time.perf_counter()
             for s in range(0, len(sel), CHUNK):
