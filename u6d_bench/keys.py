@@ -106,10 +106,12 @@ def key_codes(*keys, return_index: bool = False):
     packed = pack_keys(*arrs)
     if packed is not None:
         flat = np.concatenate(packed) if len(packed) > 1 else packed[0]
-        res = np.unique(flat, return_index=return_index, return_inverse=True)
+        # return_index is a run-time bool; numpy's overloads want a Literal
+        res = np.unique(flat, return_index=return_index, return_inverse=True)  # type: ignore[call-overload]
     else:
         both = np.concatenate(arrs) if len(arrs) > 1 else arrs[0]
-        res = np.unique(both, axis=0, return_index=return_index, return_inverse=True)
+        res = np.unique(both, axis=0, return_index=return_index,  # type: ignore[call-overload]
+                        return_inverse=True)
     code = np.asarray(res[-1], dtype=np.int64).reshape(-1)
     out, s = [], 0
     for k in n:

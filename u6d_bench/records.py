@@ -244,6 +244,7 @@ class Manifest(Mapping):
     source_root: str | None = None
     content: dict = field(default_factory=dict, repr=False)
     provenance: dict = field(default_factory=dict, repr=False)
+    _flat: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         flat = {**self.provenance, **self.content}

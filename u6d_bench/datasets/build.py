@@ -27,7 +27,7 @@ from u6d_bench.datasets.store import default_data_dir
 from u6d_bench.errors import U6DError, U6DWarning
 from u6d_bench.geometry.mesh import box_diagonal, diameter, sample_surface
 from u6d_bench.records import Bundle, GTTable, ImageTable, ObjectModel
-from u6d_bench.symmetry.spec import SymmetrySpec
+from u6d_bench.symmetry.spec import SymmetryCase, SymmetrySpec
 
 _SPEC_FILE_RE = re.compile(r"^(\d+)(?:_.*)?\.ya?ml$")
 #: plausible model sizes (diameter, m) and camera distances per object size
@@ -191,7 +191,7 @@ def evaluation_object(
                 hint="add a mesh (textured_simple.obj), or build with --vertices.",
             )
         try:
-            if spec.case == 4:
+            if spec.case == SymmetryCase.SPHERE:
                 # A sphere-symmetric surface is also symmetric under the point reflection
                 # through its centre; pairing each sample with its reflection puts the
                 # centroid exactly on the centre, the condition under which IADD's
@@ -203,7 +203,7 @@ def evaluation_object(
         except U6DError as e:
             raise U6DError(e.message, path=obj.mesh_path, obj=obj.obj_id) from None
     d = diameter(v)
-    if f is not None and spec.case > 1 and check_spec:
+    if f is not None and spec.case > SymmetryCase.NONE and check_spec:
         worst, noise = spec_residual(
             v, f, pts if not use_vertices else sample_surface(v, f, n_points, seed=seed), spec, seed
         )
@@ -253,12 +253,12 @@ def spec_elements_for_check(spec: SymmetrySpec, max_elements: int = 8):
     """A few elements of ``spec`` (identity excluded) to test against the geometry."""
     from u6d_bench.geometry.transforms import random_rotations, rotation_about_line
 
-    if spec.case == 4:
+    if spec.case == SymmetryCase.SPHERE:
         R = random_rotations(4, 0)
         c = spec.sphere_center
         return R, c - R @ c
     R, t = spec.R[1:], spec.t[1:]
-    if spec.case == 3:
+    if spec.case == SymmetryCase.AXIS:
         ang = np.radians([50.0, 137.0, 180.0, 251.0])
         Ra, ta = rotation_about_line(spec.axis, spec.axis_point, ang)
         R, t = np.concatenate([Ra, R]), np.concatenate([ta, t])
@@ -276,7 +276,7 @@ def spec_residual(
     """
     from scipy.spatial import cKDTree
 
-    if spec.case == 1:
+    if spec.case == SymmetryCase.NONE:
         return 0.0, 0.0
     other = sample_surface(vertices, faces, len(points), seed=seed + 1)
     tree = cKDTree(points)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from u6d_bench.datasets.visibility import VISIBILITY_BINS
+from u6d_bench.symmetry.spec import SymmetryCase
 
 #: Distance bins: this many equal-count bins of the GT's distances (edges rounded to cm),
 #: so they depend on the split only and compare across result files.
@@ -39,7 +40,7 @@ def _bin_auc(kind: str, e, obj, thresholds, max_threshold_m) -> float | None:
 def _add_or_adds(errors, bundle, results, matched) -> np.ndarray | None:
     """ADD for objects without symmetry, ADD-S for symmetric ones (metres, inf = missing)."""
     sym = _per_object(errors["obj_id"].to_numpy(), bundle,
-                      lambda o: o.spec.case > 1).astype(bool)
+                      lambda o: o.spec.case > SymmetryCase.NONE).astype(bool)
     cols = {}
     for key in ("add", "add_s"):
         if f"{key}_m" in errors:

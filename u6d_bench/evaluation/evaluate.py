@@ -32,6 +32,7 @@ from u6d_bench.evaluation.match import Candidates, assign, candidates  # noqa: F
 from u6d_bench.evaluation.pairs import _call, _proper, join, pair_errors  # noqa: F401
 from u6d_bench.evaluation.pairs import gt_keys as _gt_keys
 from u6d_bench.keys import key_codes
+
 # The metric catalogue is the one description of every metric; ALIASES, DISPLAY,
 # DEFAULT_METRICS, FINITE_ONLY, metric_key and display_name stay importable from here.
 from u6d_bench.metrics.registry import ALIASES as ALIASES

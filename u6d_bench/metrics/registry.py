@@ -430,7 +430,7 @@ def headline_metrics() -> dict[str, MetricInfo]:
     column order (IADD, ADD, ADD-S, ACPD, then any registered)."""
     heads = [i for i in METRICS.values() if i.leaderboard]
     heads.sort(key=lambda i: i.leaderboard_order)  # stable: ties keep catalogue order
-    return {i.leaderboard: i for i in heads}
+    return {i.leaderboard: i for i in heads if i.leaderboard}
 
 
 def call_metric(info: MetricInfo, fn: Callable, R_e, t_e, R_g, t_g, points, spec=None,

@@ -32,7 +32,7 @@ from u6d_bench.baselines.cor3d._torch import require_torch
 from u6d_bench.baselines.cor3d.cloud import VoxelCloud, colours_at, voxelize
 from u6d_bench.baselines.cor3d.network import Cor3DNet
 from u6d_bench.baselines.cor3d.segment import segment_from_heatmap
-from u6d_bench.symmetry.spec import SymmetrySpec
+from u6d_bench.symmetry.spec import SymmetryCase, SymmetrySpec
 
 torch = require_torch()
 
@@ -159,7 +159,8 @@ class Cor3DPredictor:
             keep = np.argsort(-conf, kind="stable")[: o.min_matches]
         src = obj.cloud.xyz[oi[keep]]
         dst = scene.cloud.xyz[si[keep]]
-        order = 1 if obj.spec.case == 1 else min(_group_order(obj.spec), o.sym_iter_cap)
+        order = (1 if obj.spec.case == SymmetryCase.NONE
+                 else min(_group_order(obj.spec), o.sym_iter_cap))
         res = prosac(
             src,
             dst,
@@ -187,4 +188,4 @@ class Cor3DPredictor:
 
 
 def _group_order(spec: SymmetrySpec) -> int:
-    return len(spec.R) if spec.case == 2 else 1_000_000
+    return len(spec.R) if spec.case == SymmetryCase.FINITE else 1_000_000

@@ -14,7 +14,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from u6d_bench.geometry.transforms import random_rotations
-from u6d_bench.symmetry.spec import SymmetrySpec
+from u6d_bench.symmetry.spec import SymmetryCase, SymmetrySpec
 
 #: Samples per continuous axis for the orbit of a point (10 degrees: 9 mm at 5 cm radius).
 CONTINUOUS_STEPS = 36
@@ -28,7 +28,7 @@ def symmetry_elements(spec: SymmetrySpec, continuous_steps: int = CONTINUOUS_STE
     Identity first. A continuous axis is sampled every 360/``continuous_steps`` degrees;
     a sphere by random rotations about its centre (fixed seed).
     """
-    if spec.case == 4:
+    if spec.case == SymmetryCase.SPHERE:
         R = np.concatenate([np.eye(3)[None], random_rotations(SPHERE_SAMPLES - 1, 0)])
         c = np.asarray(spec.sphere_center, dtype=np.float64)
         return R, c - R @ c

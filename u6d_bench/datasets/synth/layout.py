@@ -17,6 +17,7 @@ import numpy as np
 from u6d_bench.datasets.synth.objects import SynthObject, get_object
 from u6d_bench.errors import U6DError
 from u6d_bench.geometry.transforms import random_rotations, rotation_about_axis
+from u6d_bench.symmetry.spec import SymmetryCase
 
 #: Ignore stable poses less likely than this (balanced on a tiny hull facet).
 MIN_POSE_PROBABILITY = 0.01
@@ -60,7 +61,7 @@ def stable_poses(obj_id: int) -> tuple[np.ndarray, np.ndarray]:
     import trimesh
 
     obj = get_object(obj_id)
-    if obj.spec.case == 4:
+    if obj.spec.case == SymmetryCase.SPHERE:
         n = 64
         T = np.tile(np.eye(4), (n, 1, 1))
         T[:, :3, :3] = random_rotations(n, np.random.default_rng(obj_id))

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from u6d_bench.symmetry.spec import SymmetrySpec
+from u6d_bench.symmetry.spec import SymmetryCase, SymmetrySpec
 
 KINDS = ("uniform", "stripes", "checker", "noise", "label")
 #: A fixed generic direction that picks the canonical image of a point.
@@ -59,7 +59,7 @@ def texture_for(obj_id: int, color: np.ndarray, spec: SymmetrySpec) -> Texture:
     which keeps them invariant; other objects get a random direction.
     """
     rng = np.random.default_rng([17, int(obj_id)])
-    kind = "uniform" if spec.case == 4 else KINDS[int(obj_id) % len(KINDS)]
+    kind = "uniform" if spec.case == SymmetryCase.SPHERE else KINDS[int(obj_id) % len(KINDS)]
     base = np.asarray(color, dtype=np.float64)
     # A contrasting accent: the complementary colour, darkened or lightened.
     accent = np.clip(1.0 - base, 0.0, 1.0) * rng.uniform(0.55, 0.9)
@@ -86,7 +86,7 @@ def canonical_points(spec: SymmetrySpec, p: np.ndarray) -> np.ndarray:
         Equal for any two points that a symmetry maps onto each other.
     """
     p = np.asarray(p, dtype=np.float64)
-    if spec.case == 4:
+    if spec.case == SymmetryCase.SPHERE:
         return np.zeros_like(p)
     if spec.axis is None:
         return _finite_canonical(spec.R, spec.t, p)

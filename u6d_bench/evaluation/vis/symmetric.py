@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from u6d_bench.geometry.transforms import compose, rotation_about_line
-from u6d_bench.symmetry.spec import SymmetrySpec
+from u6d_bench.symmetry.spec import SymmetryCase, SymmetrySpec
 
 
 def _mean_dist(R_e, t_e, R_g, t_g, pts) -> np.ndarray:
@@ -47,14 +47,14 @@ def iadd_symmetry(R_e, t_e, R_g, t_g, points, spec: SymmetrySpec):
     pts = np.asarray(points, dtype=np.float64)
     B = len(R_e)
     case = spec.case
-    if case == 1:
+    if case == SymmetryCase.NONE:
         return np.repeat(np.eye(3)[None], B, 0), np.zeros((B, 3))
-    if case == 2:
+    if case == SymmetryCase.FINITE:
         Rg, tg = compose(R_g[:, None], t_g[:, None], spec.R[None], spec.t[None])  # (B, K)
         d = _mean_dist(R_e[:, None], t_e[:, None], Rg, tg, pts)
         k = np.argmin(d, axis=1)
         return spec.R[k].copy(), spec.t[k].copy()
-    if case == 4:
+    if case == SymmetryCase.SPHERE:
         c = np.asarray(spec.sphere_center, dtype=np.float64)
         R_S = np.swapaxes(R_g, 1, 2) @ R_e  # R_g R_S = R_e
         t_S = c - R_S @ c  # rotation about the centre
