@@ -49,14 +49,70 @@ class Placement:
     center: np.ndarray
 
 
+#: Decimals to which pose probabilities are compared: equal faces (a box's, an extrusion's
+#: front and back) come out of trimesh equal only up to rounding, in an order that the
+#: CPU's floating point decides.
+PROBABILITY_DECIMALS = 9
+
+
+def canonical_stable_poses(
+    T: np.ndarray, p: np.ndarray, vertices: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Stable poses in an order and form that do not depend on floating-point noise.
+
+    trimesh returns tied poses (equally likely resting faces) in an order, and each pose
+    with a turn about the vertical, that rounding decides; scenes drawn from them then
+    differ between machines for the same seed. Here each pose is turned about z so that
+    the first model axis (x, else y) with a horizontal image points along world +x, moved
+    so that the model origin is above the world origin and the lowest vertex touches
+    z = 0, and the poses are sorted by probability (rounded to
+    :data:`PROBABILITY_DECIMALS`), ties by the model-frame direction that points down.
+
+    Parameters
+    ----------
+    T : (n, 4, 4) float
+        Resting transforms model -> world (any order, any turn about z).
+    p : (n,) float
+        Their probabilities.
+    vertices : (V, 3) float
+        The mesh's vertices, metres (to rest the lowest exactly on the plane).
+
+    Returns
+    -------
+    T : (n, 4, 4) float
+    p : (n,) float
+        Rounded, in the new order (not renormalised).
+    """
+    T = np.array(T, dtype=np.float64, copy=True).reshape(-1, 4, 4)
+    p = np.round(np.asarray(p, dtype=np.float64), PROBABILITY_DECIMALS)
+    R = T[:, :3, :3]
+    # world images of the model's x and y axes: columns 0 and 1 of R
+    img_x, img_y = R[:, :2, 0], R[:, :2, 1]
+    use_x = np.linalg.norm(img_x, axis=1) > 1e-3
+    ref = np.where(use_x[:, None], img_x, img_y)
+    yaw = np.arctan2(ref[:, 1], ref[:, 0])
+    c, s_ = np.cos(-yaw), np.sin(-yaw)
+    Rz = np.zeros((len(T), 3, 3))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s_, s_, c, 1.0
+    R = Rz @ R
+    T[:, :3, :3] = R
+    z = np.einsum("nij,vj->nvi", R, np.asarray(vertices, dtype=np.float64))[..., 2]
+    T[:, :3, 3] = 0.0
+    T[:, 2, 3] = -z.min(axis=1)
+    down = np.round(-R[:, 2, :], 4)  # model-frame direction of world -z
+    order = np.lexsort((down[:, 2], down[:, 1], down[:, 0], -p))
+    return T[order], p[order]
+
+
 @cache
 def stable_poses(obj_id: int) -> tuple[np.ndarray, np.ndarray]:
     """Stable resting transforms (n, 4, 4) on z = 0 and their probabilities (n,).
 
-    Deterministic (no centre-of-mass sampling); poses below
-    :data:`MIN_POSE_PROBABILITY` are dropped and the rest renormalised. A ball (a
-    spherical symmetry) rests in any orientation: 64 fixed uniform rotations, equally
-    likely (its tessellation's facets are not meant as resting faces).
+    Deterministic (no centre-of-mass sampling) and the same on every machine (see
+    :func:`canonical_stable_poses`); poses below :data:`MIN_POSE_PROBABILITY` are dropped
+    and the rest renormalised. A ball (a spherical symmetry) rests in any orientation:
+    64 fixed uniform rotations, equally likely (its tessellation's facets are not meant
+    as resting faces).
     """
     import trimesh
 
@@ -66,17 +122,16 @@ def stable_poses(obj_id: int) -> tuple[np.ndarray, np.ndarray]:
         T = np.tile(np.eye(4), (n, 1, 1))
         T[:, :3, :3] = random_rotations(n, np.random.default_rng(obj_id))
         p = np.full(n, 1.0 / n)
+        # Rest exactly on the plane.
+        z = np.einsum("nij,vj->nvi", T[:, :3, :3], obj.mesh.vertices)[..., 2]
+        T[:, 2, 3] = -z.min(axis=1)
     else:
         T, p = trimesh.poses.compute_stable_poses(obj.mesh, n_samples=1, sigma=0.0)
-        T, p = np.asarray(T), np.asarray(p, dtype=np.float64)
+        T, p = canonical_stable_poses(np.asarray(T), np.asarray(p), obj.mesh.vertices)
     keep = p >= MIN_POSE_PROBABILITY
     if not keep.any():
         keep = p >= p.max()
     T, p = T[keep], p[keep]
-    # Rest exactly on the plane (trimesh's transform can leave a 1e-17 gap).
-    for i in range(len(T)):
-        z = obj.mesh.vertices @ T[i, :3, :3].T + T[i, :3, 3]
-        T[i, 2, 3] -= z[:, 2].min()
     return T, p / p.sum()
 
 
