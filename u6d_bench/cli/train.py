@@ -58,6 +58,16 @@ def _widths(text: str) -> tuple[int, ...]:
               help="Positive pairs per sample.")
 @click.option("--k2", type=click.IntRange(min=0), default=600, show_default=True,
               help="Negative pairs per sample.")
+@click.option("--crop-shift", "crop_shift_m", type=click.FloatRange(min=0), default=0.05,
+              show_default=True, help="The crop's centre moves from the object's origin by up "
+              "to this much per axis, metres.")
+@click.option("--seg-other-weight", type=click.FloatRange(min=0), default=1.0,
+              show_default=True, help="L_seg weight of voxels showing other objects (hard "
+              "negatives; not in the paper; needs instance masks).")
+@click.option("--seg-pos-weight", type=click.FloatRange(min=0), default=1.0,
+              show_default=True, help="L_seg weight of the target's voxels (not in the paper).")
+@click.option("--no-xyz", is_flag=True, help="Positions not fed as inputs (zeros; not in the "
+              "paper; also applies to an --init model).")
 @click.option("--max-frames", type=click.IntRange(min=1), help="Read at most N frames.")
 @click.option("--max-minutes", type=float, help="Stop (and save) after this much training.")
 @click.option("--checkpoint-every", type=click.IntRange(min=1), default=100, show_default=True,
@@ -74,8 +84,9 @@ def _widths(text: str) -> tuple[int, ...]:
 @click.option("--progress/--no-progress", default=True, help="Progress bar on stderr.")
 @friendly_errors
 def main(method, data, more_data, output, steps, batch_size, lr, lam, seed, voxel_m, widths,
-         feat_dim, head_hidden, head_blocks, no_rgb, crop_m, k1, k2, max_frames, max_minutes,
-         checkpoint_every, resume, init, device, threads, progress):
+         feat_dim, head_hidden, head_blocks, no_rgb, crop_m, crop_shift_m, seg_other_weight,
+         seg_pos_weight, no_xyz, k1, k2, max_frames, max_minutes, checkpoint_every, resume,
+         init, device, threads, progress):
     """Train 3DCor and write its checkpoint (used by u6d-predict -O weights=PATH).
 
     \b
@@ -95,7 +106,8 @@ def main(method, data, more_data, output, steps, batch_size, lr, lam, seed, voxe
     if not roots:
         raise U6DError("no training data", hint="give --data DIR [DIR ...]")
     config = Cor3DConfig(widths=_widths(widths), feat_dim=feat_dim, head_hidden=head_hidden,
-                         head_blocks=head_blocks, voxel_m=voxel_m, use_rgb=not no_rgb)
+                         head_blocks=head_blocks, voxel_m=voxel_m, use_rgb=not no_rgb,
+                         xyz_input=not no_xyz)
     if resume or init:  # the data are read at the resumed / initial model's voxel size
         from pathlib import Path
 
@@ -116,7 +128,9 @@ def main(method, data, more_data, output, steps, batch_size, lr, lam, seed, voxe
         steps=steps, batch_size=batch_size, lr=lr, lam=lam, seed=seed,
         checkpoint_every=checkpoint_every,
         max_minutes=float("inf") if max_minutes is None else max_minutes, device=device,
-        samples=SampleOptions(voxel_m=voxel_m, crop_m=crop_m, k1=k1, k2=k2),
+        samples=SampleOptions(voxel_m=voxel_m, crop_m=crop_m, k1=k1, k2=k2,
+                              crop_shift_m=crop_shift_m),
+        seg_other_weight=seg_other_weight, seg_pos_weight=seg_pos_weight,
     )
     meta = {
         "command": " ".join(["u6d-train"] + sys.argv[1:]),
@@ -139,7 +153,8 @@ def main(method, data, more_data, output, steps, batch_size, lr, lam, seed, voxe
 
     try:
         res = train(frames, objects, output, config=config, options=options, resume=resume,
-                    meta=meta, progress=report, init=init if not resume else None)
+                    meta=meta, progress=report, init=init if not resume else None,
+                    xyz_input=False if no_xyz else None)
     finally:
         if bar is not None:
             bar.__exit__(None, None, None)

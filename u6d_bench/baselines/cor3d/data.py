@@ -80,6 +80,8 @@ class Sample:
     scene_idx: np.ndarray  # (P,) int64
     pair_label: np.ndarray  # (P,) float32
     obj_id: int
+    #: (Vs,) float32 0/1: the voxel shows another object of the frame (None: no masks)
+    other: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -98,6 +100,9 @@ class SampleOptions:
     min_visible: int = 20
     augment: bool = True
     colour_jitter: float = 0.1
+    #: the crop's centre is shifted from the object's origin by up to this much per axis
+    #: (so that the target is not always at the centre of the cloud)
+    crop_shift_m: float = 0.05
 
 
 def _rot_z(angle: float) -> np.ndarray:
@@ -129,7 +134,7 @@ def make_sample(
     obj = objects[obj_id]
     o = options
     # crop: a ball around the object's origin, shifted a little so it is not always centred
-    centre = t + (rng.uniform(-0.05, 0.05, 3) if o.augment else 0.0)
+    centre = t + (rng.uniform(-o.crop_shift_m, o.crop_shift_m, 3) if o.augment else 0.0)
     keep = np.einsum("ni,ni->n", frame.xyz - centre, frame.xyz - centre) < o.crop_m**2
     xyz = frame.xyz[keep].astype(np.float64)
     rgb = None if frame.rgb is None else frame.rgb[keep].astype(np.float64)
@@ -151,8 +156,13 @@ def make_sample(
             scene.inverse, minlength=len(scene)
         )
         seg = seg > 0.5
+        theirs = ((frame.instance[keep] >= 0) & (frame.instance[keep] != k)).astype(np.float64)
+        other = (np.bincount(scene.inverse, theirs, len(scene)) / np.bincount(
+            scene.inverse, minlength=len(scene)
+        ) > 0.5).astype(np.float32)
     else:
         seg = object_labels(scene_model, obj.xyz, o.label_tol_m)
+        other = None
     if seg.sum() < o.min_visible:
         return None
     tree = cKDTree(obj_model)
@@ -168,7 +178,7 @@ def make_sample(
         neg_m=o.neg_m,
         tree=tree,
     )
-    return Sample(scene, cloud, seg.astype(np.float32), oi, si, lab, int(obj_id))
+    return Sample(scene, cloud, seg.astype(np.float32), oi, si, lab, int(obj_id), other)
 
 
 def draw_samples(

@@ -9,7 +9,8 @@
 - OSCN: a residual MLP on [object voxel feature || scene voxel feature] -> one logit per pair
   (do they correspond?).
 
-Input per voxel: XYZ relative to the cloud's centroid (decimetres) and RGB in [-0.5, 0.5].
+Input per voxel: XYZ relative to the cloud's centroid (decimetres; zeros with
+``xyz_input=False``) and RGB in [-0.5, 0.5].
 """
 
 from __future__ import annotations
@@ -50,6 +51,11 @@ class Cor3DConfig:
         Voxel size of the input clouds, metres (the paper: 0.002).
     use_rgb : bool
         Feed RGB (else zeros in its place).
+    xyz_input : bool
+        Feed each voxel's position relative to the cloud's centroid (else zeros in its
+        place: the features then depend on the local geometry and colour only). Not in the
+        paper; False removes a shortcut of crop-trained models (the target sits near the
+        crop's centre in training, anywhere in the frame at inference).
     """
 
     widths: tuple[int, ...] = (16, 32, 64, 64)
@@ -58,6 +64,7 @@ class Cor3DConfig:
     head_blocks: int = 2
     voxel_m: float = 0.005
     use_rgb: bool = True
+    xyz_input: bool = True
 
     @classmethod
     def from_dict(cls, d: dict) -> Cor3DConfig:
@@ -201,6 +208,8 @@ class Cor3DNet(nn.Module):
         """
         xyz = cloud.xyz
         centred = (xyz - xyz.mean(axis=0)) * 10.0 if len(xyz) else xyz
+        if not self.config.xyz_input:
+            centred = np.zeros_like(xyz)
         if cloud.rgb is None or not self.config.use_rgb:
             col = np.zeros_like(xyz)
         else:

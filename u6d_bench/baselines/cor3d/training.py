@@ -5,6 +5,12 @@ L_seg over every scene voxel (SPN), L_cor over the k1 positive and k2 negative p
 (OSCN). The paper's text puts ``lam = 0.6`` on the matching term; the authors' released
 code weights segmentation 0.6 and matching 0.4. ``lam`` is an option; 0.6 (the paper's
 text) is the default.
+
+Not in the paper (options, off by default): ``seg_other_weight`` weights the scene voxels
+that show *another* object of the frame (hard negatives: in a pile the table is easy, the
+neighbours are not) and ``seg_pos_weight`` the target's voxels in L_seg, which then is the
+weighted mean ``sum(w l) / sum(w)``; the log's ``seg_iou`` is the IoU of the voxels with
+logit > 0 and the target's.
 """
 
 from __future__ import annotations
@@ -38,7 +44,8 @@ from u6d_bench.errors import U6DError
 torch = require_torch()
 F = torch.nn.functional
 
-LOG_COLUMNS = ("step", "loss", "seg_loss", "cor_loss", "seg_acc", "cor_acc", "seconds")
+LOG_COLUMNS = ("step", "loss", "seg_loss", "cor_loss", "seg_acc", "cor_acc", "seg_iou",
+               "seconds")
 
 
 @dataclass(frozen=True)
@@ -54,22 +61,58 @@ class TrainOptions:
     max_minutes: float = math.inf
     device: str = "cpu"
     samples: SampleOptions = field(default_factory=SampleOptions)
+    #: L_seg weight of voxels showing another object (hard negatives; 1: the paper's BCE)
+    seg_other_weight: float = 1.0
+    #: L_seg weight of the target's voxels (1: the paper's BCE)
+    seg_pos_weight: float = 1.0
 
 
-def sample_loss(net: Cor3DNet, batch: list[Sample], lam: float, device: str = "cpu"):
-    """Mean loss over a batch and its parts: (loss tensor, dict of floats)."""
+def seg_weights(s: Sample, other_weight: float = 1.0, pos_weight: float = 1.0) -> np.ndarray:
+    """Per-voxel L_seg weights of a sample: 1, ``pos_weight`` on the target, ``other_weight``
+    on other objects (those are 1 where the sample has no ``other`` labels)."""
+    w = np.ones(len(s.seg), dtype=np.float32)
+    if s.other is not None and other_weight != 1.0:
+        w[s.other > 0] = other_weight
+    if pos_weight != 1.0:
+        w[s.seg > 0] = pos_weight
+    return w
+
+
+def sample_loss(
+    net: Cor3DNet,
+    batch: list[Sample],
+    lam: float,
+    device: str = "cpu",
+    *,
+    seg_other_weight: float = 1.0,
+    seg_pos_weight: float = 1.0,
+):
+    """Mean loss over a batch and its parts: (loss tensor, dict of floats).
+
+    With both weights 1 L_seg is the plain mean BCE (bit-identical to earlier versions).
+    """
     clouds = []
     for s in batch:
         clouds.append(net.encode_inputs(s.scene))
         clouds.append(net.encode_inputs(s.obj))
     feats = net.embed(clouds)
     total, seg_sum, cor_sum, seg_acc, cor_acc, n_cor = 0.0, 0.0, 0.0, 0.0, 0.0, 0
+    seg_iou = 0.0
+    weighted = seg_other_weight != 1.0 or seg_pos_weight != 1.0
     for i, s in enumerate(batch):
         f_scene, f_obj = feats[2 * i], feats[2 * i + 1]
         seg_t = torch.from_numpy(s.seg).to(device)
         seg_logit = net.seg_logits(f_obj, f_scene)
-        l_seg = F.binary_cross_entropy_with_logits(seg_logit, seg_t)
-        seg_acc += float(((seg_logit > 0).float() == seg_t).float().mean())
+        if weighted:
+            w = torch.from_numpy(seg_weights(s, seg_other_weight, seg_pos_weight)).to(device)
+            per = F.binary_cross_entropy_with_logits(seg_logit, seg_t, reduction="none")
+            l_seg = (per * w).sum() / w.sum()
+        else:
+            l_seg = F.binary_cross_entropy_with_logits(seg_logit, seg_t)
+        pred = (seg_logit > 0).float()
+        seg_acc += float((pred == seg_t).float().mean())
+        union = float(((pred + seg_t) > 0).float().sum())
+        seg_iou += float((pred * seg_t).sum()) / union if union else 1.0
         loss = (1.0 - lam) * l_seg
         if len(s.pair_label):
             lab = torch.from_numpy(s.pair_label).to(device)
@@ -92,6 +135,7 @@ def sample_loss(net: Cor3DNet, batch: list[Sample], lam: float, device: str = "c
         "cor_loss": cor_sum / max(n_cor, 1),
         "seg_acc": seg_acc / n,
         "cor_acc": cor_acc / max(n_cor, 1),
+        "seg_iou": seg_iou / n,
     }
     return total / n, parts
 
@@ -128,6 +172,7 @@ def train(
     meta: dict | None = None,
     progress: Callable[[int, dict], None] | None = None,
     init: str | Path | None = None,
+    xyz_input: bool | None = None,
 ) -> TrainResult:
     """Train 3DCor and write the model to ``out`` (plus resume state, loss CSV and PNG).
 
@@ -150,6 +195,10 @@ def train(
     init : path, optional
         Start (step 0, fresh optimiser) from the weights of this checkpoint, with its
         architecture (``config`` is ignored); not with ``resume``, whose state wins.
+    xyz_input : bool, optional
+        Override the architecture's ``xyz_input`` (also that of ``init``; a model
+        fine-tuned from a checkpoint without positions keeps all its weights, the stem's
+        position inputs are then fed zeros). Ignored on resume.
     """
     opt = options or TrainOptions()
     out = Path(out)
@@ -181,7 +230,10 @@ def train(
     if init is not None and not resume:
         init_payload = read_checkpoint(init)
         config = Cor3DConfig.from_dict(init_payload["config"])
-    net = Cor3DNet(config or Cor3DConfig()).to(opt.device)
+    config = config or Cor3DConfig()
+    if xyz_input is not None and not resume:
+        config = replace(config, xyz_input=bool(xyz_input))
+    net = Cor3DNet(config).to(opt.device)
     if init_payload is not None:
         try:
             net.load_state_dict(init_payload["state_dict"])
@@ -208,7 +260,9 @@ def train(
                                        if k in known})
         opt = replace(opt, lam=saved.get("lam", opt.lam), lr=saved.get("lr", opt.lr),
                       batch_size=saved.get("batch_size", opt.batch_size),
-                      seed=saved.get("seed", opt.seed), samples=samples_opt)
+                      seed=saved.get("seed", opt.seed), samples=samples_opt,
+                      seg_other_weight=saved.get("seg_other_weight", 1.0),
+                      seg_pos_weight=saved.get("seg_pos_weight", 1.0))
     meta = {**(meta or {}), "train_options": {**asdict(opt), "samples": asdict(samples_opt)}}
 
     def save(final: bool):
@@ -235,7 +289,9 @@ def train(
         if (time.perf_counter() - t_start) / 60.0 > opt.max_minutes:
             break
         batch = draw_samples(frames, objects, opt.batch_size, samples_opt, rng)
-        loss, parts = sample_loss(net, batch, opt.lam, opt.device)
+        loss, parts = sample_loss(net, batch, opt.lam, opt.device,
+                                  seg_other_weight=opt.seg_other_weight,
+                                  seg_pos_weight=opt.seg_pos_weight)
         optim.zero_grad(set_to_none=True)
         loss.backward()
         optim.step()
@@ -268,7 +324,8 @@ def _read_log(path: Path) -> list[dict]:
         return []
     with open(path, newline="") as fh:
         return [
-            {k: (int(v) if k == "step" else float(v)) for k, v in r.items()}
+            # columns an older log lacks are left out of its rows
+            {k: (int(v) if k == "step" else float(v)) for k, v in r.items() if v not in ("", None)}
             for r in csv.DictReader(fh)
         ]
 
