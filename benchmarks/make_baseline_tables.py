@@ -3,12 +3,14 @@
     python benchmarks/make_baseline_tables.py [--dir DIR] [--only synthetic-scores]
     python benchmarks/make_baseline_tables.py --check   # compare, write nothing
 
-Runs `u6d-bench demo` (tiny preset, seed 0: dbscan-icp on the synthetic novel-object
-benchmark), then fpfh-ransac and 3dcor (shipped checkpoint; as is, with ``refine_icp``,
-and with the dataset's masks) on the same bundle, scores each like ``u6d-eval`` and
-rewrites the blocks between ``<!-- BEGIN generated:NAME -->`` and ``<!-- END
-generated:NAME -->`` in docs/baselines.md, each with the command, commit and machine
-that made it. A method whose extra is not installed is left out with a note.
+Runs `u6d-bench demo` (its default preset, clutter-tiny, seed 0: dbscan-icp on the
+synthetic novel-object benchmark, piles settled by MuJoCo: the physics extra is
+required, since the packed fallback is another benchmark), then fpfh-ransac and 3dcor
+(shipped checkpoint; as is, with ``refine_icp``, and with the dataset's masks) on the
+same bundle, scores each like ``u6d-eval`` and rewrites the blocks between ``<!-- BEGIN
+generated:NAME -->`` and ``<!-- END generated:NAME -->`` in docs/baselines.md, each with
+the command, commit and machine that made it. A method whose extra is not installed is
+left out with a note.
 
 The demo's numbers are deterministic (seeded; two runs give bit-identical result files
 apart from the ``time`` column), so ``tests/baselines/test_demo.py`` checks that a fresh
@@ -174,11 +176,15 @@ def run_all(work: Path, wanted: list[str], say=print) -> tuple[dict, dict, list[
     from u6d_bench.baselines.runner import merge_objects, plan_tasks, run_predictions
     from u6d_bench.datasets.base import open_dataset
     from u6d_bench.datasets.bundle import load_bundle
+    from u6d_bench.datasets.synth.physics import engine_version
     from u6d_bench.evaluation import evaluate
     from u6d_bench.results import read_results
     from u6d_bench.workflows.demo import run_demo
 
-    say(f"u6d-bench demo -o {work} (tiny preset, seed 0) ...")
+    if engine_version() is None:
+        raise SystemExit("the demo's piles need MuJoCo: pip install 'u6d-bench[physics]' "
+                         "(the packed fallback would give another benchmark's numbers)")
+    say(f"u6d-bench demo -o {work} (default preset, seed 0, {engine_version()}) ...")
     demo = run_demo(work, plots=False, say=say)
     bundle = load_bundle(demo["paths"]["bundle"])
     scores = {"dbscan-icp": demo["scores"]}

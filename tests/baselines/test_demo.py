@@ -1,4 +1,5 @@
-"""`u6d-bench demo` end to end (the full tiny preset, run once), and the docs' numbers.
+"""`u6d-bench demo` end to end (its default: the clutter-tiny preset, run once), and the
+docs' numbers.
 
 docs/baselines.md quotes the demo's dbscan-icp scores in blocks that
 benchmarks/make_baseline_tables.py generates. The demo is seeded and deterministic (two
@@ -14,6 +15,7 @@ import importlib.util
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -58,6 +60,20 @@ def test_demo_runs_every_stage(demo):
     assert "SYNTHETIC benchmark generated on the spot" in res["banner"]
     assert "NOT the paper's numbers" in res["banner"]
     assert any("[4/4]" in line for line in lines)
+
+
+def test_the_demo_is_cluttered(demo):
+    """The default demo is a pile benchmark: GraspNet-like occlusion (docs/synthetic.md's
+    histogram: ~30 % of clutter-tiny's instances under half visible), not tiny's
+    separated objects (none)."""
+    res, _ = demo
+    tree = res["paths"]["bundle"].parent / "synth"
+    man = json.loads((tree / "u6d_synth.json").read_text())
+    assert man["preset"] == "clutter-tiny" and man["layout"].startswith("pile (mujoco ")
+    vis = np.array([e["visib_fract"] for f in sorted(tree.glob("test/*/scene_gt_info.json"))
+                    for ims in json.loads(f.read_text()).values() for e in ims])
+    assert len(vis) >= 100
+    assert (vis < 0.5).mean() >= 0.2
 
 
 @pytest.mark.parametrize(

@@ -29,9 +29,11 @@ __all__ = ["BANNER", "demo", "run_demo"]
 @click.option("--seed", default=0, show_default=True, type=int, help="Seed of data and method.")
 @click.option(
     "--preset",
-    default="tiny",
+    default="clutter-tiny",
     show_default=True,
-    help="Synthetic preset (tiny: 3 scenes x 4 frames; small and medium take much longer).",
+    help="Synthetic preset (clutter-tiny: 3 scenes x 4 frames of 8-12 objects in piles, "
+    "settled by MuJoCo where the physics extra is installed; tiny: 4-6 separated objects, "
+    "far easier; small and clutter take much longer).",
 )
 @click.option("--method", default="dbscan-icp", show_default=True, help="Estimator to run.")
 @click.option("--workers", default=1, show_default=True, type=click.IntRange(min=1))
@@ -39,7 +41,7 @@ __all__ = ["BANNER", "demo", "run_demo"]
 @click.option("-q", "--quiet", is_flag=True, help="Only the final table.")
 @friendly_errors
 def demo(out_dir, seed, preset, method, workers, no_plots, quiet):
-    """Make a tiny synthetic benchmark, run a baseline on it, and score it.
+    """Make a small cluttered synthetic benchmark, run a baseline on it, and score it.
 
     One command on a fresh install: generates the synthetic benchmark (novel objects),
     builds its bundle, runs dbscan-icp (numpy/scipy only), evaluates it like u6d-eval,

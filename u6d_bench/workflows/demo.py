@@ -1,7 +1,8 @@
-"""The demo: the whole pipeline on a tiny synthetic benchmark made on the spot.
+"""The demo: the whole pipeline on a small synthetic benchmark made on the spot.
 
-make_synthetic (tiny preset, novel objects) -> build_bundle -> u6d-predict's runner with
-dbscan-icp -> evaluate -> report. Core dependencies only; a couple of minutes on 2 cores.
+make_synthetic (clutter-tiny preset, novel objects: piles settled by MuJoCo, the physics
+extra, or packed by rules without it) -> build_bundle -> u6d-predict's runner with
+dbscan-icp -> evaluate -> report. About a minute on 2 cores.
 It lives above datasets, baselines and evaluation (the layers it joins); ``u6d-bench
 demo`` (:mod:`u6d_bench.cli.demo`) calls it.
 """
@@ -23,7 +24,7 @@ BANNER = (
 def run_demo(
     out_dir: str | Path,
     *,
-    preset: str = "tiny",
+    preset: str = "clutter-tiny",
     seed: int = 0,
     method: str = "dbscan-icp",
     workers: int = 1,
