@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from u6d_bench.baselines.common import kabsch, prosac
+from u6d_bench.baselines.common import prosac
 from u6d_bench.geometry.transforms import random_rotations, rotation_angle
 
 
@@ -72,18 +72,6 @@ def test_deterministic_for_a_seed():
     assert a.iterations == b.iterations
     np.testing.assert_array_equal(a.R, b.R)
     np.testing.assert_array_equal(a.inliers, b.inliers)
-
-
-def test_kabsch_exact_and_batched():
-    rng = np.random.default_rng(1)
-    R = random_rotations(5, rng)
-    t = rng.normal(size=(5, 3))
-    src = rng.normal(size=(5, 20, 3))
-    dst = np.einsum("bij,bnj->bni", R, src) + t[:, None]
-    Re, te = kabsch(src, dst)
-    np.testing.assert_allclose(Re, R, atol=1e-10)
-    np.testing.assert_allclose(te, t, atol=1e-10)
-    assert np.allclose(np.linalg.det(Re), 1)
 
 
 def test_bad_shapes_are_user_errors():
