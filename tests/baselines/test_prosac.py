@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from u6d_bench.baselines.common import prosac
+from u6d_bench.baselines.prosac import prosac
 from u6d_bench.geometry.transforms import random_rotations, rotation_angle
 
 

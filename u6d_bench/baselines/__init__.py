@@ -11,7 +11,7 @@
 """
 
 from u6d_bench.baselines.base import Estimator, frame_seed
-from u6d_bench.baselines.common import ProsacResult, prosac
+from u6d_bench.baselines.prosac import ProsacResult, prosac
 from u6d_bench.baselines.registry import EstimatorInfo, list_estimators, load_estimator
 
 __all__ = [
