@@ -17,86 +17,30 @@ from typing import Any, ClassVar
 import numpy as np
 
 from u6d_bench.baselines.base import Estimator
-from u6d_bench.baselines.common import (
+from u6d_bench.baselines.model import ModelCloud, model_clouds
+from u6d_bench.baselines.scene import (
     SCENE_DEFAULTS,
-    ModelCloud,
-    backproject,
-    euclidean_clusters,
-    icp_point_to_plane,
-    model_cloud,
-    remove_plane,
+    SceneOptions,
+    candidate_clusters,
+    cluster_extent,
+    scene_clusters,
     scene_fitness,
     visible_inlier_ratio,
-    voxel_downsample,
 )
+from u6d_bench.geometry.registration import icp_point_to_plane
 from u6d_bench.geometry.transforms import random_rotations
 from u6d_bench.records import Estimate, Frame, ObjectModel
 
-
-def scene_clusters(
-    depth_m: np.ndarray,
-    K: np.ndarray,
-    opts: Mapping[str, Any],
-    rng: np.random.Generator,
-    mask: np.ndarray | None = None,
-    min_plane_extent_m: float = 0.0,
-) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Depth -> thinned cloud -> table removed -> clusters, biggest first.
-
-    Returns
-    -------
-    list of (voxel centroids (n_i, 3), raw points (r_i, 3)) per cluster, metres.
-    """
-    raw, _ = backproject(depth_m, K, mask=mask, max_depth_m=opts["max_depth_m"])
-    pts, voxel_of = voxel_downsample(raw, opts["voxel_m"], return_inverse=True)
-    keep = np.ones(len(pts), dtype=bool)
-    if opts["remove_plane"] and len(pts) >= 3:
-        keep = remove_plane(
-            pts,
-            opts["plane_threshold_m"],
-            min_inlier_fraction=opts["plane_min_fraction"],
-            min_extent_m=min_plane_extent_m,
-            K=K,
-            image_size=(depth_m.shape[1], depth_m.shape[0]),
-            min_image_fraction=opts["plane_min_image_fraction"],
-            iterations=opts["plane_iterations"],
-            seed=rng,
-        )
-    labels = np.full(len(pts), -1, dtype=np.int64)
-    labels[keep] = euclidean_clusters(pts[keep], opts["cluster_eps_m"], opts["cluster_min_samples"])
-    raw_labels = labels[voxel_of]
-    out = []
-    for c in range(int(labels.max()) + 1 if len(labels) else 0):
-        members = pts[labels == c]
-        if len(members) < opts["min_cluster_points"]:
-            break  # labels are sorted by size
-        out.append((members, raw[raw_labels == c]))
-    return out
-
-
-def cluster_extent(points: np.ndarray) -> float:
-    """Diagonal of the cluster's box in its principal axes, metres."""
-    c = points - points.mean(axis=0)
-    axes = np.linalg.svd(c, full_matrices=False)[2]
-    local = c @ axes.T
-    return float(np.linalg.norm(local.max(axis=0) - local.min(axis=0)))
-
-
-def candidate_clusters(clusters, diameter_m: float, opts: Mapping[str, Any]) -> list[int]:
-    """Indices of the clusters whose extent fits an object of ``diameter_m``.
-
-    Fits: ``min_extent_fraction`` x diameter <= extent <= (1 + ``extent_tolerance``) x
-    diameter + 2 voxels. When none fits and ``oversize_fallback`` > 0, the clusters up to
-    that many diameters (touching objects merge into one cluster).
-    """
-    hi = diameter_m * (1 + opts["extent_tolerance"]) + 2 * opts["voxel_m"]
-    lo = diameter_m * opts["min_extent_fraction"]
-    ext = [cluster_extent(c) for c, _ in clusters]
-    fits = [ci for ci, e in enumerate(ext) if lo <= e <= hi]
-    if not fits and opts.get("oversize_fallback", 0) > 0:
-        big = opts["oversize_fallback"] * diameter_m
-        fits = [ci for ci, e in enumerate(ext) if hi < e <= big]
-    return fits
+# scene_clusters, cluster_extent and candidate_clusters were defined here before
+# baselines.scene gathered the scene preparation: importable from here still.
+__all__ = [
+    "DbscanIcp",
+    "assign",
+    "candidate_clusters",
+    "cluster_extent",
+    "register_cluster",
+    "scene_clusters",
+]
 
 
 def register_cluster(
@@ -213,17 +157,14 @@ class DbscanIcp(Estimator):
         "inlier_threshold_m": 0.01,
         "model_points": 1000,
         "use_masks": False,
-        "oversize_fallback": 2.5,
     }
 
     def setup(self, objects: Mapping[int, ObjectModel]) -> None:
-        n = self.options["model_points"]
-        self.models: dict[int, ModelCloud] = {
-            int(k): model_cloud(obj, n, seed=self.seed) for k, obj in sorted(objects.items())
-        }
-        # a table is wider than any object: a plane no wider is an object's face
-        biggest = max((m.diameter_m for m in self.models.values()), default=0.0)
-        self._plane_extent = self.options["plane_min_extent"] * biggest
+        self.models = model_clouds(objects, self.options["model_points"], seed=self.seed)
+        self.scene = SceneOptions.from_options(self.options)
+        self._plane_extent = self.scene.min_table_extent_m(
+            m.diameter_m for m in self.models.values()
+        )
 
     def estimate(
         self,
@@ -244,7 +185,7 @@ class DbscanIcp(Estimator):
             for o in obj_ids:
                 if o in masks:
                     per_object_clusters[o] = scene_clusters(
-                        depth_m, K, opts, rng, masks[o], self._plane_extent
+                        depth_m, K, self.scene, rng, masks[o], self._plane_extent
                     )
         shared = None
         # candidates: (score, obj_id, cluster key, R, t)
@@ -257,9 +198,11 @@ class DbscanIcp(Estimator):
                 clusters, tag = per_object_clusters[o], ("mask", o)
             else:
                 if shared is None:
-                    shared = scene_clusters(depth_m, K, opts, rng, None, self._plane_extent)
+                    shared = scene_clusters(
+                        depth_m, K, self.scene, rng, None, self._plane_extent
+                    )
                 clusters, tag = shared, ("scene",)
-            for ci in candidate_clusters(clusters, model.diameter_m, opts):
+            for ci in candidate_clusters(clusters, model.diameter_m, self.scene):
                 cluster, raw = clusters[ci]
                 R, t, score = register_cluster(cluster, raw, model, depth_m, K, starts, opts, rng)
                 cands.append((score, o, tag + (ci,), R, t))

@@ -5,7 +5,7 @@ clusters); then, for every requested object and every cluster whose size fits it
 FPFH descriptors (Rusu et al. 2009, computed by Open3D) on the model and on the
 cluster, each cluster point matched to its nearest model descriptor (confidence = 1 -
 Lowe's distance ratio), a pose from PROSAC over the matches ordered by confidence
-(:func:`~u6d_bench.baselines.common.prosac`, seeded), refined by point-to-plane ICP and
+(:func:`~u6d_bench.baselines.prosac.prosac`, seeded), refined by point-to-plane ICP and
 scored like ``dbscan-icp``. Open3D is used only for the descriptors, so every random
 choice stays ours and the method is deterministic.
 """
@@ -19,19 +19,21 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from u6d_bench.baselines.base import Estimator
-from u6d_bench.baselines.common import (
+from u6d_bench.baselines.dbscan_icp import assign
+from u6d_bench.baselines.model import ModelCloud, model_clouds
+from u6d_bench.baselines.prosac import prosac
+from u6d_bench.baselines.scene import (
     SCENE_DEFAULTS,
-    ModelCloud,
+    SceneOptions,
+    candidate_clusters,
     estimate_normals,
-    icp_point_to_plane,
-    model_cloud,
-    prosac,
+    scene_clusters,
     scene_fitness,
     visible_inlier_ratio,
     voxel_downsample,
 )
-from u6d_bench.baselines.dbscan_icp import assign, candidate_clusters, scene_clusters
 from u6d_bench.errors import U6DError
+from u6d_bench.geometry.registration import icp_point_to_plane
 from u6d_bench.records import Estimate, Frame, ObjectModel
 
 
@@ -74,7 +76,6 @@ class FpfhRansac(Estimator):
     requires: ClassVar[tuple[str, ...]] = ("open3d",)
     defaults: ClassVar[dict[str, Any]] = {
         **SCENE_DEFAULTS,
-        "oversize_fallback": 2.5,
         "feature_voxel_m": 0.005,
         "feature_radius": 5.0,
         "normal_k": 16,
@@ -89,18 +90,23 @@ class FpfhRansac(Estimator):
     def setup(self, objects: Mapping[int, ObjectModel]) -> None:
         _open3d()
         o = self.options
-        self.models: dict[int, ModelCloud] = {}
-        self.features: dict[int, tuple[np.ndarray, np.ndarray, cKDTree]] = {}
-        for k, obj in sorted(objects.items()):
-            m = model_cloud(obj, o["model_points"], seed=self.seed)
-            self.models[int(k)] = m
-            pts = voxel_downsample(m.points, o["feature_voxel_m"])
-            # normals of the thinned points: those of their nearest dense sample
-            nrm = m.normals[m.tree.query(pts)[1]]
-            f = fpfh(pts, nrm, o["feature_radius"] * o["feature_voxel_m"])
-            self.features[int(k)] = (pts, f, cKDTree(f))
-        biggest = max((m.diameter_m for m in self.models.values()), default=0.0)
-        self._plane_extent = o["plane_min_extent"] * biggest
+        self.models = model_clouds(objects, o["model_points"], seed=self.seed)
+        self.features: dict[int, tuple[np.ndarray, np.ndarray, cKDTree]] = {
+            k: self.model_features(m) for k, m in self.models.items()
+        }
+        self.scene = SceneOptions.from_options(o)
+        self._plane_extent = self.scene.min_table_extent_m(
+            m.diameter_m for m in self.models.values()
+        )
+
+    def model_features(self, model: ModelCloud) -> tuple[np.ndarray, np.ndarray, cKDTree]:
+        """The model's thinned points (``feature_voxel_m``), their FPFH, a tree over those."""
+        o = self.options
+        pts = voxel_downsample(model.points, o["feature_voxel_m"])
+        # normals of the thinned points: those of their nearest dense sample
+        nrm = model.normals[model.tree.query(pts)[1]]
+        f = fpfh(pts, nrm, o["feature_radius"] * o["feature_voxel_m"])
+        return pts, f, cKDTree(f)
 
     def feature_pose(self, points: np.ndarray, obj_id: int, rng, normals=None):
         """PROSAC pose (model -> camera) of object ``obj_id`` from FPFH matches.
@@ -174,13 +180,13 @@ class FpfhRansac(Estimator):
     ) -> list[Estimate]:
         rng = self.frame_rng(frame)
         K = np.asarray(frame.K, dtype=np.float64)
-        clusters = scene_clusters(depth_m, K, self.options, rng, None, self._plane_extent)
+        clusters = scene_clusters(depth_m, K, self.scene, rng, None, self._plane_extent)
         cands = []
         for o in [int(i) for i in dict.fromkeys(obj_ids)]:
             model = self.models.get(o)
             if model is None:
                 continue
-            for ci in candidate_clusters(clusters, model.diameter_m, self.options):
+            for ci in candidate_clusters(clusters, model.diameter_m, self.scene):
                 cluster, raw = clusters[ci]
                 found = self._register(cluster, raw, o, depth_m, K, rng)
                 if found is not None:

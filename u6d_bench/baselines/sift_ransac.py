@@ -13,7 +13,7 @@ SIFT keypoints on each template are lifted to model-frame points with the templa
 depth. Per frame: SIFT on the scene's RGB, each keypoint lifted to a camera-frame point
 with the scene's depth; per object, matches against every template (ratio test, mutual
 check), the ``top_templates`` views with the most matches pooled, PROSAC over the 3D-3D
-matches ordered by their ratio (:func:`~u6d_bench.baselines.common.prosac`, seeded), a
+matches ordered by their ratio (:func:`~u6d_bench.baselines.prosac.prosac`, seeded), a
 least-squares refit on the inliers, and the score of the other baselines (visible
 inlier ratio, discounted when few matches support the pose).
 """
@@ -27,15 +27,12 @@ from typing import Any, ClassVar
 import numpy as np
 
 from u6d_bench.baselines.base import Estimator
-from u6d_bench.baselines.common import (
-    ModelCloud,
-    kabsch,
-    model_cloud,
-    prosac,
-    visible_inlier_ratio,
-)
 from u6d_bench.baselines.dbscan_icp import assign
+from u6d_bench.baselines.model import model_clouds
+from u6d_bench.baselines.prosac import prosac
+from u6d_bench.baselines.scene import visible_inlier_ratio
 from u6d_bench.errors import U6DError
+from u6d_bench.geometry.registration import kabsch
 from u6d_bench.records import Estimate, Frame, ObjectModel
 
 
@@ -162,6 +159,15 @@ def render_templates(mesh, n_views: int, size_px: int, sift) -> Templates:
                      np.concatenate(views), n_views)
 
 
+def _mesh_of(obj: ObjectModel):
+    """The object's mesh (metres); sift-ransac cannot work without one."""
+    try:
+        return obj.load_mesh()
+    except U6DError as e:
+        raise U6DError(f"sift-ransac renders templates from the mesh: {e.message}",
+                       obj=obj.obj_id, hint=e.hint) from None
+
+
 def match_mutual(desc_a: np.ndarray, desc_b: np.ndarray, ratio: float):
     """Matches a -> b that pass Lowe's ratio test and are mutual nearest neighbours.
 
@@ -213,17 +219,14 @@ class SiftRansac(Estimator):
     def setup(self, objects: Mapping[int, ObjectModel]) -> None:
         cv2 = _cv2()
         o = self.options
-        self.models: dict[int, ModelCloud] = {}
-        self.templates: dict[int, Templates] = {}
         sift = cv2.SIFT_create()
-        for k, obj in sorted(objects.items()):
-            try:
-                mesh = obj.load_mesh()
-            except U6DError as e:
-                raise U6DError(f"sift-ransac renders templates from the mesh: {e.message}",
-                               obj=obj.obj_id, hint=e.hint) from None
-            self.models[int(k)] = model_cloud(obj, o["model_points"], seed=self.seed)
-            self.templates[int(k)] = render_templates(mesh, o["views"], o["template_px"], sift)
+        # templates first: they need the mesh and say so, where model_cloud would quietly
+        # fall back to the evaluation points
+        self.templates: dict[int, Templates] = {
+            int(k): render_templates(_mesh_of(obj), o["views"], o["template_px"], sift)
+            for k, obj in sorted(objects.items())
+        }
+        self.models = model_clouds(objects, o["model_points"], seed=self.seed)
 
     def _scene_features(self, rgb: np.ndarray, depth_m: np.ndarray, K: np.ndarray):
         cv2 = _cv2()

@@ -239,8 +239,8 @@ def load_training_data(
         A folder that is no dataset, an object id shared by two folders with different
         models, or no frames at all.
     """
-    from u6d_bench.baselines.common import backproject
     from u6d_bench.baselines.cor3d.cloud import colours_at, object_cloud
+    from u6d_bench.baselines.scene import backproject
     from u6d_bench.datasets.build import resolve_specs
     from u6d_bench.datasets.images import read_depth_m, read_mask, read_rgb
     from u6d_bench.errors import U6DError

@@ -8,7 +8,7 @@ Per frame the scene is back-projected, voxelised and embedded once; per object:
 2. ``n_pairs`` random (object voxel, segmented scene voxel) pairs (the paper: 102,400),
    OSCN confidences, those above ``confidence`` (0.8) kept (the best ``min_matches`` if
    fewer pass);
-3. PROSAC (:func:`u6d_bench.baselines.common.prosac`, inlier threshold 0.01 m), most
+3. PROSAC (:func:`u6d_bench.baselines.prosac.prosac`, inlier threshold 0.01 m), most
    confident pairs first; when no hypothesis passes PROSAC's non-randomness test, the
    fallback is the segment's centroid with the identity rotation (score x 0.01);
 4. optionally (``refine_icp``, off by default: not in the paper) point-to-plane ICP of that
@@ -27,11 +27,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from u6d_bench.baselines.common import ModelCloud, backproject, icp_point_to_plane, prosac
 from u6d_bench.baselines.cor3d._torch import require_torch
 from u6d_bench.baselines.cor3d.cloud import VoxelCloud, colours_at, voxelize
 from u6d_bench.baselines.cor3d.network import Cor3DNet
 from u6d_bench.baselines.cor3d.segment import segment_from_heatmap
+from u6d_bench.baselines.model import ModelCloud
+from u6d_bench.baselines.prosac import prosac
+from u6d_bench.baselines.scene import backproject
+from u6d_bench.geometry.registration import icp_point_to_plane
 from u6d_bench.symmetry.spec import SymmetrySpec
 
 torch = require_torch()

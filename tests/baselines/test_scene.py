@@ -1,24 +1,27 @@
-"""Depth back-projection, voxel thinning, table plane, DBSCAN clustering, normals, ICP."""
+"""Scene preparation (baselines.scene): depth back-projection, voxel thinning, table plane,
+DBSCAN clustering, normals, the shared options, and the visible-surface score."""
 
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from u6d_bench.baselines.common import (
-    ModelCloud,
+from u6d_bench.baselines.model import ModelCloud
+from u6d_bench.baselines.scene import (
+    SCENE_DEFAULTS,
+    SceneOptions,
     backproject,
+    candidate_clusters,
     estimate_normals,
     euclidean_clusters,
     fit_plane_ransac,
-    icp_point_to_plane,
     remove_plane,
+    scene_clusters,
     visible_inlier_ratio,
     voxel_downsample,
 )
-from u6d_bench.geometry.transforms import rotation_about_axis, rotation_angle
+from u6d_bench.geometry.transforms import rotation_about_axis
 
 from ._scenes import H, K, W, blob_mesh, render_depth
 
@@ -108,37 +111,6 @@ def test_normals_of_a_sphere_point_outward():
     assert np.mean(np.einsum("ni,ni->n", nrm, p)) > 0.99
 
 
-def _visible_surface(mesh, R, t, n=6000):
-    """Camera-facing surface samples of a posed convex mesh (exact, no rendering)."""
-    import trimesh
-
-    pts, face = trimesh.sample.sample_surface(mesh, n, seed=0)
-    cam = pts @ R.T + t
-    nrm = mesh.face_normals[face] @ R.T
-    return cam[np.einsum("ni,ni->n", nrm, -cam) > 0]
-
-
-@pytest.mark.parametrize("angle_deg", [10, 25])
-def test_icp_recovers_the_pose_of_a_noise_free_object(angle_deg):
-    import trimesh
-
-    mesh = blob_mesh(7)
-    pts, face = trimesh.sample.sample_surface(mesh, 1500, seed=1)
-    model = ModelCloud.from_points(np.asarray(pts), mesh.face_normals[face])
-    rng = np.random.default_rng(4)
-    R = rotation_about_axis(rng.normal(size=3), 1.0)
-    t = np.array([0.02, -0.01, 0.6])
-    scene = _visible_surface(mesh, R, t)
-    R0 = rotation_about_axis(rng.normal(size=3), np.radians(angle_deg)) @ R
-    t0 = t + [0.01, -0.008, 0.01]
-    Re, te, rmse = icp_point_to_plane(
-        scene, model, R0[None], t0[None], iterations=50, max_corr_m=(0.03, 0.005)
-    )
-    assert np.degrees(rotation_angle(Re[0] @ R.T)) < 0.5
-    assert np.linalg.norm(te[0] - t) < 0.001
-    assert rmse[0] < 0.001
-
-
 def test_visible_ratio_prefers_the_true_pose():
     import trimesh
 
@@ -157,3 +129,35 @@ def test_visible_ratio_prefers_the_true_pose():
     assert s[0] > s[1] and s[0] > s[2]
     off = visible_inlier_ratio(model, R, t + [5.0, 0, 0], depth, K, 0.01)
     assert off[0] == 0  # nothing of the model projects into the image
+
+
+def test_scene_options_are_the_estimators_options():
+    from u6d_bench.baselines.dbscan_icp import DbscanIcp
+    from u6d_bench.baselines.fpfh_ransac import FpfhRansac
+
+    assert SCENE_DEFAULTS == {f: getattr(SceneOptions(), f) for f in SCENE_DEFAULTS}
+    for cls in (DbscanIcp, FpfhRansac):  # every scene option is an estimator option
+        assert {k: cls.defaults[k] for k in SCENE_DEFAULTS} == SCENE_DEFAULTS
+    est = DbscanIcp(voxel_m="0.004", remove_plane="false", n_starts="8")
+    o = SceneOptions.from_options(est.options)  # the others (n_starts, ...) are not its
+    assert o == SceneOptions(voxel_m=0.004, remove_plane=False)
+    assert o.min_table_extent_m([0.1, 0.25]) == 1.5 * 0.25
+    assert o.min_table_extent_m([]) == 0.0
+
+
+def test_scene_clusters_read_options_or_a_mapping_alike():
+    rng = np.random.default_rng(5)
+    depth = np.zeros((H, W))
+    depth[40:90, 50:110] = 0.6 + rng.normal(0, 1e-4, (50, 60))  # a box front
+    depth[120:200, 180:260] = 0.9  # a wall patch
+    opts = dict(SCENE_DEFAULTS, remove_plane=False)
+    a = scene_clusters(depth, K, opts, np.random.default_rng(0))
+    b = scene_clusters(depth, K, SceneOptions(remove_plane=False), np.random.default_rng(0))
+    assert len(a) == len(b) == 2
+    for (ca, ra), (cb, rb) in zip(a, b):
+        np.testing.assert_array_equal(ca, cb)
+        np.testing.assert_array_equal(ra, rb)
+    # a mapping without oversize_fallback has no fallback (as before SceneOptions)
+    no_fallback = {k: v for k, v in opts.items() if k != "oversize_fallback"}
+    assert candidate_clusters(a, 0.01, no_fallback) == []
+    assert candidate_clusters(a, 0.01, SceneOptions(oversize_fallback=40.0)) != []
