@@ -49,6 +49,21 @@ def test_voxel_downsample_matches_a_dict_reference():
     np.testing.assert_allclose(out, expect, atol=1e-12)
 
 
+def test_voxel_downsample_sums_are_those_of_add_at():
+    """The per-voxel sums are np.add.at's (its earlier code) to the bit, duplicates too."""
+    rng = np.random.default_rng(2)
+    p = rng.normal(size=(5000, 3)) * 0.3
+    p = np.concatenate([p, p[:700], np.round(p[:300], 2)])[rng.permutation(5700)]
+    for voxel in (0.004, 0.01, 0.05):
+        out, inverse = voxel_downsample(p, voxel, return_inverse=True)
+        sums = np.zeros((len(out), 3))
+        np.add.at(sums, inverse, p)
+        counts = np.bincount(inverse)
+        assert out.tobytes() == (sums / counts[:, None]).tobytes()
+    empty, inv = voxel_downsample(np.zeros((0, 3)), 0.01, return_inverse=True)
+    assert empty.shape == (0, 3) and len(inv) == 0
+
+
 def _dbscan_reference(p, eps, min_samples):
     """Slow DBSCAN with borders joining their nearest core point: partition as sets."""
     d = np.linalg.norm(p[:, None] - p[None], axis=-1)

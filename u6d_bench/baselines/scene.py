@@ -174,8 +174,9 @@ def voxel_downsample(points: np.ndarray, voxel_m: float, *, return_inverse: bool
     else:
         _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
     inverse = inverse.reshape(-1)
-    sums = np.zeros((len(counts), 3))
-    np.add.at(sums, inverse, p)
+    # per-voxel sums in input order, as np.add.at adds them (the same bits), ~25x faster
+    n = len(counts)
+    sums = np.stack([np.bincount(inverse, p[:, a], n) for a in range(3)], axis=1)
     out = sums / counts[:, None]
     return (out, inverse) if return_inverse else out
 
