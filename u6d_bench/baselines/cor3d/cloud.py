@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from u6d_bench.baselines.scene import voxel_downsample
 from u6d_bench.errors import U6DError
 
 
@@ -56,22 +57,20 @@ def voxelize(xyz: np.ndarray, voxel_m: float, rgb: np.ndarray | None = None) -> 
     if len(p) == 0:
         z = np.zeros((0, 3))
         return VoxelCloud(keys, z, None if rgb is None else z, np.zeros(0, np.int64), voxel_m)
-    # one int64 per voxel (21 bits per axis): 1-D unique is ~100x faster than axis=0
-    lo = keys.min(axis=0)
-    span = keys.max(axis=0) - lo
+    # a grid this wide is far points or a wrong unit, not a scene (the network's voxel
+    # keys hold even fewer bits): say so here, with the fix
+    span = keys.max(axis=0) - keys.min(axis=0)
     if span.max() >= 1 << 21:
         raise U6DError(f"cloud spans {span.max()} voxels of {voxel_m} m: too large a grid",
                        hint="drop far points (max depth) or use larger voxels.")
-    k = keys - lo
-    packed = (k[:, 0] << 42) | (k[:, 1] << 21) | k[:, 2]
-    uniq, inverse, counts = np.unique(packed, return_inverse=True, return_counts=True)
-    inverse = inverse.reshape(-1)
-    mask = (1 << 21) - 1
-    coords = np.stack([uniq >> 42, (uniq >> 21) & mask, uniq & mask], axis=1) + lo
-    n = len(coords)
-    cent = np.stack([np.bincount(inverse, p[:, a], n) for a in range(3)], 1) / counts[:, None]
+    # the classical baselines' voxel grid: same voxels, same (index) order, same centroids
+    cent, inverse = voxel_downsample(p, voxel_m, return_inverse=True)
+    n = len(cent)
+    coords = np.empty((n, 3), dtype=np.int64)
+    coords[inverse] = keys  # every point of a voxel has its index
     col = None
     if rgb is not None:
+        counts = np.bincount(inverse, minlength=n)
         c = np.asarray(rgb, dtype=np.float64).reshape(-1, 3)
         col = np.stack([np.bincount(inverse, c[:, a], n) for a in range(3)], 1) / counts[:, None]
     return VoxelCloud(coords, cent, col, inverse, float(voxel_m))
