@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from u6d_bench.baselines import Estimator
-from u6d_bench.baselines.common import backproject
+from u6d_bench.baselines.scene import backproject
 from u6d_bench.records import Estimate
 
 
