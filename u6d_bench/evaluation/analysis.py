@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from u6d_bench.datasets.visibility import VISIBILITY_BINS
+from u6d_bench.symmetry.spec import SymmetryCase
 
 #: Distance bins: this many equal-count bins of the GT's distances (edges rounded to cm),
 #: so they depend on the split only and compare across result files.
@@ -39,7 +40,7 @@ def _bin_auc(kind: str, e, obj, thresholds, max_threshold_m) -> float | None:
 def _add_or_adds(errors, bundle, results, matched) -> np.ndarray | None:
     """ADD for objects without symmetry, ADD-S for symmetric ones (metres, inf = missing)."""
     sym = _per_object(errors["obj_id"].to_numpy(), bundle,
-                      lambda o: o.spec.case > 1).astype(bool)
+                      lambda o: o.spec.case > SymmetryCase.NONE).astype(bool)
     cols = {}
     for key in ("add", "add_s"):
         if f"{key}_m" in errors:
@@ -57,7 +58,7 @@ def _per_object(obj_ids: np.ndarray, bundle, value) -> np.ndarray:
 
 
 def _pair_metric(key, bundle, results, matched) -> np.ndarray:
-    from u6d_bench.evaluation.evaluate import pair_errors
+    from u6d_bench.evaluation.pairs import pair_errors
 
     out = np.full(len(matched), np.inf)
     g = np.flatnonzero(matched >= 0)
@@ -91,12 +92,11 @@ def matched_estimates(errors, results) -> np.ndarray:
 
 
 def _top_score_matches(errors, results) -> np.ndarray:
-    from u6d_bench.evaluation.match import assign, candidates
+    from u6d_bench.evaluation.match import assign
+    from u6d_bench.evaluation.pairs import join
 
     gk = errors[["scene_id", "im_id", "obj_id"]].to_numpy(dtype=np.int64)
-    ek = np.stack([results.scene_id, results.im_id, results.obj_id], 1)
-    tb = np.concatenate([results.t_m.reshape(-1, 3), results.R.reshape(-1, 9)], 1)
-    cand = candidates(gt_keys=gk, est_keys=ek, score=results.score, tiebreak=tb)
+    cand = join(gk, results)
     return assign(cand, np.zeros(len(cand.pair_est)), len(gk))[1]
 
 
@@ -144,7 +144,7 @@ def error_analysis(errors, bundle, results, scores: dict) -> dict:
         auc per metric in percent), ``symmetry_gap`` (per object ADD and IADD AUC and the
         gap), ``missing_vs_wrong`` (counts, re in degrees and te in mm quartiles).
     """
-    from u6d_bench.evaluation.evaluate import _proper
+    from u6d_bench.evaluation.pairs import _proper
     from u6d_bench.metrics.rotation_translation import re as rot_err
     from u6d_bench.metrics.rotation_translation import te as trans_err
 

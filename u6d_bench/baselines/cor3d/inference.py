@@ -35,7 +35,7 @@ from u6d_bench.baselines.model import ModelCloud
 from u6d_bench.baselines.prosac import prosac
 from u6d_bench.baselines.scene import backproject
 from u6d_bench.geometry.registration import icp_point_to_plane
-from u6d_bench.symmetry.spec import SymmetrySpec
+from u6d_bench.symmetry.spec import SymmetryCase, SymmetrySpec
 
 torch = require_torch()
 
@@ -162,7 +162,8 @@ class Cor3DPredictor:
             keep = np.argsort(-conf, kind="stable")[: o.min_matches]
         src = obj.cloud.xyz[oi[keep]]
         dst = scene.cloud.xyz[si[keep]]
-        order = 1 if obj.spec.case == 1 else min(_group_order(obj.spec), o.sym_iter_cap)
+        order = (1 if obj.spec.case == SymmetryCase.NONE
+                 else min(_group_order(obj.spec), o.sym_iter_cap))
         res = prosac(
             src,
             dst,
@@ -190,4 +191,4 @@ class Cor3DPredictor:
 
 
 def _group_order(spec: SymmetrySpec) -> int:
-    return len(spec.R) if spec.case == 2 else 1_000_000
+    return len(spec.R) if spec.case == SymmetryCase.FINITE else 1_000_000
