@@ -135,9 +135,9 @@ def diagnose(key, method, options, objects, bundle, dataset, tasks, seed=0):
         rng = est.frame_rng(frame)
         gts = [g for g in _instances(dataset, frame) if g[0] in objects]
         if method in ("dbscan-icp", "fpfh-ransac"):
-            from u6d_bench.baselines.dbscan_icp import scene_clusters
+            from u6d_bench.baselines.scene import scene_clusters
 
-            clusters = scene_clusters(depth, K, est.options, rng, None, est._plane_extent)
+            clusters = scene_clusters(depth, K, est.scene, rng, None, est._plane_extent)
             masks = [_points_mask(raw, K, depth.shape) for _, raw in clusters]
             for obj_id, R, t, vis in gts:
                 cand = [_pixel_iou(m, vis) for m in masks]
@@ -168,8 +168,8 @@ def diagnose(key, method, options, objects, bundle, dataset, tasks, seed=0):
 
 def _fpfh_matches(est, points, obj_id):
     """The FPFH matches ``feature_pose`` hands to PROSAC (model points, scene points)."""
-    from u6d_bench.baselines.common import estimate_normals, voxel_downsample
     from u6d_bench.baselines.fpfh_ransac import fpfh
+    from u6d_bench.baselines.scene import estimate_normals, voxel_downsample
 
     o = est.options
     mpts, _, mtree = est.features[obj_id]
