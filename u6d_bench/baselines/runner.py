@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import time
 from collections import deque
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -28,6 +27,7 @@ import numpy as np
 from u6d_bench.baselines.base import Estimator
 from u6d_bench.baselines.registry import load_estimator
 from u6d_bench.errors import U6DError
+from u6d_bench.files import fsync_path, require_dir
 from u6d_bench.records import Estimate, Frame, ObjectModel
 
 PROGRESS_SUFFIX = ".progress"
@@ -465,8 +465,7 @@ def run_predictions(
     RunSummary
     """
     output = Path(output)
-    if not output.parent.is_dir():
-        raise U6DError("output folder does not exist", path=output.parent, hint="create it")
+    require_dir(output.parent, hint="create it")
     if workers < 1:
         raise U6DError(f"--workers must be >= 1, got {workers}")
     spec = RunSpec(method, int(seed), dict(options or {}), bundle_sha256, bool(masks))
@@ -504,9 +503,4 @@ def run_predictions(
     )
 
 
-def _fsync(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+_fsync = fsync_path  # a module-level name: the resume tests interrupt a run through it

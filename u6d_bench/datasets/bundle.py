@@ -50,15 +50,14 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import os
 import re
-import tempfile
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from u6d_bench.errors import U6DError
+from u6d_bench.files import atomic_writer, require_dir, sha256_file  # sha256_file: old path too
 from u6d_bench.records import PROVENANCE_KEYS, Bundle, GTTable, ImageTable, Manifest, ObjectModel
 from u6d_bench.symmetry.spec import SymmetrySpec
 
@@ -78,15 +77,6 @@ _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 # ---------------------------------------------------------------------- helpers
 def _sha256_bytes(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
-
-
-def sha256_file(path: str | Path) -> str:
-    """sha256 hex digest of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def _npy_bytes(a: np.ndarray) -> bytes:
@@ -352,24 +342,11 @@ def write_bundle(
     members = bundle_members(objects=objects, gt=gt, images=images, manifest=manifest, bop=bop,
                              extra_members=extra_members, provenance=provenance)
     order = [MANIFEST, PROVENANCE, *sorted(n for n in members if n not in (MANIFEST, PROVENANCE))]
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise U6DError(
-            "output folder does not exist", path=parent, hint="create it or choose another -o."
-        )
+    parent = require_dir(path.parent, hint="create it or choose another -o.")
+    started = False  # past creating the temporary file: an OSError is then the write's
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent)
-    except OSError as e:
-        raise U6DError(
-            f"cannot write in the output folder ({e.strerror})",
-            path=parent,
-            hint="choose a writable folder with -o.",
-        ) from None
-    try:
-        from u6d_bench.files import fix_mode
-
-        fix_mode(fd)  # mkstemp makes 0600: respect the umask like open() does
-        with os.fdopen(fd, "wb") as f:
+        with atomic_writer(path, perm=0o644) as f:
+            started = True
             with zipfile.ZipFile(f, "w") as zf:
                 for name in order:
                     info = zipfile.ZipInfo(name, date_time=_ZIP_EPOCH)
@@ -377,18 +354,14 @@ def write_bundle(
                     info.external_attr = 0o644 << 16
                     info.create_system = 3  # unix, whatever the host
                     zf.writestr(info, members[name], compresslevel=6)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException as e:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        if isinstance(e, OSError):
-            raise U6DError(f"cannot write bundle: {e.strerror or e}", path=path) from None
-        raise
+    except OSError as e:
+        if not started:
+            raise U6DError(
+                f"cannot write in the output folder ({e.strerror})",
+                path=parent,
+                hint="choose a writable folder with -o.",
+            ) from None
+        raise U6DError(f"cannot write bundle: {e.strerror or e}", path=path) from None
     return path
 
 

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import os
 import shutil
-import tempfile
 from pathlib import Path
 
 from u6d_bench.datasets.bundle import SUFFIX, _check_name, verify_bundle
 from u6d_bench.errors import U6DError
+from u6d_bench.files import atomic_writer, make_dir
 
 
 def default_data_dir() -> Path:
@@ -57,29 +57,12 @@ def register_bundle(
     man = verify_bundle(path)
     name = _check_name(name if name is not None else str(man.get("split", "")))
     dest_dir = _bundles_dir(data_dir)
-    try:
-        dest_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise U6DError(
-            f"cannot create the data directory ({e.strerror})",
-            path=dest_dir,
-            hint="set U6D_DATA to a writable folder.",
-        ) from None
+    make_dir(dest_dir, what="data directory", hint="set U6D_DATA to a writable folder.")
     dest = dest_dir / f"{name}{SUFFIX}"
     if dest.exists() and dest.resolve() == path.resolve():
         return dest
-    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest_dir)
-    os.close(fd)
-    try:
-        shutil.copyfile(path, tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, dest)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    with atomic_writer(dest, perm=0o644) as f, open(path, "rb") as src:
+        shutil.copyfileobj(src, f)
     return dest
 
 

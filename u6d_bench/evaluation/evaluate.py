@@ -15,7 +15,6 @@ Steps (see ``docs/evaluation.md``):
 
 from __future__ import annotations
 
-import hashlib
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -31,6 +30,7 @@ from u6d_bench.evaluation.bop import vsd_step as _vsd_callable  # noqa: F401 (ol
 from u6d_bench.evaluation.match import Candidates, assign, candidates  # noqa: F401
 from u6d_bench.evaluation.pairs import _call, _proper, join, pair_errors  # noqa: F401
 from u6d_bench.evaluation.pairs import gt_keys as _gt_keys
+from u6d_bench.files import sha256_file
 from u6d_bench.keys import key_codes
 
 # The metric catalogue is the one description of every metric; ALIASES, DISPLAY,
@@ -355,12 +355,8 @@ def evaluate(
                       per_gt=per_gt_extra)
 
 
-def sha256_of(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+#: The old name of :func:`u6d_bench.files.sha256_file` (a result file's digest in scores.json).
+sha256_of = sha256_file
 
 
 def score_results(
@@ -453,7 +449,7 @@ def evaluate_file(
         on_accepted(report)
     info = {
         "path": str(path),
-        "sha256": sha256_of(path),
+        "sha256": sha256_file(path),
         "rows": report.n_rows,
         "valid_rows": len(table),
         "dropped_invalid_rows": report.n_rows - len(table),

@@ -8,14 +8,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
-from u6d_bench.errors import U6DError
+from u6d_bench.files import atomic_write, make_dir
 
 
 def plain_json(o, *, path=str):
@@ -46,28 +44,8 @@ def scores_json(scores: dict) -> str:
     return json.dumps(plain_json(scores), indent=1, allow_nan=False) + "\n"
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    from u6d_bench.files import fix_mode
-
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        fix_mode(fd)  # mkstemp makes 0600: respect the umask like open() does
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _out_dir(out_dir) -> Path:
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise U6DError(f"cannot create the output folder ({e.strerror})", path=out,
-                       hint="choose another --out.") from None
-    return out
+    return make_dir(out_dir, hint="choose another --out.")
 
 
 def errors_csv(evaluation) -> str:
@@ -97,8 +75,8 @@ def write_report(evaluation, out_dir, plots: bool = True,
     """
     out = _out_dir(out_dir)
     paths = {"scores": out / "scores.json", "errors": out / "errors.csv"}
-    _atomic_write(paths["scores"], scores_json(evaluation.scores).encode())
-    _atomic_write(paths["errors"], errors_csv(evaluation).encode())
+    atomic_write(paths["scores"], scores_json(evaluation.scores).encode())
+    atomic_write(paths["errors"], errors_csv(evaluation).encode())
     if plots and evaluation.aucs:
         from u6d_bench.evaluation.figures import plot_recall
 
@@ -307,7 +285,7 @@ def write_comparison(evaluations: Mapping[str, object], out_dir, plots: bool = T
     doc = {label: ev.scores for label, ev in evaluations.items()}
     if paired:
         doc["paired_tests"] = dict(paired)
-    _atomic_write(paths["comparison"], scores_json(doc).encode())
+    atomic_write(paths["comparison"], scores_json(doc).encode())
     if plots and any(ev.aucs for ev in evaluations.values()):
         from u6d_bench.evaluation.figures import plot_recall
 

@@ -7,14 +7,13 @@ written and read back is bit-identical (t is converted m -> mm on the way out).
 from __future__ import annotations
 
 import gzip
-import os
-import tempfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from u6d_bench.errors import U6DError
+from u6d_bench.files import atomic_write, require_dir
 from u6d_bench.records import Estimate, ResultTable
 from u6d_bench.results.parse import HEADER
 
@@ -86,20 +85,8 @@ def write_results(
     data = (HEADER + "\n" + format_rows(table)).encode("ascii")
     if path.name.endswith(".gz"):
         data = gzip.compress(data, mtime=0)
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise U6DError("output folder does not exist", path=parent, hint="create it first.")
-    fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        from u6d_bench.files import fix_mode
-
-        fix_mode(fd)  # mkstemp makes 0600: respect the umask like open() does
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    require_dir(path.parent, hint="create it first.")
+    atomic_write(path, data)
     return path
 
 

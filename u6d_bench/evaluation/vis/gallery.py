@@ -22,6 +22,7 @@ import numpy as np
 
 from u6d_bench.errors import U6DError
 from u6d_bench.evaluation.vis import draw
+from u6d_bench.files import make_dir
 
 #: Metrics always scored for the tables (plus the chosen one).
 TABLE_METRICS = ("ADD", "ADD-S", "IADD")
@@ -341,11 +342,7 @@ def make_gallery(
     ctx = _Context(bundle, table, err, cols, mname, MeshCache(ds.objects()), frames, show_gt,
                    symmetric, line)
     out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise U6DError(f"cannot create the output folder ({e.strerror})", path=out,
-                       hint="choose another -o.") from None
+    make_dir(out, hint="choose another -o.")
     panels = []
     for n, (s, i, est, gts, crop, title) in enumerate(jobs):
         pic, rows = _picture(ctx, s, i, est, gts, crop)

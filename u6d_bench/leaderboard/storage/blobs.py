@@ -5,20 +5,15 @@ from __future__ import annotations
 import hashlib
 import os
 import re
-import tempfile
 from pathlib import Path
 
 from u6d_bench.errors import U6DError
+from u6d_bench.files import atomic_write, fsync_path
 
 _SHA = re.compile(r"^[0-9a-f]{64}$")
 
 
-def fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+fsync_dir = fsync_path  # the old name
 
 
 class BlobStore:
@@ -52,14 +47,14 @@ class BlobStore:
         return dst
 
     def put_bytes(self, data: bytes) -> tuple[str, Path]:
+        """Store ``data`` (0600, fsynced with its folder) under its SHA-256; that and its path."""
         sha = hashlib.sha256(data).hexdigest()
-        self.root.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=self.root, suffix=".part")
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        return sha, self.put_file(Path(tmp), sha)
+        dst = self.path(sha)
+        if dst.is_file() and dst.stat().st_size == len(data):
+            return sha, dst
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(dst, data, perm=0o600, fsync_dir=True)
+        return sha, dst
 
     def delete(self, sha256: str) -> None:
         try:
