@@ -113,14 +113,14 @@ def _binned(values, edges, errors, keys, kind, thresholds, max_thr, recalled, ob
         last = i == len(edges) - 2
         sel = (values >= lo) & ((values <= hi) if last else (values < hi))
         n = int(sel.sum())
-        row = {"range": [float(lo), float(hi)], "gt": n,
-               "recall_adds_0.1d": float(100.0 * recalled[sel].mean()) if n else None,
-               "auc": {}}
+        auc = {}
         for name, col in keys.items():
             e = errors[col].to_numpy(dtype=np.float64)[sel]
             use = ~np.isnan(e)
-            row["auc"][name] = _bin_auc(kind, e[use], obj[sel][use], thresholds, max_thr)
-        rows.append(row)
+            auc[name] = _bin_auc(kind, e[use], obj[sel][use], thresholds, max_thr)
+        rows.append({"range": [float(lo), float(hi)], "gt": n,
+                     "recall_adds_0.1d": float(100.0 * recalled[sel].mean()) if n else None,
+                     "auc": auc})
     return rows
 
 

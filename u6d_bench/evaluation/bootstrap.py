@@ -257,6 +257,7 @@ def score_statistics(ev) -> dict:
         e = errors[f"{entry['key']}_m"].to_numpy()
         counted = ~np.isnan(e)
         end = None
+        thr: np.ndarray | float  # per GT (relative AUC) or one (absolute)
         with np.errstate(invalid="ignore"):
             if entry["auc_kind"] == "relative":
                 thr = per_gt_value(scores, obj, "auc_threshold_m")
@@ -412,6 +413,6 @@ def paired_test(reps_a: tuple[dict, dict], reps_b: tuple[dict, dict],
         p = (min(1.0, 2.0 * min(float(np.mean(fin <= 0)), float(np.mean(fin >= 0))))
              if len(fin) else None)
         flat[k] = {"difference": pa[k] - pb[k], "low": lo, "high": hi,
-                   "significant": bool(lo is not None and (lo > 0 or hi < 0)),
+                   "significant": bool(lo is not None and hi is not None and (lo > 0 or hi < 0)),
                    "p_value": p}
     return {**method_info(resampling, level), "differences": _nest(flat)}

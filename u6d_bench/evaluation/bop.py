@@ -39,6 +39,7 @@ the three, as the script.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -67,11 +68,13 @@ def protocols(bundle, results, *, bop19: bool = False, bop24: bool = False,
 
     from u6d_bench.evaluation.bop24 import bop24 as run_bop24
 
+    run_bop19 = globals()["bop19"]  # the function: the flag of that name hides it here
     out = {}
-    for name, on, fn in (("bop19", bop19, globals()["bop19"]), ("bop24", bop24, run_bop24)):
+    for name, on in (("bop19", bop19), ("bop24", bop24)):
         if on:
             t0 = time.perf_counter()
-            out[name] = fn(bundle, results, vsd=vsd) if name == "bop19" else fn(bundle, results)
+            out[name] = (run_bop19(bundle, results, vsd=vsd) if name == "bop19"
+                         else run_bop24(bundle, results))
             if timings is not None:
                 timings[name] = time.perf_counter() - t0
     return out
@@ -484,7 +487,7 @@ def bop19(bundle, results, *, vsd=None) -> dict:
     """
     tables = tables_of(bundle)
     loc = localization(tables, results)
-    out = {"protocol": "bop19", "script": "scripts/eval_bop19_pose.py",
+    out: dict[str, Any] = {"protocol": "bop19", "script": "scripts/eval_bop19_pose.py",
            "toolkit_commit": TOOLKIT_COMMIT}
     per = {}
     for error, ths in (("mssd", MSSD_THRESHOLDS), ("mspd", MSPD_THRESHOLDS)):

@@ -7,6 +7,7 @@ pairs, errors and matching are that module's.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -89,8 +90,8 @@ def detection(tables, results) -> Detection:
     # 2. target images in file order (first appearance); the toolkit's scene order is the
     #    first appearance of each scene, then of each image within it.
     t_img = np.stack([t24["scene_id"], t24["im_id"]], 1)
-    scene_first = {}
-    im_first = {}
+    scene_first: dict[int, int] = {}
+    im_first: dict[tuple[int, int], int] = {}
     for k, (s, i) in enumerate(t_img.tolist()):
         scene_first.setdefault(s, k)
         im_first.setdefault((s, i), k)
@@ -106,7 +107,7 @@ def detection(tables, results) -> Detection:
     rows = np.flatnonzero(capped & has_gt[ek_code]) if E else np.zeros(0, np.int64)
     # processing order: scene, image (targets-file order), object (first GT in the image),
     # then score (file order on ties)
-    obj_first = {}
+    obj_first: dict[tuple[int, int, int], int] = {}
     for r in gt_rows.tolist():
         obj_first.setdefault((int(gt["scene_id"][r]), int(gt["im_id"][r]),
                               int(gt["obj_id"][r])), int(gt["gt_id"][r]))
@@ -180,7 +181,7 @@ def bop24(bundle, results) -> dict:
     e_mspd = pair_errors(tables, results, det.pairs, "mspd")
     per["mspd"] = mean_ap(tables, det, normalise(tables, det.pairs, "mspd", e_mspd),
                           MSPD_THRESHOLDS, n_est, sinks["mspd"])
-    out = {"protocol": "bop24", "script": "scripts/eval_bop24_pose.py",
+    out: dict[str, Any] = {"protocol": "bop24", "script": "scripts/eval_bop24_pose.py",
            "toolkit_commit": TOOLKIT_COMMIT}
     for k in ("mssd", "mssd_mm", "mspd"):
         out[f"bop24_mAP_{k}"] = per[k]["mAP"]

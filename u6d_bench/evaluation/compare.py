@@ -91,7 +91,9 @@ def fit_table(rows: list[list[str]], width: int = WIDTH) -> list[str]:
     # Neither fits: the layout with fewer columns, cut into blocks of columns.
     cand = min((rows, [list(c) for c in zip(*rows)]), key=lambda r: len(r[0]))
     widths = [max(len(r[i]) for r in cand) for i in range(len(cand[0]))]
-    blocks, cur, used = [], [], widths[0]
+    blocks: list[list[int]] = []
+    cur: list[int] = []
+    used = widths[0]
     for j in range(1, len(widths)):
         if cur and used + 2 + widths[j] > width:
             blocks.append(cur)
@@ -170,7 +172,7 @@ def format_intervals(block: dict) -> str:
 
 def format_paired(tests: Mapping[str, dict]) -> str:
     """Paired tests ``"A - B" -> paired_test(...)`` as one table per pair."""
-    out = []
+    out: list[str] = []
     for name, block in tests.items():
         rows = [["score", name, f"{block['level']:.0%} interval", "p", ""]]
         for group, fields in block["differences"].items():

@@ -20,6 +20,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -47,6 +48,11 @@ from u6d_bench.metrics.registry import (
 from u6d_bench.records import ResultTable
 from u6d_bench.results.read import InvalidResultFile
 
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from u6d_bench.metrics.auc import AUCResult
+
 #: Pairs per metric call: bounds memory (pairs x points x 3 floats) and paces progress.
 CHUNK = 20000
 FORMAT = "u6d-scores"
@@ -69,9 +75,9 @@ class Evaluation:
         Per metric (display name) the AUC with its curves, for plots.
     """
 
-    errors: object
+    errors: pd.DataFrame
     scores: dict
-    aucs: dict = field(default_factory=dict)
+    aucs: dict[str, AUCResult] = field(default_factory=dict)
     #: Seconds spent per stage and per metric (not in scores.json: not reproducible).
     timings: dict = field(default_factory=dict)
     #: Per-GT arrays the bootstrap resamples beyond ``errors`` (BOP19: ``bop19_valid``,
@@ -281,6 +287,7 @@ def evaluate(
         }
         if _has_auc(k):
             if auc == "relative":
+                assert thresholds is not None  # set above for relative AUCs
                 res = relative_auc(e[use], gt.obj_id[use], thresholds)
             else:
                 res = absolute_auc(e[use], gt.obj_id[use], max_threshold_m)

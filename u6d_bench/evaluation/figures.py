@@ -5,8 +5,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from u6d_bench.evaluation.evaluate import Evaluation
 
 #: recall.png: thresholds from 0 to this fraction of the object diameter.
 RECALL_MAX_FRACTION = 0.5
@@ -45,7 +50,7 @@ def per_object_layout(n_objects: int, n_metrics: int) -> tuple[float, float, int
     return width, HEIGHT * rows, rows
 
 
-def per_object_values(evaluation) -> tuple[list[int], dict[str, np.ndarray], dict]:
+def per_object_values(evaluation: Evaluation) -> tuple[list[int], dict[str, np.ndarray], dict]:
     """Objects, AUC per metric and object (NaN = excluded), and per metric the excluded ids.
 
     An object excluded from a metric (ACPD on a continuous symmetry) is NaN here and drawn
@@ -62,14 +67,12 @@ def per_object_values(evaluation) -> tuple[list[int], dict[str, np.ndarray], dic
     return objs, vals, excluded
 
 
-def plot_recall(evaluations: Mapping[str, object], path) -> object:
+def plot_recall(evaluations: Mapping[str, Evaluation], path) -> Path:
     """Recall (percent) versus threshold as a fraction of the object diameter.
 
     One curve per metric in metres (and ADD(-S), the LINEMOD convention), per evaluation
     (label -> Evaluation); the 0.1 x diameter threshold is marked.
     """
-    from pathlib import Path
-
     from u6d_bench.evaluation.stats import (
         ADD_OR_ADD_S,
         add_or_add_s_errors,

@@ -10,10 +10,14 @@ import json
 import math
 from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from u6d_bench.files import atomic_write, make_dir
+
+if TYPE_CHECKING:
+    from u6d_bench.evaluation.evaluate import Evaluation
 
 
 def plain_json(o, *, path=str):
@@ -60,7 +64,7 @@ REPORT_FILES = ("scores.json", "errors.csv", "curves.png", "per_object.png", "re
                 "accuracy_vs_visibility.png", "bop19.png")
 
 
-def write_report(evaluation, out_dir, plots: bool = True,
+def write_report(evaluation: Evaluation, out_dir, plots: bool = True,
                  removed: list | None = None) -> dict[str, Path]:
     """Write scores.json, errors.csv and (``plots``) curves.png, per_object.png, recall.png and
     accuracy_vs_visibility.png.
@@ -113,7 +117,7 @@ def _figure(n_panels: int, width: float = 4.2, height: float = 3.6):
     return fig, axes
 
 
-def plot_curves(evaluations: Mapping[str, object], path) -> Path:
+def plot_curves(evaluations: Mapping[str, Evaluation], path) -> Path:
     """Accuracy vs threshold per metric; several evaluations overlaid (label -> Evaluation)."""
     metrics = list(dict.fromkeys(m for ev in evaluations.values() for m in ev.aucs))
     fig, axes = _figure(max(1, len(metrics)))
@@ -140,7 +144,7 @@ def plot_curves(evaluations: Mapping[str, object], path) -> Path:
     return Path(path)
 
 
-def plot_per_object(evaluation, path) -> Path:
+def plot_per_object(evaluation: Evaluation, path) -> Path:
     """AUC per object (bars grouped by object, one colour per metric), sized for the number
     of objects (several rows of panels for many); an object excluded from a metric is a
     hatched grey "n/a" bar, unlike a zero AUC."""
@@ -194,7 +198,7 @@ def _fmt(v, nd=2) -> str:
     return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{nd}f}"
 
 
-def _err(v, unit: str, nd: int = 1) -> str:
+def _err(v, unit: str | None, nd: int = 1) -> str:
     return "-" if v is None else f"{v:.{nd}f}"
 
 
@@ -275,7 +279,7 @@ def format_table(scores: dict) -> str:
 from u6d_bench.evaluation.compare import format_comparison  # noqa: E402,F401 (re-export)
 
 
-def write_comparison(evaluations: Mapping[str, object], out_dir, plots: bool = True,
+def write_comparison(evaluations: Mapping[str, Evaluation], out_dir, plots: bool = True,
                      paired: Mapping[str, dict] | None = None, removed: list | None = None):
     """comparison.json (label -> scores; with ``paired``, ``"paired_tests"`` too) and
     overlaid curves (comparison_curves.png, comparison_recall.png); plots of an earlier

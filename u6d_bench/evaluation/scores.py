@@ -296,13 +296,14 @@ class Provenance:
     _KEYS = ("format", "format_version", "package_version", "results", "bundle", "options")
 
     @property
-    def split(self) -> str:
-        """The split's name."""
+    def split(self) -> str | None:
+        """The split's name (None if the scores.json has none)."""
         return self.bundle.get("split")
 
     @property
-    def bundle_sha256(self) -> str:
-        """The sha256 of the bundle scored against (the benchmark's identity)."""
+    def bundle_sha256(self) -> str | None:
+        """The sha256 of the bundle scored against (the benchmark's identity; None if the
+        scores.json has none)."""
         return self.bundle.get("sha256")
 
     def to_json(self) -> dict:

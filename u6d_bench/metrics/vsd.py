@@ -188,10 +188,11 @@ def union_window(a: Window | None, b: Window | None) -> Window | None:
     return Window(x0, y0, x1 - x0, y1 - y0)
 
 
-def sphere_projections_overlap(radius_m: float, t_e_m, t_g_m) -> np.ndarray:
+def sphere_projections_overlap(radius_m: float | np.ndarray, t_e_m, t_g_m) -> np.ndarray:
     """The toolkit's shortcut (``misc.overlapping_sphere_projections``): False where the
     projections of the bounding spheres of the two poses surely do not overlap, and VSD
-    is 1 without rendering. Vectorised over poses: ``t`` (P, 3) -> (P,) bool."""
+    is 1 without rendering. Vectorised over poses: ``t`` (P, 3) and ``radius_m`` (metres; one,
+    or (P,) per pose) -> (P,) bool."""
     te = np.atleast_2d(np.asarray(t_e_m, dtype=np.float64))
     tg = np.atleast_2d(np.asarray(t_g_m, dtype=np.float64))
     with np.errstate(divide="ignore", invalid="ignore"):

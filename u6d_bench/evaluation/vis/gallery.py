@@ -17,12 +17,18 @@ import html
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from u6d_bench.errors import U6DError
 from u6d_bench.evaluation.vis import draw
 from u6d_bench.files import make_dir
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from u6d_bench.records import Bundle, ResultTable
 
 #: Metrics always scored for the tables (plus the chosen one).
 TABLE_METRICS = ("ADD", "ADD-S", "IADD")
@@ -163,9 +169,9 @@ def random_images(bundle, results, n: int, seed: int) -> list[tuple[int, int]]:
 # ---------------------------------------------------------------------- one picture
 @dataclass
 class _Context:
-    bundle: object
-    results: object
-    errors: object
+    bundle: Bundle
+    results: ResultTable
+    errors: pd.DataFrame
     cols: dict  # display name -> errors column in metres
     metric: str
     meshes: MeshCache
@@ -192,9 +198,9 @@ def _picture(ctx: _Context, scene: int, im: int, est_rows: np.ndarray, gt_rows: 
                             res.t_m[est_rows], K, W, H)
     gtm = symm = None
     if ctx.show_gt and len(gt_rows):
-        g = b.gt
-        gtm = draw.render_poses([ctx.meshes(o) for o in g.obj_id[gt_rows]], g.R[gt_rows],
-                                g.t_m[gt_rows], K, W, H).silhouettes
+        gt = b.gt
+        gtm = draw.render_poses([ctx.meshes(o) for o in gt.obj_id[gt_rows]], gt.R[gt_rows],
+                                gt.t_m[gt_rows], K, W, H).silhouettes
         if ctx.symmetric:
             symm = _symmetric_masks(ctx, gt_rows, K, W, H)
     # Which GT row each estimate matched (chosen metric), by result-file line.
