@@ -15,12 +15,12 @@ Steps (see ``docs/evaluation.md``):
 
 from __future__ import annotations
 
-import hashlib
 import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -31,6 +31,7 @@ from u6d_bench.evaluation.bop import vsd_step as _vsd_callable  # noqa: F401 (ol
 from u6d_bench.evaluation.match import Candidates, assign, candidates  # noqa: F401
 from u6d_bench.evaluation.pairs import _call, _proper, join, pair_errors  # noqa: F401
 from u6d_bench.evaluation.pairs import gt_keys as _gt_keys
+from u6d_bench.files import sha256_file
 from u6d_bench.keys import key_codes
 
 # The metric catalogue is the one description of every metric; ALIASES, DISPLAY,
@@ -46,6 +47,11 @@ from u6d_bench.metrics.registry import (
 )
 from u6d_bench.records import ResultTable
 from u6d_bench.results.read import InvalidResultFile
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from u6d_bench.metrics.auc import AUCResult
 
 #: Pairs per metric call: bounds memory (pairs x points x 3 floats) and paces progress.
 CHUNK = 20000
@@ -69,9 +75,9 @@ class Evaluation:
         Per metric (display name) the AUC with its curves, for plots.
     """
 
-    errors: object
+    errors: pd.DataFrame
     scores: dict
-    aucs: dict = field(default_factory=dict)
+    aucs: dict[str, AUCResult] = field(default_factory=dict)
     #: Seconds spent per stage and per metric (not in scores.json: not reproducible).
     timings: dict = field(default_factory=dict)
     #: Per-GT arrays the bootstrap resamples beyond ``errors`` (BOP19: ``bop19_valid``,
@@ -281,6 +287,7 @@ def evaluate(
         }
         if _has_auc(k):
             if auc == "relative":
+                assert thresholds is not None  # set above for relative AUCs
                 res = relative_auc(e[use], gt.obj_id[use], thresholds)
             else:
                 res = absolute_auc(e[use], gt.obj_id[use], max_threshold_m)
@@ -355,12 +362,8 @@ def evaluate(
                       per_gt=per_gt_extra)
 
 
-def sha256_of(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+#: The old name of :func:`u6d_bench.files.sha256_file` (a result file's digest in scores.json).
+sha256_of = sha256_file
 
 
 def score_results(
@@ -453,7 +456,7 @@ def evaluate_file(
         on_accepted(report)
     info = {
         "path": str(path),
-        "sha256": sha256_of(path),
+        "sha256": sha256_file(path),
         "rows": report.n_rows,
         "valid_rows": len(table),
         "dropped_invalid_rows": report.n_rows - len(table),

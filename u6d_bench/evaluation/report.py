@@ -8,14 +8,16 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from u6d_bench.errors import U6DError
+from u6d_bench.files import atomic_write, make_dir
+
+if TYPE_CHECKING:
+    from u6d_bench.evaluation.evaluate import Evaluation
 
 
 def plain_json(o, *, path=str):
@@ -46,28 +48,8 @@ def scores_json(scores: dict) -> str:
     return json.dumps(plain_json(scores), indent=1, allow_nan=False) + "\n"
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    from u6d_bench.files import fix_mode
-
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        fix_mode(fd)  # mkstemp makes 0600: respect the umask like open() does
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _out_dir(out_dir) -> Path:
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise U6DError(f"cannot create the output folder ({e.strerror})", path=out,
-                       hint="choose another --out.") from None
-    return out
+    return make_dir(out_dir, hint="choose another --out.")
 
 
 def errors_csv(evaluation) -> str:
@@ -82,7 +64,7 @@ REPORT_FILES = ("scores.json", "errors.csv", "curves.png", "per_object.png", "re
                 "accuracy_vs_visibility.png", "bop19.png")
 
 
-def write_report(evaluation, out_dir, plots: bool = True,
+def write_report(evaluation: Evaluation, out_dir, plots: bool = True,
                  removed: list | None = None) -> dict[str, Path]:
     """Write scores.json, errors.csv and (``plots``) curves.png, per_object.png, recall.png and
     accuracy_vs_visibility.png.
@@ -97,8 +79,8 @@ def write_report(evaluation, out_dir, plots: bool = True,
     """
     out = _out_dir(out_dir)
     paths = {"scores": out / "scores.json", "errors": out / "errors.csv"}
-    _atomic_write(paths["scores"], scores_json(evaluation.scores).encode())
-    _atomic_write(paths["errors"], errors_csv(evaluation).encode())
+    atomic_write(paths["scores"], scores_json(evaluation.scores).encode())
+    atomic_write(paths["errors"], errors_csv(evaluation).encode())
     if plots and evaluation.aucs:
         from u6d_bench.evaluation.figures import plot_recall
 
@@ -135,7 +117,7 @@ def _figure(n_panels: int, width: float = 4.2, height: float = 3.6):
     return fig, axes
 
 
-def plot_curves(evaluations: Mapping[str, object], path) -> Path:
+def plot_curves(evaluations: Mapping[str, Evaluation], path) -> Path:
     """Accuracy vs threshold per metric; several evaluations overlaid (label -> Evaluation)."""
     metrics = list(dict.fromkeys(m for ev in evaluations.values() for m in ev.aucs))
     fig, axes = _figure(max(1, len(metrics)))
@@ -162,7 +144,7 @@ def plot_curves(evaluations: Mapping[str, object], path) -> Path:
     return Path(path)
 
 
-def plot_per_object(evaluation, path) -> Path:
+def plot_per_object(evaluation: Evaluation, path) -> Path:
     """AUC per object (bars grouped by object, one colour per metric), sized for the number
     of objects (several rows of panels for many); an object excluded from a metric is a
     hatched grey "n/a" bar, unlike a zero AUC."""
@@ -216,7 +198,7 @@ def _fmt(v, nd=2) -> str:
     return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{nd}f}"
 
 
-def _err(v, unit: str, nd: int = 1) -> str:
+def _err(v, unit: str | None, nd: int = 1) -> str:
     return "-" if v is None else f"{v:.{nd}f}"
 
 
@@ -297,7 +279,7 @@ def format_table(scores: dict) -> str:
 from u6d_bench.evaluation.compare import format_comparison  # noqa: E402,F401 (re-export)
 
 
-def write_comparison(evaluations: Mapping[str, object], out_dir, plots: bool = True,
+def write_comparison(evaluations: Mapping[str, Evaluation], out_dir, plots: bool = True,
                      paired: Mapping[str, dict] | None = None, removed: list | None = None):
     """comparison.json (label -> scores; with ``paired``, ``"paired_tests"`` too) and
     overlaid curves (comparison_curves.png, comparison_recall.png); plots of an earlier
@@ -307,7 +289,7 @@ def write_comparison(evaluations: Mapping[str, object], out_dir, plots: bool = T
     doc = {label: ev.scores for label, ev in evaluations.items()}
     if paired:
         doc["paired_tests"] = dict(paired)
-    _atomic_write(paths["comparison"], scores_json(doc).encode())
+    atomic_write(paths["comparison"], scores_json(doc).encode())
     if plots and any(ev.aucs for ev in evaluations.values()):
         from u6d_bench.evaluation.figures import plot_recall
 

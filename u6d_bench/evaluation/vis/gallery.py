@@ -17,11 +17,18 @@ import html
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from u6d_bench.errors import U6DError
 from u6d_bench.evaluation.vis import draw
+from u6d_bench.files import make_dir
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from u6d_bench.records import Bundle, ResultTable
 
 #: Metrics always scored for the tables (plus the chosen one).
 TABLE_METRICS = ("ADD", "ADD-S", "IADD")
@@ -162,9 +169,9 @@ def random_images(bundle, results, n: int, seed: int) -> list[tuple[int, int]]:
 # ---------------------------------------------------------------------- one picture
 @dataclass
 class _Context:
-    bundle: object
-    results: object
-    errors: object
+    bundle: Bundle
+    results: ResultTable
+    errors: pd.DataFrame
     cols: dict  # display name -> errors column in metres
     metric: str
     meshes: MeshCache
@@ -191,9 +198,9 @@ def _picture(ctx: _Context, scene: int, im: int, est_rows: np.ndarray, gt_rows: 
                             res.t_m[est_rows], K, W, H)
     gtm = symm = None
     if ctx.show_gt and len(gt_rows):
-        g = b.gt
-        gtm = draw.render_poses([ctx.meshes(o) for o in g.obj_id[gt_rows]], g.R[gt_rows],
-                                g.t_m[gt_rows], K, W, H).silhouettes
+        gt = b.gt
+        gtm = draw.render_poses([ctx.meshes(o) for o in gt.obj_id[gt_rows]], gt.R[gt_rows],
+                                gt.t_m[gt_rows], K, W, H).silhouettes
         if ctx.symmetric:
             symm = _symmetric_masks(ctx, gt_rows, K, W, H)
     # Which GT row each estimate matched (chosen metric), by result-file line.
@@ -341,11 +348,7 @@ def make_gallery(
     ctx = _Context(bundle, table, err, cols, mname, MeshCache(ds.objects()), frames, show_gt,
                    symmetric, line)
     out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise U6DError(f"cannot create the output folder ({e.strerror})", path=out,
-                       hint="choose another -o.") from None
+    make_dir(out, hint="choose another -o.")
     panels = []
     for n, (s, i, est, gts, crop, title) in enumerate(jobs):
         pic, rows = _picture(ctx, s, i, est, gts, crop)
