@@ -1,13 +1,16 @@
 """Miniature dataset trees in exactly the real layouts (GraspNet, YCB-Video, BOP).
 
 Built by the tests from the small meshes in tests/data/datasets/ (see ATTRIBUTION.md),
-with random but plausible poses (objects 0.4-1.2 m in front of the camera).
+with random but plausible poses (objects 0.4-1.2 m in front of the camera). ``TREES``
+names the trees the tests share; tests/conftest.py's ``dataset_tree`` fixture builds them.
 """
 
 from __future__ import annotations
 
 import json
 import shutil
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -317,3 +320,78 @@ def copy_lmo(root: Path) -> Path:
     dst = root / "lmo"
     shutil.copytree(LMO, dst)
     return dst
+
+
+# ---------------------------------------------------------------------- recipes
+def _synthetic(**kw):
+    """A ``make_synthetic(root, preset="tiny", **kw)`` recipe (no truth: the tree holds it)."""
+
+    def make(root: Path) -> None:
+        from u6d_bench.datasets.synth import make_synthetic
+
+        make_synthetic(root, preset="tiny", **kw)
+
+    return make
+
+
+@dataclass(frozen=True)
+class TreeRecipe:
+    """How tests/conftest.py's ``dataset_tree`` fixture builds one named tree.
+
+    Attributes
+    ----------
+    kind : str
+        The ``open_dataset`` kind that reads the tree.
+    make : callable
+        ``make(root)`` writes the tree under ``root``; returns its truth (or None).
+    leaf : str or None
+        The tree's folder name inside its temporary folder (dataset names derive from
+        it); None: the temporary folder itself.
+    copy_as : str
+        The folder name of ``dataset_copy``'s per-test copy under ``tmp_path``.
+    bundle : dict
+        ``build_bundle`` keyword arguments of ``dataset_bundle``; ``name`` is the bundle's
+        file name, written next to the tree.
+    """
+
+    kind: str
+    make: Callable[[Path], object]
+    leaf: str | None = None
+    copy_as: str = "copy"
+    bundle: dict = field(default_factory=lambda: {"name": "b.u6d"})
+
+
+#: The miniature trees of the tests, by name (each test module picks one with DATASET_TREE).
+TREES: dict[str, TreeRecipe] = {
+    # the loaders' own trees (tests/datasets/test_{bop,ycbv,graspnet}.py)
+    "bop": TreeRecipe("bop", lambda root: make_bop(root, targets=True), "toyds", "toyds"),
+    "ycbv": TreeRecipe("ycbv", make_ycbv, "YCB_Video_Dataset", "Y"),
+    "graspnet": TreeRecipe(
+        "graspnet",
+        lambda root: make_graspnet(root, scenes=(160, 161), n_frames=3, objects=(0, 1)),
+        copy_as="g",
+    ),
+    # GraspNet with images: the image readers and the `u6d-bench build/info/verify` commands
+    "graspnet-images": TreeRecipe(
+        "graspnet",
+        lambda root: make_graspnet(
+            root, scenes=(160,), n_frames=2, cameras=("realsense",), images=True
+        ),
+    ),
+    # synthetic scenes: noise-free (galleries, overlays; VSD) and noisy depth (depth store)
+    "synth-clean": TreeRecipe(
+        "synthetic", _synthetic(seed=5, scenes=1, frames=2, noise=False), "tree"
+    ),
+    "synth-vsd": TreeRecipe(
+        "synthetic",
+        _synthetic(seed=2, scenes=1, frames=2, noise=False),
+        "syn",
+        bundle={"name": "b.u6d", "n_points": 100},
+    ),
+    "synth-depth": TreeRecipe(
+        "synthetic",
+        _synthetic(seed=5, scenes=1, frames=2),
+        "syn",
+        bundle={"name": "d.u6d", "n_points": 100},
+    ),
+}

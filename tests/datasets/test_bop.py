@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _dataset_trees import EGGBOX, GLUE, copy_lmo, make_bop
 
+from tests.datasets._dataset_trees import EGGBOX, GLUE, copy_lmo, make_bop
 from u6d_bench.datasets.base import open_dataset
 from u6d_bench.datasets.bop import BopDataset
 from u6d_bench.datasets.build import build_bundle
@@ -18,27 +18,15 @@ from u6d_bench.datasets.visibility import require_visibility, visibility_record
 from u6d_bench.errors import U6DError, U6DWarning
 from u6d_bench.symmetry.spec import SymmetrySpec
 
-
-@pytest.fixture(scope="module")
-def tree(tmp_path_factory):
-    root = tmp_path_factory.mktemp("bop") / "toyds"
-    truth = make_bop(root, targets=True)
-    return root, truth
+#: The miniature tree of these tests (tests/conftest.py: dataset_tree, dataset_copy).
+DATASET_TREE = "bop"
 
 
-@pytest.fixture()
-def copy(tree, tmp_path):
-    root, truth = tree
-    dst = tmp_path / "toyds"
-    shutil.copytree(root, dst)
-    return dst, truth
-
-
-def test_frames_gt_and_optional_files(tree, monkeypatch):
+def test_frames_gt_and_optional_files(dataset_tree, monkeypatch):
     import PIL.Image
 
     monkeypatch.setattr(PIL.Image, "open", lambda *a, **k: pytest.fail("image read"))
-    root, truth = tree
+    root, truth = dataset_tree
     ds = BopDataset(root, targets=False)
     assert ds.split == "test" and ds.name == "toyds-test" and ds.spec_dataset == "toyds"
     frames = list(ds.frames())
@@ -58,15 +46,15 @@ def test_frames_gt_and_optional_files(tree, monkeypatch):
     assert sorted(objs) == [1, 2, 3] and objs[1].units == "mm"
 
 
-def test_models_info_symmetries(tree):
-    root, _ = tree
+def test_models_info_symmetries(dataset_tree):
+    root, _ = dataset_tree
     specs = BopDataset(root).dataset_specs()
     assert specs[1].group_name == "D-inf" and specs[2].group_name == "D2"
     assert specs[3].case == 1
 
 
-def test_targets_restrict_images_and_objects(tree):
-    root, _ = tree
+def test_targets_restrict_images_and_objects(dataset_tree):
+    root, _ = dataset_tree
     ds = BopDataset(root)  # test_targets_bop19.json present: used by default
     assert [(f.scene_id, f.im_id) for f in ds.frames()] == [(1, 0), (1, 2), (2, 0), (2, 2)]
     f0 = next(ds.frames())
@@ -74,8 +62,8 @@ def test_targets_restrict_images_and_objects(tree):
     assert ds.provenance()["targets"] == "test_targets_bop19.json"
 
 
-def test_build_uses_models_info_specs(tree, tmp_path):
-    root, _ = tree
+def test_build_uses_models_info_specs(dataset_tree, tmp_path):
+    root, _ = dataset_tree
     b = build_bundle(BopDataset(root, targets=False), tmp_path / "t.u6d", n_points=300)
     assert b.split == "toyds-test" and b.manifest["model_frame"] == "bop"
     assert b.manifest["spec_sources"] == {
@@ -90,8 +78,8 @@ def test_build_uses_models_info_specs(tree, tmp_path):
     assert np.abs(b.objects[2].points).max(axis=0) == pytest.approx([0.02, 0.03, 0.04], abs=1e-9)
 
 
-def test_specs_dir_overrides(tree, tmp_path):
-    root, _ = tree
+def test_specs_dir_overrides(dataset_tree, tmp_path):
+    root, _ = dataset_tree
     d = tmp_path / "specs"
     d.mkdir()
     SymmetrySpec.none().to_yaml(d / "000001_can.yaml")
@@ -100,8 +88,8 @@ def test_specs_dir_overrides(tree, tmp_path):
     assert b.objects[2].spec.group_name == "D2"
 
 
-def test_specs_from_symmetry_specs_folder(tree, tmp_path, monkeypatch):
-    root, _ = tree
+def test_specs_from_symmetry_specs_folder(dataset_tree, tmp_path, monkeypatch):
+    root, _ = dataset_tree
     monkeypatch.setenv("U6D_DATA", str(tmp_path / "data"))
     d = tmp_path / "data" / "symmetry_specs" / "toyds"
     d.mkdir(parents=True)
@@ -111,8 +99,8 @@ def test_specs_from_symmetry_specs_folder(tree, tmp_path, monkeypatch):
     assert b.manifest["spec_sources"]["3"] == "symmetry_specs/toyds"
 
 
-def test_corrupt_json_names_line(copy):
-    root, _ = copy
+def test_corrupt_json_names_line(dataset_copy):
+    root, _ = dataset_copy
     p = root / "test/000002/scene_gt.json"
     p.write_text('{"0": [\n{"obj_id": 1,\n "cam_R_m2c": [1, 0\n')
     ds = BopDataset(root, targets=False)
@@ -120,8 +108,8 @@ def test_corrupt_json_names_line(copy):
         list(ds.frames())
 
 
-def test_missing_files(copy):
-    root, _ = copy
+def test_missing_files(dataset_copy):
+    root, _ = dataset_copy
     (root / "test/000001/scene_gt.json").unlink()
     with pytest.raises(U6DError, match=r"000001/scene_gt\.json: scene_gt\.json not found"):
         list(BopDataset(root, targets=False).frames())
@@ -132,15 +120,15 @@ def test_missing_files(copy):
         list(BopDataset(root, targets=False).frames())
 
 
-def test_camera_json_fallback(copy):
-    root, _ = copy
+def test_camera_json_fallback(dataset_copy):
+    root, _ = dataset_copy
     (root / "test/000001/scene_camera.json").unlink()
     f = next(BopDataset(root, targets=False).frames())
     assert f.K[0, 0] == pytest.approx(572.41) and f.depth_scale_mm == 1.0
 
 
-def test_unknown_split_and_object(copy):
-    root, _ = copy
+def test_unknown_split_and_object(dataset_copy):
+    root, _ = dataset_copy
     with pytest.raises(U6DError, match=r"unknown split 'val'.*use one of: test"):
         BopDataset(root, split="val")
     (root / "models/obj_000002.ply").unlink()
@@ -159,10 +147,10 @@ def test_unknown_split_and_object(copy):
     assert {g.obj_id for f in ds.frames() for g in ds.gt(f)} == {1, 3}
 
 
-def test_model_in_metres_detected(copy, tmp_path):
+def test_model_in_metres_detected(dataset_copy, tmp_path):
     import trimesh
 
-    root, _ = copy
+    root, _ = dataset_copy
     p = root / "models/obj_000002.ply"
     m = trimesh.load(p, process=False)
     m.apply_scale(0.001)
@@ -276,13 +264,13 @@ def test_u6d_synth_tree_builds(tmp_path):
         open_dataset("synthetic", root, camera="kinect")
 
 
-def test_spec_in_wrong_frame_is_reported(copy, tmp_path):
+def test_spec_in_wrong_frame_is_reported(dataset_copy, tmp_path):
     """A spec that does not map the model onto itself (a shifted model) gets a warning."""
     import trimesh
 
     from u6d_bench.errors import U6DWarning
 
-    root, _ = copy
+    root, _ = dataset_copy
     p = root / "models/obj_000002.ply"
     m = trimesh.load(p, process=False)
     m.apply_translation([25.0, 0.0, 0.0])  # the box's D2 axes no longer pass through it
@@ -337,8 +325,8 @@ def test_spec_search_order(monkeypatch, tmp_path):
         ("test_targets_bop19.json", [{"im_id": 0}], "entry 0 needs scene_id"),
     ],
 )
-def test_malformed_bop_files(copy, tmp_path, file, content, message):
-    root, _ = copy
+def test_malformed_bop_files(dataset_copy, tmp_path, file, content, message):
+    root, _ = dataset_copy
     (root / file).write_text(json.dumps(content))
     with pytest.raises(U6DError, match=message):
         ds = BopDataset(root)

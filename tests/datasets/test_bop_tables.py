@@ -8,8 +8,8 @@ import zipfile
 
 import numpy as np
 import pytest
-from _dataset_trees import make_bop
 
+from tests.datasets._dataset_trees import make_bop
 from u6d_bench.datasets.base import open_dataset
 from u6d_bench.datasets.bop_tables import TARGETS24, read_ply_vertices
 from u6d_bench.datasets.build import build_bundle

@@ -11,9 +11,9 @@ import sys
 import zipfile
 
 import pytest
-from _dataset_trees import make_bop
 from click.testing import CliRunner
 
+from tests.datasets._dataset_trees import make_bop
 from u6d_bench.cli.bench import main
 from u6d_bench.datasets.bundle import (
     MANIFEST,

@@ -7,19 +7,15 @@ import warnings
 import numpy as np
 import pytest
 import scipy.io
-from _dataset_trees import make_graspnet, write_graspnet_xml
 
+from tests.datasets._dataset_trees import write_graspnet_xml
 from u6d_bench.datasets.base import dataset_for_bundle, open_dataset
 from u6d_bench.datasets.build import build_bundle
 from u6d_bench.datasets.graspnet import GraspNetDataset
 from u6d_bench.errors import U6DError, U6DWarning
 
-
-@pytest.fixture(scope="module")
-def tree(tmp_path_factory):
-    root = tmp_path_factory.mktemp("graspnet")
-    truth = make_graspnet(root, scenes=(160, 161), n_frames=3, objects=(0, 1))
-    return root, truth
+#: The miniature tree of these tests (tests/conftest.py: dataset_tree, dataset_copy).
+DATASET_TREE = "graspnet"
 
 
 def _no_images(monkeypatch):
@@ -31,8 +27,8 @@ def _no_images(monkeypatch):
     monkeypatch.setattr(PIL.Image, "open", boom)
 
 
-def test_frames_and_gt_match_the_files(tree, monkeypatch):
-    root, truth = tree
+def test_frames_and_gt_match_the_files(dataset_tree, monkeypatch):
+    root, truth = dataset_tree
     _no_images(monkeypatch)
     ds = open_dataset("graspnet", root, split="novel", scenes=[160, 161])
     assert ds.name == "novel" and ds.camera == "realsense"
@@ -56,8 +52,8 @@ def test_frames_and_gt_match_the_files(tree, monkeypatch):
     assert ds.disagreements == []
 
 
-def test_kinect_and_split_aliases(tree):
-    root, _ = tree
+def test_kinect_and_split_aliases(dataset_tree):
+    root, _ = dataset_tree
     ds = GraspNetDataset(root, split="test_novel", camera="kinect", scenes=[160])
     assert ds.split == "novel" and ds.name == "novel-kinect"
     f = next(ds.frames())
@@ -73,8 +69,8 @@ def test_kinect_and_split_aliases(tree):
         ({"scenes": [100]}, r"scenes \[100\] are not in GraspNet split 'novel'"),
     ],
 )
-def test_bad_arguments(tree, kw, message):
-    root, _ = tree
+def test_bad_arguments(dataset_tree, kw, message):
+    root, _ = dataset_tree
     with pytest.raises(U6DError, match=message):
         GraspNetDataset(root, **kw)
 
@@ -86,8 +82,8 @@ def test_missing_root(tmp_path):
         GraspNetDataset(tmp_path)
 
 
-def test_build_round_trip(tree, tmp_path):
-    root, truth = tree
+def test_build_round_trip(dataset_tree, tmp_path):
+    root, truth = dataset_tree
     ds = GraspNetDataset(root, split="novel", scenes=[160, 161])
     b = build_bundle(ds, tmp_path / "n.u6d", assume_asymmetric=True, n_points=500)
     assert b.split == "novel" and b.camera == "realsense" and b.source == "graspnet"
@@ -110,17 +106,8 @@ def test_build_round_trip(tree, tmp_path):
     ]
 
 
-def _copy(tree, tmp_path):
-    import shutil
-
-    root, truth = tree
-    dst = tmp_path / "g"
-    shutil.copytree(root, dst)
-    return dst, truth
-
-
-def test_xml_disagreement_is_reported(tree, tmp_path):
-    root, truth = _copy(tree, tmp_path)
+def test_xml_disagreement_is_reported(dataset_copy, tmp_path):
+    root, truth = dataset_copy
     inst = truth[("realsense", 160, 1)]
     moved = [(o, R, t + (np.array([0.01, 0, 0]) if o == 1 else 0)) for o, R, t in inst]
     write_graspnet_xml(root / "scenes/scene_0160/realsense/annotations/0001.xml", moved)
@@ -138,8 +125,8 @@ def test_xml_disagreement_is_reported(tree, tmp_path):
         build_bundle(ds, tmp_path / "y.u6d", assume_asymmetric=True, n_points=100)
 
 
-def test_xml_object_set_disagreement(tree, tmp_path):
-    root, truth = _copy(tree, tmp_path)
+def test_xml_object_set_disagreement(dataset_copy, tmp_path):
+    root, truth = dataset_copy
     write_graspnet_xml(
         root / "scenes/scene_0160/realsense/annotations/0002.xml", truth[("realsense", 160, 2)][:1]
     )
@@ -149,8 +136,8 @@ def test_xml_object_set_disagreement(tree, tmp_path):
             ds.gt(f)
 
 
-def test_corrupt_mat(tree, tmp_path):
-    root, _ = _copy(tree, tmp_path)
+def test_corrupt_mat(dataset_copy, tmp_path):
+    root, _ = dataset_copy
     p = root / "scenes/scene_161/realsense/meta/0002.mat".replace("scene_161", "scene_0161")
     p.write_bytes(p.read_bytes()[:60])
     ds = GraspNetDataset(root, scenes=[160, 161])
@@ -160,8 +147,8 @@ def test_corrupt_mat(tree, tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.suffix == ".tmp"]
 
 
-def test_mat_with_wrong_shapes_and_ids(tree, tmp_path):
-    root, _ = _copy(tree, tmp_path)
+def test_mat_with_wrong_shapes_and_ids(dataset_copy, tmp_path):
+    root, _ = dataset_copy
     meta = root / "scenes/scene_0160/realsense/meta"
     scipy.io.savemat(meta / "0000.mat", {"poses": np.zeros((3, 4, 2)), "cls_indexes": [[1]]})
     ds = GraspNetDataset(root, scenes=[160])
@@ -179,8 +166,8 @@ def test_mat_with_wrong_shapes_and_ids(tree, tmp_path):
         ds.gt(next(ds.frames()))
 
 
-def test_object_without_model(tree, tmp_path):
-    root, _ = _copy(tree, tmp_path)
+def test_object_without_model(dataset_copy, tmp_path):
+    root, _ = dataset_copy
     (root / "models/001/nontextured.ply").unlink()
     ds = GraspNetDataset(root, scenes=[160])
     with pytest.raises(
@@ -189,8 +176,8 @@ def test_object_without_model(tree, tmp_path):
         ds.objects()
 
 
-def test_mm_translations_detected(tree, tmp_path):
-    root, _ = _copy(tree, tmp_path)
+def test_mm_translations_detected(dataset_copy, tmp_path):
+    root, _ = dataset_copy
     meta = root / "scenes/scene_0160/realsense/meta"
     for p in meta.iterdir():
         d = scipy.io.loadmat(p)
@@ -202,10 +189,10 @@ def test_mm_translations_detected(tree, tmp_path):
     assert not (tmp_path / "mm.u6d").exists()
 
 
-def test_mm_model_detected(tree, tmp_path):
+def test_mm_model_detected(dataset_copy, tmp_path):
     import trimesh
 
-    root, _ = _copy(tree, tmp_path)
+    root, _ = dataset_copy
     p = root / "models/000/nontextured.ply"
     m = trimesh.load(p, process=False)
     m.apply_scale(1000.0)  # a model exported in mm
@@ -215,8 +202,8 @@ def test_mm_model_detected(tree, tmp_path):
         build_bundle(ds, tmp_path / "mm.u6d", assume_asymmetric=True, n_points=100)
 
 
-def test_missing_camK_falls_back_with_warning(tree, tmp_path):
-    root, _ = _copy(tree, tmp_path)
+def test_missing_camK_falls_back_with_warning(dataset_copy, tmp_path):
+    root, _ = dataset_copy
     (root / "scenes/scene_0160/kinect/camK.npy").unlink()
     ds = GraspNetDataset(root, scenes=[160], camera="kinect")
     with pytest.warns(U6DWarning, match="camK.npy: missing; using GraspNet's nominal kinect"):

@@ -7,9 +7,9 @@ import zipfile
 
 import numpy as np
 import pytest
-from _dataset_trees import make_bop, make_graspnet
 from click.testing import CliRunner
 
+from tests.datasets._dataset_trees import make_bop, make_graspnet
 from u6d_bench.cli.bench import main
 from u6d_bench.datasets.bop import BopDataset
 from u6d_bench.datasets.graspnet import GraspNetDataset

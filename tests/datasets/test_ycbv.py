@@ -7,31 +7,18 @@ import shutil
 import numpy as np
 import pytest
 import scipy.io
-from _dataset_trees import make_ycbv
 
 from u6d_bench.datasets.base import open_dataset
 from u6d_bench.datasets.build import build_bundle
 from u6d_bench.datasets.ycbv import YCBVDataset, camera_K
 from u6d_bench.errors import U6DError
 
-
-@pytest.fixture(scope="module")
-def tree(tmp_path_factory):
-    root = tmp_path_factory.mktemp("ycbv") / "YCB_Video_Dataset"
-    truth = make_ycbv(root)
-    return root, truth
+#: The miniature tree of these tests (tests/conftest.py: dataset_tree, dataset_copy).
+DATASET_TREE = "ycbv"
 
 
-@pytest.fixture()
-def copy(tree, tmp_path):
-    root, truth = tree
-    dst = tmp_path / "Y"
-    shutil.copytree(root, dst)
-    return dst, truth
-
-
-def test_keyframes_and_gt(tree):
-    root, truth = tree
+def test_keyframes_and_gt(dataset_tree):
+    root, truth = dataset_tree
     ds = open_dataset("ycbv", root)
     assert ds.split == "keyframe" and ds.name == "ycbv-keyframe"
     frames = list(ds.frames())
@@ -52,8 +39,8 @@ def test_keyframes_and_gt(tree):
     assert "ycbv-original" in ds.provenance()["model_frame"]
 
 
-def test_second_camera_from_video_60(tree):
-    root, _ = tree
+def test_second_camera_from_video_60(dataset_tree):
+    root, _ = dataset_tree
     ds = YCBVDataset(root, split="train")
     K = {f.scene_id: f.K for f in ds.frames()}
     assert K[60][0, 0] == pytest.approx(1077.836) and K[48][0, 0] == pytest.approx(1066.778)
@@ -62,8 +49,8 @@ def test_second_camera_from_video_60(tree):
         camera_K(92)
 
 
-def test_build(tree, tmp_path):
-    root, truth = tree
+def test_build(dataset_tree, tmp_path):
+    root, truth = dataset_tree
     b = build_bundle(YCBVDataset(root), tmp_path / "y.u6d", assume_asymmetric=True, n_points=200)
     assert b.split == "ycbv-keyframe" and sorted(b.objects) == [2, 4]
     assert b.names[4] == "005_tomato_soup_can"
@@ -72,8 +59,8 @@ def test_build(tree, tmp_path):
     assert b.objects[4].diameter_m == pytest.approx(0.118, abs=0.01)
 
 
-def test_bad_inputs(copy):
-    root, _ = copy
+def test_bad_inputs(dataset_copy):
+    root, _ = dataset_copy
     with pytest.raises(U6DError, match="unknown YCB-Video split 'test'"):
         YCBVDataset(root, split="test")
     with pytest.raises(U6DError, match="no camera choice"):
@@ -102,10 +89,10 @@ def test_bad_inputs(copy):
         YCBVDataset(root).objects()
 
 
-def test_points_xyz_needs_vertices(copy, tmp_path):
+def test_points_xyz_needs_vertices(dataset_copy, tmp_path):
     import trimesh
 
-    root, _ = copy
+    root, _ = dataset_copy
     for name in ("003_cracker_box", "005_tomato_soup_can"):
         d = root / "models" / name
         m = trimesh.load(d / "textured_simple.obj", force="mesh", process=False)

@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from tests.evaluation.lmo import cached_lmo_bundle
 from u6d_bench.geometry.units import likely_unit, mesh_unit_warning
 from u6d_bench.records import ResultTable
 from u6d_bench.results import validate_file, write_results
@@ -17,36 +16,32 @@ def gt_results(bundle, scale=1.0):
                        line=np.zeros(n, np.int64))
 
 
-@pytest.fixture(scope="module")
-def lmo():
-    return cached_lmo_bundle()
-
-
 @pytest.mark.parametrize("scale, unit, factor", [(0.1, "centimetres", "10"),
                                                  (0.01, "decimetres", "100"),
                                                  (1000.0, "micrometres", "1/1000")])
-def test_wrong_unit_is_a_warning_naming_unit_and_factor(tmp_path, lmo, scale, unit, factor):
-    write_results(tmp_path / "r.csv", gt_results(lmo, scale))
-    rep = validate_file(tmp_path / "r.csv", bundle=lmo)
+def test_wrong_unit_is_a_warning_naming_unit_and_factor(tmp_path, lmo_bundle, scale, unit,
+                                                         factor):
+    write_results(tmp_path / "r.csv", gt_results(lmo_bundle, scale))
+    rep = validate_file(tmp_path / "r.csv", bundle=lmo_bundle)
     found = [w for w in rep.warnings if w.kind == "t_units"]
     assert rep.ok and len(found) == 1, rep.format()
     assert unit in found[0].message and f"multiply t by {factor} " in found[0].fix
     assert "--units-ok" in found[0].fix
 
 
-def test_millimetres_and_slightly_wrong_estimates_pass(tmp_path, lmo):
+def test_millimetres_and_slightly_wrong_estimates_pass(tmp_path, lmo_bundle):
     for scale in (1.0, 0.7, 1.6):  # estimates may be off, never by a power of ten
-        write_results(tmp_path / "r.csv", gt_results(lmo, scale))
-        rep = validate_file(tmp_path / "r.csv", bundle=lmo)
+        write_results(tmp_path / "r.csv", gt_results(lmo_bundle, scale))
+        rep = validate_file(tmp_path / "r.csv", bundle=lmo_bundle)
         assert not [w for w in rep.warnings if w.kind == "t_units"], scale
     # without a split there is nothing to compare with: no guess
-    write_results(tmp_path / "r.csv", gt_results(lmo, 0.1))
+    write_results(tmp_path / "r.csv", gt_results(lmo_bundle, 0.1))
     assert not [w for w in validate_file(tmp_path / "r.csv").warnings if w.kind == "t_units"]
 
 
-def test_metres_stay_a_whole_file_error(tmp_path, lmo):
-    write_results(tmp_path / "r.csv", gt_results(lmo, 0.001))
-    rep = validate_file(tmp_path / "r.csv", bundle=lmo)
+def test_metres_stay_a_whole_file_error(tmp_path, lmo_bundle):
+    write_results(tmp_path / "r.csv", gt_results(lmo_bundle, 0.001))
+    rep = validate_file(tmp_path / "r.csv", bundle=lmo_bundle)
     assert rep.fatal and [e.kind for e in rep.errors] == ["t_metres"]
 
 
