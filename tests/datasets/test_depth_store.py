@@ -16,32 +16,26 @@ from u6d_bench.datasets.depth_store import INDEX, BundleDepth, TreeDepth, open_d
 from u6d_bench.datasets.images import read_depth_m
 from u6d_bench.errors import U6DError
 
-
-@pytest.fixture(scope="module")
-def tree(tmp_path_factory):
-    from u6d_bench.datasets.synth import make_synthetic
-
-    return make_synthetic(tmp_path_factory.mktemp("syn") / "syn", preset="tiny", seed=5,
-                          scenes=1, frames=2)
+#: A noisy synthetic scene with depth; its bundle keeps the depth (tests/conftest.py).
+DATASET_TREE = "synth-depth"
 
 
 @pytest.fixture(scope="module")
-def bundles(tree, tmp_path_factory):
+def bundles(dataset_tree, dataset_bundle, tmp_path_factory):
+    """The tree's bundle with depth (the default: the tree has depth) and one without."""
     out = tmp_path_factory.mktemp("bundles")
-    ds = open_dataset("synthetic", tree)
-    with_d = build_bundle(ds, out / "d.u6d", n_points=100)  # default: on (the tree has depth)
-    without = build_bundle(open_dataset("synthetic", tree), out / "n.u6d", n_points=100,
-                           with_depth=False)
-    return with_d, without
+    without = build_bundle(open_dataset("synthetic", dataset_tree.root), out / "n.u6d",
+                           n_points=100, with_depth=False)
+    return dataset_bundle, without
 
 
-def test_bundle_depth_equals_the_tree(tree, bundles):
+def test_bundle_depth_equals_the_tree(dataset_tree, bundles):
     b, _ = bundles
     assert INDEX in b.manifest["members"]
     src = open_depth(b)
     assert isinstance(src, BundleDepth) and src.dataset == "syn"
-    tree_src = TreeDepth(tree)
-    ds = open_dataset("synthetic", tree)
+    tree_src = TreeDepth(dataset_tree.root)
+    ds = open_dataset("synthetic", dataset_tree.root)
     frames = list(ds.frames())
     gt_images = set(zip(b.gt.scene_id.tolist(), b.gt.im_id.tolist()))
     assert len(src._images) == len(gt_images)  # only images with GT
@@ -60,9 +54,10 @@ def test_bundle_depth_equals_the_tree(tree, bundles):
             assert np.allclose(V, mesh.vertices)
 
 
-def test_same_bytes_twice(tree, bundles, tmp_path):
+def test_same_bytes_twice(dataset_tree, bundles, tmp_path):
     b, _ = bundles
-    again = build_bundle(open_dataset("synthetic", tree), tmp_path / "d.u6d", n_points=100)
+    again = build_bundle(open_dataset("synthetic", dataset_tree.root), tmp_path / "d.u6d",
+                         n_points=100)
     assert again.sha256 == b.sha256
 
 
@@ -74,12 +69,12 @@ def test_without_depth_the_error_names_both_fixes(bundles):
     assert "--with-depth" in e.value.hint and "--data" in e.value.hint
 
 
-def test_eval_bop19_without_depth_fails_before_scoring(tree, bundles, tmp_path):
+def test_eval_bop19_without_depth_fails_before_scoring(dataset_tree, bundles, tmp_path):
     from u6d_bench.cli.eval import main
 
     _, b = bundles
     csv = tmp_path / "r.csv"
-    fr = next(iter(open_dataset("synthetic", tree).frames()))
+    fr = next(iter(open_dataset("synthetic", dataset_tree.root).frames()))
     g = np.flatnonzero((b.gt.scene_id == fr.scene_id) & (b.gt.im_id == fr.im_id))[0]
     R = " ".join(f"{x:.9f}" for x in b.gt.R[g].ravel())
     t = " ".join(f"{x * 1000:.4f}" for x in b.gt.t_m[g])
@@ -91,7 +86,7 @@ def test_eval_bop19_without_depth_fails_before_scoring(tree, bundles, tmp_path):
     assert "--with-depth" in res.output and "--data" in res.output
     ok = CliRunner().invoke(main, [str(csv), "--bundle", str(b.path), "--bop19", "--json",
                                    "--no-plots", "--out", str(tmp_path / "o2"), "--data",
-                                   str(tree)])
+                                   str(dataset_tree.root)])
     assert ok.exit_code == 0, ok.output
     assert '"bop19_average_recall_vsd"' in ok.output
 
@@ -114,9 +109,9 @@ def test_tampered_depth_is_caught_when_read(bundles, tmp_path):
         verify_bundle(bad)  # the full check still reads everything
 
 
-def test_missing_depth_png_is_named(tree, tmp_path):
+def test_missing_depth_png_is_named(dataset_tree, tmp_path):
     copy = tmp_path / "syn"
-    shutil.copytree(tree, copy)
+    shutil.copytree(dataset_tree.root, copy)
     victim = sorted((copy / "test").glob("*/depth/*.png"))[0]
     victim.unlink()
     with pytest.raises(U6DError, match="depth image not found"):

@@ -6,8 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from u6d_bench.datasets.base import open_dataset
-from u6d_bench.datasets.build import build_bundle
 from u6d_bench.datasets.depth_store import open_depth
 from u6d_bench.evaluation.evaluate import evaluate
 from u6d_bench.evaluation.report import write_report
@@ -15,14 +13,13 @@ from u6d_bench.evaluation.vsd_inputs import vsd_pair_errors
 from u6d_bench.metrics.vsd import vsd
 from u6d_bench.records import ResultTable
 
+#: A noise-free synthetic scene with depth; 100 points per object (tests/conftest.py).
+DATASET_TREE = "synth-vsd"
+
 
 @pytest.fixture(scope="module")
-def bundle(tmp_path_factory):
-    from u6d_bench.datasets.synth import make_synthetic
-
-    tmp = tmp_path_factory.mktemp("vsd")
-    root = make_synthetic(tmp / "syn", preset="tiny", seed=2, scenes=1, frames=2, noise=False)
-    return build_bundle(open_dataset("synthetic", root), tmp / "b.u6d", n_points=100)
+def bundle(dataset_bundle):
+    return dataset_bundle
 
 
 def _results(b, shift_m=0.0, t=None):

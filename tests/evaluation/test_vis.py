@@ -15,8 +15,6 @@ from PIL import Image
 from scipy.spatial.transform import Rotation
 
 from u6d_bench.datasets.base import open_dataset
-from u6d_bench.datasets.build import build_bundle
-from u6d_bench.datasets.synth import make_synthetic
 from u6d_bench.errors import U6DError
 from u6d_bench.evaluation.vis import draw, make_gallery
 from u6d_bench.evaluation.vis.gallery import MeshCache, parse_image_ids
@@ -26,14 +24,16 @@ from u6d_bench.records import ResultTable
 from u6d_bench.results import write_results
 from u6d_bench.symmetry.spec import SymmetrySpec
 
+#: One noise-free synthetic scene, two frames (tests/conftest.py: dataset_tree, dataset_bundle).
+DATASET_TREE = "synth-clean"
+
 
 @pytest.fixture(scope="module")
-def synth(tmp_path_factory):
-    """One noise-free synthetic scene, two frames, its bundle and a result file."""
+def synth(dataset_tree, dataset_bundle, tmp_path_factory):
+    """The scene, its bundle, a result file and a folder for the galleries."""
     tmp = tmp_path_factory.mktemp("vis")
-    tree = make_synthetic(tmp / "tree", preset="tiny", seed=5, scenes=1, frames=2, noise=False)
+    tree, bundle = dataset_tree.root, dataset_bundle
     ds = open_dataset("synthetic", tree)
-    bundle = build_bundle(ds, tmp / "b.u6d")
     g = bundle.gt
     rng = np.random.default_rng(1)
     R, t = g.R.copy(), g.t_m.copy()

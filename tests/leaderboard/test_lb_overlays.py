@@ -11,20 +11,20 @@ import pytest
 lb_stack.require_stack()
 
 
+#: A noise-free synthetic scene with images and meshes (tests/conftest.py: dataset_tree).
+DATASET_TREE = "synth-clean"
+
+
 @pytest.fixture(scope="module")
-def tree_bundle(tmp_path_factory):
-    """A synthetic dataset tree (images and meshes), its bundle and a noisy result file."""
+def tree_bundle(dataset_tree, dataset_bundle, tmp_path_factory):
+    """The synthetic dataset tree, its bundle and two noisy result files."""
     from scipy.spatial.transform import Rotation
 
-    from u6d_bench.datasets.base import open_dataset
-    from u6d_bench.datasets.build import build_bundle
-    from u6d_bench.datasets.synth import make_synthetic
     from u6d_bench.records import ResultTable
     from u6d_bench.results import write_results
 
     tmp = tmp_path_factory.mktemp("overlays")
-    tree = make_synthetic(tmp / "tree", preset="tiny", seed=5, scenes=1, frames=2, noise=False)
-    bundle = build_bundle(open_dataset("synthetic", tree), tmp / "b.u6d")
+    tree, bundle = dataset_tree.root, dataset_bundle
     g = bundle.gt
     csvs = []
     for seed in (1, 2):  # two different files: the public and the private submission
@@ -35,7 +35,7 @@ def tree_bundle(tmp_path_factory):
                             score=np.full(len(g), 0.9), R=R, t_m=t,
                             time_s=np.full(len(g), 0.1), line=np.arange(2, len(g) + 2))
         csvs.append(write_results(tmp / f"res{seed}.csv", table))
-    return {"tree": tree, "bundle_path": tmp / "b.u6d", "bundle": bundle, "csvs": csvs}
+    return {"tree": tree, "bundle_path": bundle.path, "bundle": bundle, "csvs": csvs}
 
 
 def _stack(tmp_path, tree_bundle, *, images: bool, gt_hidden: bool):
