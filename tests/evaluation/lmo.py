@@ -10,7 +10,7 @@ import trimesh
 
 from u6d_bench.datasets.bundle import Bundle, load_bundle, write_bundle
 from u6d_bench.geometry.mesh import box_diagonal, diameter
-from u6d_bench.records import GTTable, ImageTable, ObjectModel
+from u6d_bench.records import GTTable, ImageTable, ObjectModel, ResultTable
 from u6d_bench.symmetry.spec import SymmetrySpec
 
 DATA = Path(__file__).resolve().parent.parent / "data" / "evaluation"
@@ -111,6 +111,16 @@ def build_lmo_bundle(folder: Path) -> Bundle:
         bop=lmo_bop_tables(),
     )
     return load_bundle(path)
+
+
+def gt_results(bundle: Bundle, shift: float = 0.0) -> ResultTable:
+    """Estimates equal to the bundle's GT, translations moved by ``shift`` (metres, each
+    axis); score 1, 0.1 s per image."""
+    gt = bundle.gt
+    n = len(gt)
+    return ResultTable(scene_id=gt.scene_id, im_id=gt.im_id, obj_id=gt.obj_id,
+                       score=np.ones(n), R=gt.R, t_m=gt.t_m + shift, time_s=np.full(n, 0.1),
+                       line=np.zeros(n, np.int64))
 
 
 _CACHE: list[Bundle] = []

@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from tests.evaluation.test_cli_eval import gt_results
+from tests.evaluation.lmo import gt_results
 from u6d_bench.evaluation import evaluate
 from u6d_bench.evaluation.bootstrap import (
     Statistic,

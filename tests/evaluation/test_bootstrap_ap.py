@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.evaluation.test_cli_eval import gt_results
+from tests.evaluation.lmo import gt_results
 from u6d_bench.evaluation import evaluate
 from u6d_bench.evaluation.bootstrap import confidence_intervals, replicates, resample_images
 from u6d_bench.evaluation.bootstrap_ap import weighted_ap

@@ -1,18 +1,19 @@
 """The u6d-annotate-symmetry command: outputs, formats, batch mode and bad input."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
 from click.testing import CliRunner
-from conftest import DATA
-from shapes import labelled_cylinder, perturb
 
+from tests.symmetry.annotate.shapes import labelled_cylinder, perturb
 from u6d_bench.cli.annotate import main
 from u6d_bench.symmetry import SymmetrySpec
 from u6d_bench.symmetry.annotate import Options, annotate_mesh
 
+DATA = Path(__file__).resolve().parents[1] / "data" / "symmetry"
 FAST = ["--time-budget", "60"]
 
 

@@ -2,22 +2,13 @@
 
 import json
 
-import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from tests.evaluation.lmo import gt_results
 from u6d_bench.cli.eval import main
 from u6d_bench.evaluation import score_results
-from u6d_bench.records import ResultTable
 from u6d_bench.results import write_results
-
-
-def gt_results(bundle, shift=0.0):
-    gt = bundle.gt
-    n = len(gt)
-    return ResultTable(scene_id=gt.scene_id, im_id=gt.im_id, obj_id=gt.obj_id,
-                       score=np.ones(n), R=gt.R, t_m=gt.t_m + shift, time_s=np.full(n, 0.1),
-                       line=np.zeros(n, np.int64))
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from tests.evaluation.test_cli_eval import gt_results
+from tests.evaluation.lmo import gt_results
 from u6d_bench.cli.eval import main
 from u6d_bench.evaluation import evaluate, write_report
 from u6d_bench.evaluation.compare import fit_table, format_comparison, short_labels
