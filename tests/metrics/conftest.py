@@ -2,26 +2,18 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
+from tests.metrics.points import load_points  # the metric tests import it from here too
 from u6d_bench.geometry.transforms import random_rotations, rotation_about_axis
 from u6d_bench.symmetry.spec import SymmetrySpec
-
-DATA = Path(__file__).resolve().parents[1] / "data" / "metrics"
 
 #: BOP models_info.json symmetries of LM-O eggbox (10) and glue (11), mm (facts file, s. 4).
 EGGBOX_BOP = [-0.999964, -0.00333777, -0.0077452, 0.232611, 0.00321462, -0.999869, 0.0158593,
               0.694388, -0.00779712, 0.0158338, 0.999844, -0.0792063, 0, 0, 0, 1]
 GLUE_BOP = [-0.999633, 0.026679, 0.00479336, -0.262139, -0.0266744, -0.999644, 0.00100504,
             -0.197966, 0.00481847, 0.000876815, 0.999988, 0.0321652, 0, 0, 0, 1]
-
-
-def load_points(name: str) -> np.ndarray:
-    """Shipped evaluation points in metres."""
-    return np.loadtxt(DATA / f"{name}_1000pts_mm.txt") / 1000.0
 
 
 @pytest.fixture(scope="session")

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from tests.metrics.points import load_points
 from u6d_bench.geometry.kdtree import model_index
-
-from .conftest import load_points
 
 
 def test_cache_is_keyed_by_content():

@@ -14,13 +14,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.distance import cdist
 
+from tests.metrics.points import load_points
 from u6d_bench.errors import U6DError
 from u6d_bench.geometry import jit
 from u6d_bench.geometry.kdtree import model_index
 from u6d_bench.geometry.transforms import random_rotations, rotation_about_axis
 from u6d_bench.metrics import add_s
-
-from .conftest import load_points
 
 pytest.importorskip("numba")
 
