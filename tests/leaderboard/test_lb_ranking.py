@@ -141,14 +141,11 @@ def test_translations_in_centimetres_are_refused(client, make_team, bundle, tmp_
 def _lmo_bundle_path(folder):
     """The LM-O bundle of the evaluator's tests (two real meshes, one real scene's GT,
     with the raw BOP tables)."""
-    import importlib.util
     from pathlib import Path
 
-    spec = importlib.util.spec_from_file_location(
-        "lmo_for_lb", Path(__file__).resolve().parents[1] / "evaluation" / "lmo.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    mod.build_lmo_bundle(folder)
+    from tests.evaluation.lmo import build_lmo_bundle
+
+    build_lmo_bundle(folder)
     return Path(folder) / "lmo-test.u6d"
 
 
