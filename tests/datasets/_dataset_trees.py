@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import json
 import shutil
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from types import MappingProxyType
+from typing import NamedTuple
 
 import numpy as np
 import scipy.io
@@ -334,9 +335,11 @@ def _synthetic(**kw):
     return make
 
 
-@dataclass(frozen=True)
-class TreeRecipe:
+class TreeRecipe(NamedTuple):
     """How tests/conftest.py's ``dataset_tree`` fixture builds one named tree.
+
+    A NamedTuple, not a dataclass: tests/baselines/test_predict.py loads this file by path,
+    without a ``sys.modules`` entry, which dataclasses need.
 
     Attributes
     ----------
@@ -358,7 +361,7 @@ class TreeRecipe:
     make: Callable[[Path], object]
     leaf: str | None = None
     copy_as: str = "copy"
-    bundle: dict = field(default_factory=lambda: {"name": "b.u6d"})
+    bundle: Mapping = MappingProxyType({"name": "b.u6d"})
 
 
 #: The miniature trees of the tests, by name (each test module picks one with DATASET_TREE).
