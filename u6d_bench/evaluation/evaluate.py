@@ -9,8 +9,14 @@ Steps (see ``docs/evaluation.md``):
 3. match greedily in score order by the smallest error, per metric (BOP's rule); a GT
    instance without a match has error ``inf`` and stays in the denominator;
 4. AUC per metric (relative: 0.5 x box diagonal per object, normalised and pooled; or
-   absolute: the YCB-V toolbox's VOCap with a fixed threshold), pooled and per object;
+   absolute: the YCB-V toolbox's VOCap with a fixed threshold), pooled and per object
+   (:mod:`u6d_bench.evaluation.summary`);
 5. optionally the BOP protocols, exactly as the BOP toolkit (:mod:`u6d_bench.evaluation.bop`).
+
+:func:`evaluate` runs these as stages: ``_pair`` (steps 1-2), ``_error_table`` (step 3,
+errors.csv's table), ``_counts``, the summaries of :mod:`~u6d_bench.evaluation.summary`
+(step 4), then the analysis, the BOP protocols and the statistics of
+:mod:`~u6d_bench.evaluation.stats`, in that order (the key order of ``scores.json``).
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -31,6 +37,13 @@ from u6d_bench.evaluation.bop import vsd_step as _vsd_callable  # noqa: F401 (ol
 from u6d_bench.evaluation.match import Candidates, assign, candidates  # noqa: F401
 from u6d_bench.evaluation.pairs import _call, _proper, join, pair_errors  # noqa: F401
 from u6d_bench.evaluation.pairs import gt_keys as _gt_keys
+from u6d_bench.evaluation.summary import (
+    AUCOptions,
+    matched_gt,
+    metric_summaries,
+    object_summaries,
+    relative_thresholds,
+)
 from u6d_bench.files import sha256_file
 from u6d_bench.keys import key_codes
 
@@ -91,10 +104,186 @@ def _unit(key: str) -> str:
     return METRICS[key].unit
 
 
-def _has_auc(key: str) -> bool:
-    from u6d_bench.metrics.registry import METRICS
+class _Paired(NamedTuple):
+    """The pairing stage's outcome: candidates and every pair's error per metric."""
 
-    return METRICS[key].auc is not None
+    #: Kept estimates, extras and the (estimate, GT) pairs.
+    cand: Candidates
+    #: Per metric key, each pair's error in the metric's unit (NaN: not defined).
+    errors: dict[str, np.ndarray]
+    #: Per metric key, the objects it skipped {obj_id: reason}.
+    excluded: dict[str, dict[int, str]]
+
+
+class _ErrorTable(NamedTuple):
+    """The matching stage's outcome: the per-GT errors, as a table and per metric."""
+
+    #: errors.csv: one row per GT instance (see :class:`Evaluation`).
+    errors: pd.DataFrame
+    #: Per metric key, the matched error per GT instance in the metric's unit
+    #: (``inf`` missing, NaN where the metric skips the object).
+    per_gt: dict[str, np.ndarray]
+
+
+class _Counts(NamedTuple):
+    """``scores["counts"]`` and the images with estimates."""
+
+    #: ``scores["counts"]``: GT, estimates, matched, missing, extra, images.
+    counts: dict[str, int]
+    #: The first result row of each image with estimates (its time is the image's).
+    image_first: np.ndarray
+
+
+def _check_options(auc: str, max_threshold_m: float) -> None:
+    """Refuse an unknown AUC kind or a non-positive absolute threshold (metres)."""
+    if auc not in ("relative", "absolute"):
+        raise U6DError(f"unknown AUC kind {auc!r}", hint="use relative or absolute.")
+    if not (math.isfinite(max_threshold_m) and max_threshold_m > 0):
+        raise U6DError(f"max threshold must be a positive number of metres, got "
+                       f"{max_threshold_m}")
+
+
+def _metric_keys(metrics: Sequence[str] | None) -> list[str]:
+    """Registry keys of the requested metrics (default ones if none), deduplicated."""
+    names = list(metrics) if metrics else list(default_metrics())
+    return list(dict.fromkeys(metric_key(m) for m in names))
+
+
+def _object_names(bundle) -> dict[int, str]:
+    """obj_id -> object name of the bundle."""
+    if hasattr(bundle, "names"):
+        return bundle.names
+    return {i: o.name for i, o in bundle.objects.items()}
+
+
+def _pair(bundle, results: ResultTable, keys: Sequence[str], *,
+          continuous_steps: int | None, progress: Callable[[int, int], None] | None,
+          timings: dict[str, float], t_start: float) -> _Paired:
+    """Group estimates and GT, keep the top-n per group and evaluate every pair.
+
+    Parameters
+    ----------
+    t_start : float
+        ``time.perf_counter()`` at the start of the evaluation (``timings["candidates"]``
+        is measured from there).
+    progress : callable(done, total), optional
+        Called as pairs are evaluated (units: pair x metric).
+    timings : dict
+        Seconds per stage and metric, filled in.
+    """
+    cand = join(_gt_keys(bundle.gt), results)
+    timings["candidates"] = time.perf_counter() - t_start
+    total = len(cand.pair_est) * len(keys)
+    done = [0]
+
+    def tick(n):
+        done[0] += n
+        if progress is not None:
+            progress(done[0], max(total, done[0]))
+
+    errs, excluded = pair_errors(keys, bundle, results, cand.pair_est, cand.pair_gt,
+                                 continuous_steps=continuous_steps, progress=tick,
+                                 timings=timings)
+    return _Paired(cand, errs, excluded)
+
+
+def _error_table(bundle, results: ResultTable, paired: _Paired, keys: Sequence[str],
+                 names: dict[int, str]) -> _ErrorTable:
+    """Match per metric and lay the per-GT errors out as errors.csv's table.
+
+    Each metric's matched error is in its unit (``<key>_m`` and ``<key>_mm`` for metres,
+    else ``<key>_px`` or ``<key>_deg``); ``<key>_line`` is the matched estimate's line in
+    the result file (0: none). Objects the metric skips get NaN.
+    """
+    import pandas as pd
+
+    gt = bundle.gt
+    G = len(gt)
+    table = {
+        "scene_id": gt.scene_id, "im_id": gt.im_id, "obj_id": gt.obj_id,
+        "obj_name": np.array([names.get(int(o), "") for o in gt.obj_id], dtype=object),
+        "gt_index": np.arange(G),
+        "visib_fract": gt.visib_fract,
+    }
+    per_gt = {}
+    for k in keys:
+        gt_err, gt_est = assign(paired.cand, paired.errors[k], G)
+        gt_err[np.isin(gt.obj_id, list(paired.excluded[k]))] = np.nan
+        per_gt[k] = gt_err
+        unit = _unit(k)
+        if unit == "m":
+            table[f"{k}_m"] = gt_err
+            table[f"{k}_mm"] = gt_err * 1000.0
+        else:
+            table[f"{k}_{unit}"] = gt_err
+        line = np.zeros(G, dtype=np.int64)
+        line[gt_est >= 0] = results.line[gt_est[gt_est >= 0]]
+        table[f"{k}_line"] = line
+    return _ErrorTable(pd.DataFrame(table), per_gt)
+
+
+def _counts(bundle, results: ResultTable, cand: Candidates) -> _Counts:
+    """``scores["counts"]`` (matching is threshold-free: every kept estimate is matched)."""
+    G = len(bundle.gt)
+    n_kept = len(cand.kept)
+    extra_mask = cand.extra
+    est_group_has_gt = cand.group_size[cand.est_group] > 0
+    # The images with estimates, encoded once for their count and their times.
+    (_, img_first) = key_codes(np.stack([results.scene_id, results.im_id], 1),
+                               return_index=True)
+    counts = {
+        "gt": G,
+        "estimates": len(results),
+        "matched": n_kept,
+        "missing": G - n_kept,
+        "extra": int(extra_mask.sum()),
+        "extra_beyond_top_n": int((extra_mask & est_group_has_gt).sum()),
+        "extra_without_gt": int((extra_mask & ~est_group_has_gt).sum()),
+        "images_in_split": len(bundle.images),
+        "images_with_estimates": len(img_first),
+    }
+    return _Counts(counts, img_first)
+
+
+def _mean_time_per_image(results: ResultTable, image_first: np.ndarray) -> float | None:
+    """Mean of the images' times in seconds (None if any is unknown or none is there)."""
+    if not len(results):
+        return None
+    t_img = results.time_s[image_first]
+    return float(np.mean(t_img)) if (t_img >= 0).all() else None
+
+
+def _bundle_entry(bundle) -> dict:
+    """``scores["bundle"]``: which split was scored."""
+    m = bundle.manifest
+    return {
+        "split": bundle.split,
+        "source": m.get("source"),
+        "source_split": m.get("source_split"),
+        "camera": m.get("camera"),
+        "sha256": getattr(bundle, "sha256", ""),
+        "path": None if bundle.path is None else str(bundle.path),
+        "format_version": m.get("format_version"),
+        "built_with": m.get("package_version"),
+    }
+
+
+def _options_entry(keys: Sequence[str], auc: AUCOptions, *, bop19: bool, bop24: bool,
+                   continuous_steps: int | None) -> dict:
+    """``scores["options"]``: the metrics and options the scores were computed with."""
+    relative = auc.kind == "relative"
+    return {
+        "metrics": [display_name(k) for k in keys],
+        "auc": auc.kind,
+        "auc_threshold": auc.threshold if relative else None,
+        "auc_factor": auc.factor if relative else None,
+        "max_threshold_m": auc.max_threshold_m if auc.kind == "absolute" else None,
+        "bop19": bool(bop19),
+        "bop24": bool(bop24),
+        "continuous_steps": continuous_steps,
+        "matching": "per (scene_id, im_id, obj_id): top-n by score (n = GT instances), "
+                    "greedy in score order by smallest error; unmatched GT = inf",
+    }
 
 
 def evaluate(
@@ -163,190 +352,45 @@ def evaluate(
     >>> ev.scores["counts"]["missing"], round(ev.scores["metrics"]["ADD"]["auc_pooled"], 3)
     (1, 44.226)
     """
-    import pandas as pd
-
     from u6d_bench import __version__
-    from u6d_bench.metrics.auc import absolute_auc, auc_thresholds, relative_auc
+    from u6d_bench.evaluation.analysis import error_analysis
+    from u6d_bench.evaluation.stats import add_statistics
 
-    if auc not in ("relative", "absolute"):
-        raise U6DError(f"unknown AUC kind {auc!r}", hint="use relative or absolute.")
-    if not (math.isfinite(max_threshold_m) and max_threshold_m > 0):
-        raise U6DError(f"max threshold must be a positive number of metres, got "
-                       f"{max_threshold_m}")
-    names = list(metrics) if metrics else list(default_metrics())
-    keys = list(dict.fromkeys(metric_key(m) for m in names))
+    _check_options(auc, max_threshold_m)
+    options = AUCOptions(auc, max_threshold_m, threshold, factor)
+    keys = _metric_keys(metrics)
+    names = _object_names(bundle)
     gt = bundle.gt
-    G = len(gt)
     timings: dict[str, float] = {}
     t_start = time.perf_counter()
-    cand = join(_gt_keys(gt), results)
-    timings["candidates"] = time.perf_counter() - t_start
-    P = len(cand.pair_est)
-    total = P * len(keys)
-    done = [0]
-
-    def tick(n):
-        done[0] += n
-        if progress is not None:
-            progress(done[0], max(total, done[0]))
-
-    errs, excluded = pair_errors(keys, bundle, results, cand.pair_est, cand.pair_gt,
-                                 continuous_steps=continuous_steps, progress=tick,
-                                 timings=timings)
+    paired = _pair(bundle, results, keys, continuous_steps=continuous_steps,
+                   progress=progress, timings=timings, t_start=t_start)
     t_match = time.perf_counter()
-    names_of = bundle.names if hasattr(bundle, "names") else {
-        i: o.name for i, o in bundle.objects.items()}
-    table = {
-        "scene_id": gt.scene_id, "im_id": gt.im_id, "obj_id": gt.obj_id,
-        "obj_name": np.array([names_of.get(int(o), "") for o in gt.obj_id], dtype=object),
-        "gt_index": np.arange(G),
-        "visib_fract": gt.visib_fract,
-    }
-    per_gt = {}
-    for k in keys:
-        e = errs[k]
-        gt_err, gt_est = assign(cand, e, G)
-        objs_out = np.isin(gt.obj_id, list(excluded[k]))
-        gt_err[objs_out] = np.nan
-        per_gt[k] = gt_err
-        col = k
-        unit = _unit(k)
-        if unit == "m":
-            table[f"{col}_m"] = gt_err
-            table[f"{col}_mm"] = gt_err * 1000.0
-        else:
-            table[f"{col}_{unit}"] = gt_err
-        line = np.zeros(G, dtype=np.int64)
-        line[gt_est >= 0] = results.line[gt_est[gt_est >= 0]]
-        table[f"{col}_line"] = line
-    errors = pd.DataFrame(table)
+    table = _error_table(bundle, results, paired, keys, names)
     timings["matching"] = time.perf_counter() - t_match
 
-    # Counts (matching is threshold-free: every kept estimate is matched).
-    n_kept = len(cand.kept)
-    extra_mask = cand.extra
-    gt_group_size = cand.group_size
-    est_group_has_gt = gt_group_size[cand.est_group] > 0
-    # The images with estimates, encoded once for their count and their times.
-    (_, img_first) = key_codes(np.stack([results.scene_id, results.im_id], 1),
-                               return_index=True)
-    counts = {
-        "gt": G,
-        "estimates": len(results),
-        "matched": n_kept,
-        "missing": G - n_kept,
-        "extra": int(extra_mask.sum()),
-        "extra_beyond_top_n": int((extra_mask & est_group_has_gt).sum()),
-        "extra_without_gt": int((extra_mask & ~est_group_has_gt).sum()),
-        "images_in_split": len(bundle.images),
-        "images_with_estimates": len(img_first),
-    }
-    # Which GT instances got an estimate (the same set for every metric's matching
-    # unless several instances share a group; then take the first metric's choice).
-    if keys:
-        matched_gt = np.isfinite(per_gt[keys[0]])
-        nan_rows = np.isnan(per_gt[keys[0]])
-        if nan_rows.any():
-            matched_gt[nan_rows] = assign(cand, np.zeros(P), G)[1][nan_rows] >= 0
-    else:
-        matched_gt = assign(cand, np.zeros(P), G)[1] >= 0
+    counted = _counts(bundle, results, paired.cand)
     obj_ids = sorted({int(o) for o in np.unique(gt.obj_id)})
-    per_object = {}
-    extra_obj = results.obj_id[extra_mask]
-    for oid in obj_ids:
-        sel = gt.obj_id == oid
-        per_object[str(oid)] = {
-            "name": names_of.get(oid, ""),
-            "gt": int(sel.sum()),
-            "matched": int(matched_gt[sel].sum()),
-            "missing": int((~matched_gt[sel]).sum()),
-            "extra": int((extra_obj == oid).sum()),
-            "symmetry": bundle.objects[oid].spec.group_name,
-            "diameter_m": float(bundle.objects[oid].diameter_m),
-            "box_diagonal_m": float(bundle.objects[oid].box_diagonal_m),
-        }
-
-    thresholds = None
-    if auc == "relative":
-        thresholds = auc_thresholds({o: bundle.objects[o] for o in obj_ids}, threshold, factor)
-        for oid in obj_ids:
-            per_object[str(oid)]["auc_threshold_m"] = thresholds[oid]
-    metric_scores, aucs = {}, {}
-    for k in keys:
-        unit = _unit(k)
-        e = per_gt[k]
-        use = ~np.isnan(e)
-        fin = e[use & np.isfinite(e)]
-        entry = {
-            "key": k,
-            "unit": unit,
-            "objects_excluded": {str(o): r for o, r in excluded[k].items()},
-            "gt_evaluated": int(use.sum()),
-            "median_error": float(np.median(fin)) if len(fin) else None,
-            "mean_error_matched": float(np.mean(fin)) if len(fin) else None,
-        }
-        if _has_auc(k):
-            if auc == "relative":
-                assert thresholds is not None  # set above for relative AUCs
-                res = relative_auc(e[use], gt.obj_id[use], thresholds)
-            else:
-                res = absolute_auc(e[use], gt.obj_id[use], max_threshold_m)
-            aucs[display_name(k)] = res
-            entry.update({
-                "auc_kind": res.kind,
-                "auc_pooled": res.pooled,
-                "auc_mean_per_object": res.mean_per_object,
-                "per_object": {str(o): {"name": names_of.get(o, ""), "auc": v,
-                                        "gt": int(res.counts[o])}
-                               for o, v in res.per_object.items()},
-            })
-        else:
-            entry.update({"auc_kind": None, "auc_pooled": None, "auc_mean_per_object": None,
-                          "per_object": {},
-                          "note": f"no AUC for a metric in {unit}; see median_error"})
-        metric_scores[display_name(k)] = entry
-
-    times = None
-    if len(results):
-        t_img = results.time_s[img_first]
-        times = float(np.mean(t_img)) if (t_img >= 0).all() else None
-
-    m = bundle.manifest
+    thresholds = relative_thresholds(bundle, obj_ids, options)
+    per_object = object_summaries(
+        bundle, obj_ids, gt.obj_id, matched_gt(paired.cand, table.per_gt, keys, len(gt)),
+        results.obj_id[paired.cand.extra], names, thresholds)
+    metric_scores, aucs = metric_summaries(keys, table.per_gt, gt.obj_id, paired.excluded,
+                                           names, options, thresholds)
     scores = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
         "package_version": __version__,
         "results": dict(results_info or {}),
-        "bundle": {
-            "split": bundle.split,
-            "source": m.get("source"),
-            "source_split": m.get("source_split"),
-            "camera": m.get("camera"),
-            "sha256": getattr(bundle, "sha256", ""),
-            "path": None if bundle.path is None else str(bundle.path),
-            "format_version": m.get("format_version"),
-            "built_with": m.get("package_version"),
-        },
-        "options": {
-            "metrics": [display_name(k) for k in keys],
-            "auc": auc,
-            "auc_threshold": threshold if auc == "relative" else None,
-            "auc_factor": factor if auc == "relative" else None,
-            "max_threshold_m": max_threshold_m if auc == "absolute" else None,
-            "bop19": bool(bop19),
-            "bop24": bool(bop24),
-            "continuous_steps": continuous_steps,
-            "matching": "per (scene_id, im_id, obj_id): top-n by score (n = GT instances), "
-                        "greedy in score order by smallest error; unmatched GT = inf",
-        },
-        "counts": counts,
-        "mean_time_per_image_s": times,
+        "bundle": _bundle_entry(bundle),
+        "options": _options_entry(keys, options, bop19=bop19, bop24=bop24,
+                                  continuous_steps=continuous_steps),
+        "counts": counted.counts,
+        "mean_time_per_image_s": _mean_time_per_image(results, counted.image_first),
         "per_object": per_object,
         "metrics": metric_scores,
     }
-    from u6d_bench.evaluation.analysis import error_analysis  # noqa: I001 (merge-friendly)
-
-    scores["analysis"] = error_analysis(errors, bundle, results, scores)
+    scores["analysis"] = error_analysis(table.errors, bundle, results, scores)
     per_gt_extra: dict = {}
     if bop19 or bop24:
         from u6d_bench.evaluation.bop import protocol_scores
@@ -354,11 +398,9 @@ def evaluate(
         entries, per_gt_extra = protocol_scores(bundle, results, bop19=bop19, bop24=bop24,
                                                 vsd=vsd, data_root=data_root, timings=timings)
         scores.update(entries)
-    from u6d_bench.evaluation.stats import add_statistics
-
-    add_statistics(scores, errors)  # recall at 0.1 d, ADD(-S), error statistics
+    add_statistics(scores, table.errors)  # recall at 0.1 d, ADD(-S), error statistics
     timings["total"] = time.perf_counter() - t_start
-    return Evaluation(errors=errors, scores=scores, aucs=aucs, timings=timings,
+    return Evaluation(errors=table.errors, scores=scores, aucs=aucs, timings=timings,
                       per_gt=per_gt_extra)
 
 
