@@ -10,6 +10,10 @@
 
     python benchmarks/bench_eval.py [--estimates 200000] [--parse-rows 1000000]
                                     [--points 2000] [--skip-e2e] [--skip-parse] [--ci 1000]
+                                    [--per-gt 10]
+
+``--per-gt K`` makes K estimates per GT instance (estimates / K instances): the
+many-estimates-per-GT file whose pairing cost the key encoding addresses.
 """
 
 from __future__ import annotations
@@ -87,11 +91,15 @@ def estimates(gt: GTTable, rng) -> ResultTable:
 def bench_e2e(args, tmp: Path) -> None:
     rng = np.random.default_rng(0)
     objs = objects(args.objects, args.points, rng)
-    gt, images = split(args.estimates, args.objects, 10, rng)
+    gt, images = split(args.estimates // args.per_gt, args.objects, 10, rng)
     bundle_path = write_bundle(tmp / "bench.u6d", objects=objs, gt=gt, images=images,
                                manifest={"split": "bench", "source": "synthetic"})
-    csv = write_results(tmp / "results.csv", estimates(gt, rng))
-    print(f"end to end: {len(gt)} GT, {len(gt)} estimates, {args.objects} objects x "
+    parts = [estimates(gt, rng) for _ in range(args.per_gt)]
+    est = parts[0] if len(parts) == 1 else ResultTable(
+        **{f: np.concatenate([getattr(p, f) for p in parts])
+           for f in ("scene_id", "im_id", "obj_id", "score", "R", "t_m", "time_s", "line")})
+    csv = write_results(tmp / "results.csv", est)
+    print(f"end to end: {len(gt)} GT, {len(est)} estimates, {args.objects} objects x "
           f"{args.points} points, metrics ADD ADD-S IADD ACPD")
     c0 = time.process_time()
     t0 = time.perf_counter()
@@ -167,6 +175,8 @@ def main() -> None:
     ap.add_argument("--points", type=int, default=2000)
     ap.add_argument("--ci", type=int, default=0, metavar="B",
                     help="also time u6d-eval --ci with B resamples (e.g. 1000)")
+    ap.add_argument("--per-gt", type=int, default=1, metavar="K",
+                    help="estimates per GT instance (default 1)")
     ap.add_argument("--skip-e2e", action="store_true")
     ap.add_argument("--skip-parse", action="store_true")
     args = ap.parse_args()
