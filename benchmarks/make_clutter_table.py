@@ -58,6 +58,9 @@ RUNS = {
     "fpfh-ransac": ("`fpfh-ransac`", "fpfh-ransac", {}, "FCGF without SPN"),
     "sift-ransac": ("`sift-ransac`", "sift-ransac", {}, "SuperGlue + RANSAC"),
     "3dcor": ("`3dcor`", "3dcor", {}, "3DCor"),
+    "3dcor-first": ("`3dcor` first checkpoint (`-O weights=cor3d_synth.pt`)", "3dcor",
+                    {"weights": str(REPO / "u6d_bench/baselines/cor3d/weights/cor3d_synth.pt")},
+                    "3DCor"),
     "3dcor-nospn": ("`3dcor -O no_spn=true`", "3dcor", {"no_spn": True}, "3DCor without SPN"),
 }
 #: the paper's Table 1, GraspNet novel objects (AUC %): row -> (ADD, ADD-S, IADD)
@@ -246,7 +249,7 @@ def run_all(work: Path, scenes, frames, wanted, weights=None, preset="clutter", 
     scores, times, diag, notes = {}, {}, {}, []
     for key in wanted:
         _, method, options, _ = RUNS[key]
-        if method == "3dcor" and weights:
+        if method == "3dcor" and weights and "weights" not in options:
             options = {**options, "weights": str(weights)}
         extras, missing = installed[method].status()
         if missing:

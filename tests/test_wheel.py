@@ -110,6 +110,7 @@ def test_the_wheel_holds_every_data_file(dist):
         assert any(n.startswith(pattern) for n in names), pattern
     assert "u6d_bench/leaderboard/static/style.css" in names
     assert "u6d_bench/leaderboard/migrations/script.py.mako" in names
+    assert "u6d_bench/baselines/cor3d/weights/cor3d_clutter.pt" in names
     assert "u6d_bench/baselines/cor3d/weights/cor3d_synth.pt" in names
     data = f"u6d_bench-{version}.data/data/share/u6d-bench/symmetry_specs/"
     for ds in ("ycbv", "lmo"):
@@ -226,7 +227,7 @@ def test_shipped_specs_mesh_and_checkpoint_are_found_in_the_install(installed):
     assert int(lines[1]) == len(list((ROOT / "symmetry_specs/ycbv").glob("*.yaml")))
     weights, size = lines[2].split()
     assert Path(weights).is_relative_to(prefix)
-    assert int(size) == (ROOT / "u6d_bench/baselines/cor3d/weights/cor3d_synth.pt").stat().st_size
+    assert int(size) == (ROOT / "u6d_bench/baselines/cor3d/weights/cor3d_clutter.pt").stat().st_size
     mesh = Path(lines[3])
     assert mesh.is_relative_to(prefix) and mesh.is_file()
     out = _run([bin_dir / "u6d-annotate-symmetry", mesh, "-o", work / "banana.yaml"],

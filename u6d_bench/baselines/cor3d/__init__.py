@@ -18,5 +18,7 @@ Modules (torch is imported only inside this subpackage, and only where needed):
 - :mod:`.inference`   segment -> sample pairs -> PROSAC
 - :mod:`.estimator`   the ``3dcor`` Estimator plugin
 
-The shipped checkpoint is ``weights/cor3d_synth.pt`` (see ``docs/baselines.md``, 3DCor).
+The shipped checkpoint is ``weights/cor3d_clutter.pt`` (fine-tuned on procedural shapes in
+clutter; the first, ``weights/cor3d_synth.pt``, is kept for comparison; see
+``docs/baselines.md``, 3DCor).
 """

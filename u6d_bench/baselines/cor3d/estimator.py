@@ -25,7 +25,11 @@ from u6d_bench.errors import U6DError
 from u6d_bench.records import Estimate, Frame, ObjectModel
 
 #: The checkpoint ``u6d-predict --method 3dcor`` uses by default.
-DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "cor3d_synth.pt"
+#: The shipped default: fine-tuned on procedural shapes in clutter (docs/baselines.md,
+#: "Retraining on procedural clutter"); ``weights/cor3d_synth.pt`` is the first checkpoint
+#: (12 uniformly coloured training objects, the paper's recipe), kept for comparison.
+DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "cor3d_clutter.pt"
+FIRST_WEIGHTS = Path(__file__).resolve().parent / "weights" / "cor3d_synth.pt"
 
 
 class Cor3DEstimator(Estimator):
