@@ -117,6 +117,17 @@ def read_block(doc: str, name: str) -> str:
     return m.group(1)
 
 
+def disagreements(have_block: str, want_block: str, skip: set[str]) -> list[str]:
+    """``col / row: docs X, now Y`` for each cell of ``want_block``'s table that
+    ``have_block``'s lacks or differs in; rows and columns named in ``skip`` (times,
+    which are not deterministic) are not compared."""
+    have, want = parse_table(have_block), parse_table(want_block)
+    return [f"{col} / {row}: docs {have.get(col, {}).get(row)}, now {value}"
+            for col, rows in want.items() if col not in skip
+            for row, value in rows.items()
+            if row not in skip and have.get(col, {}).get(row) != value]
+
+
 def replace_block(doc: str, name: str, body: str) -> str:
     begin, end = _markers(name)
     read_block(doc, name)  # must exist
@@ -259,14 +270,8 @@ def main(argv=None) -> int:
     for name in blocks:
         new = replace_block(new, name, block_text(name, scores, times, stamp, notes))
     if args.check:
-        bad = []
-        for name in blocks:
-            have, want = parse_table(read_block(doc, name)), parse_table(read_block(new, name))
-            for col, rows in want.items():
-                for row, value in rows.items():
-                    if row != TIME_ROW and have.get(col, {}).get(row) != value:
-                        bad.append(f"{name}: {col} / {row}: docs {have.get(col, {}).get(row)}, "
-                                   f"now {value}")  # fmt: skip
+        bad = [f"{name}: {d}" for name in blocks
+               for d in disagreements(read_block(doc, name), read_block(new, name), {TIME_ROW})]
         print("\n".join(bad) if bad else "docs/baselines.md agrees with this run")
         return 1 if bad else 0
     DOC.write_text(new, encoding="utf-8")

@@ -34,15 +34,17 @@ from pathlib import Path
 
 import numpy as np
 
+from u6d_bench.baselines.cor3d.estimator import FIRST_WEIGHTS  # no torch import
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from make_baseline_tables import (  # noqa: E402
     _load,
     _median_time,
     cell,
     commit,
+    disagreements,
     machine,
     match_cell,
-    parse_table,
     read_block,
     replace_block,
 )
@@ -59,8 +61,7 @@ RUNS = {
     "sift-ransac": ("`sift-ransac`", "sift-ransac", {}, "SuperGlue + RANSAC"),
     "3dcor": ("`3dcor`", "3dcor", {}, "3DCor"),
     "3dcor-first": ("`3dcor` first checkpoint (`-O weights=cor3d_synth.pt`)", "3dcor",
-                    {"weights": str(REPO / "u6d_bench/baselines/cor3d/weights/cor3d_synth.pt")},
-                    "3DCor"),
+                    {"weights": str(FIRST_WEIGHTS)}, "3DCor"),
     "3dcor-nospn": ("`3dcor -O no_spn=true`", "3dcor", {"no_spn": True}, "3DCor without SPN"),
 }
 #: the paper's Table 1, GraspNet novel objects (AUC %): row -> (ADD, ADD-S, IADD)
@@ -352,10 +353,7 @@ def main(argv=None) -> int:
     doc = DOC.read_text(encoding="utf-8")
     new = replace_block(replace_block(doc, "clutter-table", table), "clutter-diagnostics", dtext)
     if args.check:
-        have, want = parse_table(read_block(doc, "clutter-table")), parse_table(table)
-        bad = [f"{c} / {r}: docs {have.get(c, {}).get(r)}, now {v}"
-               for c, rows in want.items() for r, v in rows.items()
-               if c != "time per frame" and have.get(c, {}).get(r) != v]
+        bad = disagreements(read_block(doc, "clutter-table"), table, {"time per frame"})
         print("\n".join(bad) if bad else "docs/baselines.md agrees with this run")
         return 1 if bad else 0
     DOC.write_text(new, encoding="utf-8")

@@ -25,20 +25,9 @@ def _run(*args, env=None):
 def test_cli_build_info_verify_register(dataset_tree, tmp_path):
     gn = dataset_tree.root
     out = tmp_path / "novel.u6d"
-    r = _run(
-        "build",
-        "graspnet",
-        gn,
-        "--split",
-        "novel",
-        "--scenes",
-        "160",
-        "-o",
-        out,
-        "--assume-asymmetric",
-        "--points",
-        300,
-    )
+    build = ("build", "graspnet", gn, "--split", "novel", "--scenes", "160", "-o", out,
+             "--assume-asymmetric", "--points", 300)
+    r = _run(*build)
     assert r.exit_code == 0, r.output
     assert "split 'novel', 2 images, 4 GT instances, 2 objects" in r.output
     man = json.loads(zipfile.ZipFile(out).read("provenance.json"))  # outside the bundle's id
@@ -47,23 +36,7 @@ def test_cli_build_info_verify_register(dataset_tree, tmp_path):
         "--assume-asymmetric --scenes 160"
     )
     first = out.read_bytes()
-    assert (
-        _run(
-            "build",
-            "graspnet",
-            gn,
-            "--split",
-            "novel",
-            "--scenes",
-            "160",
-            "-o",
-            out,
-            "--assume-asymmetric",
-            "--points",
-            300,
-        ).exit_code
-        == 0
-    )
+    assert _run(*build).exit_code == 0
     assert out.read_bytes() == first  # deterministic through the CLI too
 
     r = _run("info", out)

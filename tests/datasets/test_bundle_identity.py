@@ -108,15 +108,18 @@ def test_content_changes_the_id_provenance_does_not(trees, tmp_path):
             for info in zin.infolist():
                 zout.writestr(info, change(info.filename, zin.read(info.filename)))
 
-    # editing the provenance leaves the id (and the verification) alone ...
-    def edit_provenance(name, data):
-        if name != PROVENANCE:
-            return data
-        doc = json.loads(data)
-        doc["command"] = "something else"
-        return json.dumps(doc).encode()
+    def edit_json(member, key, value):
+        def change(name, data):
+            if name != member:
+                return data
+            doc = json.loads(data)
+            doc[key] = value
+            return json.dumps(doc).encode()
 
-    rewrite(a, tmp_path / "p.u6d", edit_provenance)
+        return change
+
+    # editing the provenance leaves the id (and the verification) alone ...
+    rewrite(a, tmp_path / "p.u6d", edit_json(PROVENANCE, "command", "something else"))
     assert bundle_id(tmp_path / "p.u6d") == bundle_id(a)
     assert load_bundle(tmp_path / "p.u6d").manifest["command"] == "something else"
 
@@ -128,14 +131,7 @@ def test_content_changes_the_id_provenance_does_not(trees, tmp_path):
     with pytest.raises(U6DError, match="points/.*does not match"):
         load_bundle(tmp_path / "x.u6d")
 
-    def edit_manifest(name, data):
-        if name != MANIFEST:
-            return data
-        doc = json.loads(data)
-        doc["camera"] = "other"
-        return json.dumps(doc).encode()
-
-    rewrite(a, tmp_path / "m.u6d", edit_manifest)
+    rewrite(a, tmp_path / "m.u6d", edit_json(MANIFEST, "camera", "other"))
     assert bundle_id(tmp_path / "m.u6d") != bundle_id(a)
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Mapping, Set
 from dataclasses import KW_ONLY, dataclass, field, replace
+from typing import Any
 
 from u6d_bench.errors import U6DError
 
@@ -227,41 +228,32 @@ METRICS: dict[str, MetricInfo] = {
 _FUNCTIONS: dict[str, Callable] = {}
 
 
-class _View(Mapping):
-    """A read-only mapping recomputed from the catalogue on each use, so that names kept
-    for existing callers (``OPTIONS``, ``ALIASES``, ``DISPLAY``) follow registrations."""
+class _Live:
+    """A read-only collection recomputed from the catalogue on each use, so that names
+    kept for existing callers (``OPTIONS``, ``ALIASES``, ``DISPLAY``, ``FINITE_ONLY``)
+    follow registrations."""
 
-    def __init__(self, build: Callable[[], dict]):
+    def __init__(self, build: Callable[[], Any]):
         self._build = build
 
+    def __iter__(self) -> Iterator:
+        return iter(self._build())
+
+    def __len__(self) -> int:
+        return len(self._build())
+
+    def __repr__(self) -> str:
+        return repr(self._build())
+
+
+class _View(_Live, Mapping):
     def __getitem__(self, k):
         return self._build()[k]
 
-    def __iter__(self) -> Iterator:
-        return iter(self._build())
 
-    def __len__(self) -> int:
-        return len(self._build())
-
-    def __repr__(self) -> str:
-        return repr(self._build())
-
-
-class _SetView(Set):
-    def __init__(self, build: Callable[[], set]):
-        self._build = build
-
+class _SetView(_Live, Set):
     def __contains__(self, k) -> bool:
         return k in self._build()
-
-    def __iter__(self) -> Iterator:
-        return iter(self._build())
-
-    def __len__(self) -> int:
-        return len(self._build())
-
-    def __repr__(self) -> str:
-        return repr(self._build())
 
 
 #: Keyword arguments that make a catalogue entry from its function (from ``options``).
