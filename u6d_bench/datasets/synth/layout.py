@@ -55,6 +55,12 @@ class Placement:
 PROBABILITY_DECIMALS = 9
 
 
+def _rest_on_plane(T: np.ndarray, vertices: np.ndarray) -> None:
+    """Set each transform's height so that the lowest vertex touches z = 0 (in place)."""
+    z = np.einsum("vj,nj->nv", np.asarray(vertices, dtype=np.float64), T[:, 2, :3])
+    T[:, 2, 3] = -z.min(axis=1)
+
+
 def canonical_stable_poses(
     T: np.ndarray, p: np.ndarray, vertices: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -96,9 +102,8 @@ def canonical_stable_poses(
     Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s_, s_, c, 1.0
     R = Rz @ R
     T[:, :3, :3] = R
-    z = np.einsum("nij,vj->nvi", R, np.asarray(vertices, dtype=np.float64))[..., 2]
     T[:, :3, 3] = 0.0
-    T[:, 2, 3] = -z.min(axis=1)
+    _rest_on_plane(T, vertices)
     down = np.round(-R[:, 2, :], 4)  # model-frame direction of world -z
     order = np.lexsort((down[:, 2], down[:, 1], down[:, 0], -p))
     return T[order], p[order]
@@ -122,9 +127,7 @@ def stable_poses(obj_id: int) -> tuple[np.ndarray, np.ndarray]:
         T = np.tile(np.eye(4), (n, 1, 1))
         T[:, :3, :3] = random_rotations(n, np.random.default_rng(obj_id))
         p = np.full(n, 1.0 / n)
-        # Rest exactly on the plane.
-        z = np.einsum("nij,vj->nvi", T[:, :3, :3], obj.mesh.vertices)[..., 2]
-        T[:, 2, 3] = -z.min(axis=1)
+        _rest_on_plane(T, obj.mesh.vertices)
     else:
         T, p = trimesh.poses.compute_stable_poses(obj.mesh, n_samples=1, sigma=0.0)
         T, p = canonical_stable_poses(np.asarray(T), np.asarray(p), obj.mesh.vertices)
