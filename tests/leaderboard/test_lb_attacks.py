@@ -90,10 +90,10 @@ def test_1_long_row_refused_by_server(own_server, tmp_path):
 
 
 def _raw_post(port: int, path: str, headers: dict[str, str], first: bytes,
-              total: int) -> socket.socket:
+              total: int, method: str = "POST") -> socket.socket:
     """A POST that announces ``total`` bytes and sends only ``first``: a request in flight."""
     s = socket.create_connection(("127.0.0.1", port), timeout=30)
-    head = f"POST {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: {total}\r\n"
+    head = f"{method} {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: {total}\r\n"
     head += "".join(f"{k}: {v}\r\n" for k, v in headers.items()) + "\r\n"
     s.sendall(head.encode() + first)
     return s
@@ -404,15 +404,20 @@ def test_5_trilateration_of_hidden_gt_fails_and_quota(client, make_team, bundle,
 
 # ----------------------------------------------------- 6. work before auth
 def test_6_no_body_read_before_the_token_is_checked(own_server):
-    """Before: a client without a token had its whole body read (154 MB) before its 401."""
-    for headers, want in (({}, 401), ({"Authorization": "Bearer u6d_wrong"}, 401)):
-        s = _raw_post(own_server["port"], "/api/v1/submissions",
-                      {**headers, "Content-Type": "multipart/form-data; boundary=XyZ"},
-                      b"--XyZ\r\n", 150_000_000)
-        try:
-            assert _read_status(s, 15.0) == want
-        finally:
-            s.close()
+    """Before: a client without a token had its whole body read (154 MB) before its 401;
+    a PATCH still had (issue 23, H3: four 200 MB PATCHes took the server to 3 GB). Every
+    route is checked in-process by test_lb_gate.py; this is the real server."""
+    for method, path, ctype, want in (
+            ("POST", "/api/v1/submissions", "multipart/form-data; boundary=XyZ", {401}),
+            # over the 64 KB of a JSON body: 413 before the token is even looked at
+            ("PATCH", "/api/v1/submissions/1", "application/json", {401, 413})):
+        for headers in ({}, {"Authorization": "Bearer u6d_wrong"}):
+            s = _raw_post(own_server["port"], path, {**headers, "Content-Type": ctype},
+                          b"--XyZ\r\n", 150_000_000, method=method)
+            try:
+                assert _read_status(s, 15.0) in want, (method, headers)
+            finally:
+                s.close()
 
 
 def test_6_anonymous_requests_rate_limited_per_address(tmp_path, bundle_path, db_url):

@@ -32,11 +32,7 @@ from u6d_bench.leaderboard import migrate, security
 from u6d_bench.leaderboard.config import Settings
 from u6d_bench.leaderboard.storage import BlobStore, make_engine, make_sessionmaker
 from u6d_bench.leaderboard.web import deps
-from u6d_bench.leaderboard.web.middleware import (
-    BodyLimitMiddleware,
-    GateMiddleware,
-    SecurityHeadersMiddleware,
-)
+from u6d_bench.leaderboard.web.middleware import GateMiddleware, SecurityHeadersMiddleware
 from u6d_bench.leaderboard.web.routes import auth, charts, pages, splits, submissions
 from u6d_bench.leaderboard.web.schemas import Problem, RejectedOut
 from u6d_bench.leaderboard.web.text import Rejected
@@ -74,11 +70,13 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
     st.chart_cache = OrderedDict()  # (key) -> bytes, at most 256, least recently used out
     st.chart_lock = threading.Lock()
 
-    app.add_middleware(GateMiddleware, gate=lambda *a: deps.gate(st, *a),
-                       anon_gate=lambda *a: deps.anon_gate(st, *a))
+    # the one gate in front of every route: body size, then credentials, then rate and
+    # quota, before a byte of the body is read (deps.POLICIES says what each route needs)
+    app.add_middleware(GateMiddleware, router=app.router, policy_of=deps.policy_of,
+                       max_body=lambda policy: deps.max_body(st, policy),
+                       check=lambda *a: deps.gate(st, *a),
+                       needs_io=lambda *a: deps.needs_io(st, *a))
     app.add_middleware(SecurityHeadersMiddleware)
-    # the multipart overhead is small; allow 1 MB on top of the file limit for form fields
-    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_upload_bytes + (1 << 20))
     app.mount("/static", StaticFiles(directory=str(HERE / "static")), name="static")
 
     app.add_exception_handler(StarletteHTTPException, http_error)

@@ -1,4 +1,5 @@
-"""ASGI middlewares: body size limit, the pre-body gate, security headers."""
+"""ASGI middlewares: the gate in front of every route (body size, authentication, rate
+and quota before the body), the body counter, security headers."""
 
 from __future__ import annotations
 
@@ -60,10 +61,11 @@ class BodyLimitMiddleware:
 
 
 async def _too_large(send, max_bytes):
-    body = json.dumps(
-        {"detail": f"request body larger than the limit of {max_bytes / 1e6:.0f} MB; "
-                   "gzip the CSV (.csv.gz)"}
-    ).encode()
+    if max_bytes >= 1 << 20:
+        what = f"{max_bytes / 1e6:.0f} MB; gzip the CSV (.csv.gz)"
+    else:
+        what = f"{max_bytes / 1024:.0f} KB of this route"
+    body = json.dumps({"detail": f"request body larger than the limit of {what}"}).encode()
     await send({"type": "http.response.start", "status": 413,
                 "headers": [(b"content-type", b"application/json"),
                             (b"content-length", str(len(body)).encode()),
@@ -71,40 +73,102 @@ async def _too_large(send, max_bytes):
     await send({"type": "http.response.body", "body": body})
 
 
-class GateMiddleware:
-    """Decide what may be refused before a single byte of the body is read.
+def content_length(scope) -> int | None:
+    """The request's Content-Length (None: absent, -1: not a number)."""
+    for k, v in scope.get("headers", []):
+        if k == b"content-length":
+            try:
+                return int(v)
+            except ValueError:
+                return -1
+    return None
 
-    ``gate(method, path, query, headers, client)`` runs in a worker thread (it queries the
-    database) and returns None to let the request through or ``(status, detail, headers)``
-    to answer at once: an upload without a valid token, over its rate limit or over the
-    split's quota (``?split=`` in the URL), or a request without a token over its client
-    address's budget.
+
+async def answer(send, status: int, detail: str, extra: dict | None = None) -> None:
+    """A JSON error answer that closes the connection (the body was not read)."""
+    body = json.dumps({"detail": detail}).encode()
+    headers = [(b"content-type", b"application/json"),
+               (b"content-length", str(len(body)).encode()), (b"connection", b"close")]
+    headers += [(k.lower().encode(), str(v).encode()) for k, v in (extra or {}).items()]
+    await send({"type": "http.response.start", "status": status, "headers": headers})
+    await send({"type": "http.response.body", "body": body})
+
+
+def leaf_routes(router, prefix: str = "") -> list[tuple[frozenset, str]]:
+    """``[(methods, path template)]`` of every route under ``router``, included routers
+    walked (FastAPI keeps them nested), mounts left out (they serve static files)."""
+    out = []
+    for route in router.routes:
+        inner = getattr(route, "original_router", None)
+        if inner is not None:  # an included router
+            ctx = getattr(route, "include_context", None)
+            out += leaf_routes(inner, prefix + getattr(ctx, "prefix", ""))
+        elif hasattr(route, "routes") and not hasattr(route, "methods"):
+            continue  # a Mount
+        elif getattr(route, "path", None) is not None:
+            out.append((frozenset(getattr(route, "methods", None) or ()),
+                        prefix + route.path))
+    return out
+
+
+class GateMiddleware:
+    """The one gate in front of every route: body size, then authentication, then rate
+    limit and quota, all decided before a single byte of the body is read.
+
+    ``policy_of(method, route_path)`` names what a route needs (``route_path`` is the
+    template of the route the request matches in ``router``, e.g.
+    ``/api/v1/submissions/{sub_id}``, or None); ``max_body(policy)`` its body limit in
+    bytes. ``check(policy, method, path, query, headers, client)`` returns None to let
+    the request through or ``(status, detail, headers)`` to answer at once; it runs on
+    the event loop when ``needs_io(policy, headers)`` is False, else in a worker thread
+    (it queries the database). A request let through has its body counted as it is
+    read: past the limit it is answered 413 (chunked bodies without a Content-Length
+    included).
     """
 
-    def __init__(self, app, gate, anon_gate) -> None:
-        self.app, self.gate, self.anon_gate = app, gate, anon_gate
+    def __init__(self, app, router, policy_of, max_body, check, needs_io) -> None:
+        self.app, self.router = app, router
+        self.policy_of, self.max_body, self.check, self.needs_io = (policy_of, max_body,
+                                                                     check, needs_io)
+        self._table: list | None = None
+
+    def route_path(self, scope) -> str | None:
+        """The template of the route ``scope`` goes to (None: no route takes it)."""
+        if self._table is None:  # the routes are all included by the first request
+            from starlette.routing import compile_path
+
+            self._table = [(compile_path(path)[0], methods, path)
+                           for methods, path in leaf_routes(self.router)]
+        path, method = scope.get("path", ""), scope["method"]
+        for regex, methods, template in self._table:
+            if (not methods or method in methods) and regex.match(path):
+                return template
+        return None
 
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http":
             return await self.app(scope, receive, send)
         import anyio
 
+        method = scope["method"]
+        policy = self.policy_of(method, self.route_path(scope))
+        limit = self.max_body(policy)
+        n = content_length(scope)
+        if n is not None and (n < 0 or n > limit):
+            return await _too_large(send, limit)
+        headers = scope.get("headers", [])
         client = (scope.get("client") or ("", 0))[0]
-        args = (scope["method"], scope.get("path", ""),
-                scope.get("query_string", b"").decode("latin-1"), scope.get("headers", []),
-                client)
-        verdict = self.anon_gate(*args)  # no I/O: on the event loop
-        if verdict == "upload":  # database queries: in a worker thread
-            verdict = await anyio.to_thread.run_sync(self.gate, *args)
-        if verdict is None:
-            return await self.app(scope, receive, send)
-        status, detail, extra = verdict
-        body = json.dumps({"detail": detail}).encode()
-        headers = [(b"content-type", b"application/json"),
-                   (b"content-length", str(len(body)).encode()), (b"connection", b"close")]
-        headers += [(k.lower().encode(), str(v).encode()) for k, v in (extra or {}).items()]
-        await send({"type": "http.response.start", "status": status, "headers": headers})
-        await send({"type": "http.response.body", "body": body})
+        args = (policy, method, scope.get("path", ""),
+                scope.get("query_string", b"").decode("latin-1"), headers, client)
+        if self.needs_io(policy, headers):  # database queries: in a worker thread
+            verdict = await anyio.to_thread.run_sync(self.check, *args)
+        else:
+            verdict = self.check(*args)
+        if verdict is not None:
+            status, detail, extra = verdict
+            return await answer(send, status, detail, extra)
+        scope["u6d.gated"] = policy  # the routes see that the gate spent the rate limit
+        await BodyLimitMiddleware(self.app, limit)(scope, receive, send)
 
 
 class SecurityHeadersMiddleware:
