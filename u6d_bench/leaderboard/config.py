@@ -42,6 +42,13 @@ class Settings:
         drawn afresh costs ``chart_cost`` of it.
     upload_timeout_s : float
         Most seconds spent receiving and inflating one upload.
+    validation_timeout_s : float
+        Most seconds spent checking one upload; past it the upload is refused with an
+        error that says so (a file of millions of malformed lines).
+    max_gzip_ratio : float
+        A gzip upload may inflate to at most this many times its compressed size (plus
+        ``GZIP_SLACK_BYTES``); past it the upload is refused at once as a gzip bomb,
+        long before ``max_csv_bytes`` is written to disk.
     public_url : str or None
         The URL users see (behind a reverse proxy), used in the links the API returns.
     secure_cookies : bool
@@ -65,6 +72,8 @@ class Settings:
     anon_burst: int = 300
     chart_cost: float = 10.0
     upload_timeout_s: float = 300.0
+    validation_timeout_s: float = 60.0
+    max_gzip_ratio: float = 50.0
     public_url: str | None = None
     secure_cookies: bool = False
     images: tuple = ()

@@ -123,14 +123,22 @@ class Gunzip:
             raise U6DError("the gzip file is truncated", hint="upload the complete .csv.gz file")
 
 
+#: What a gzip upload may inflate to beyond ``max_ratio`` times its compressed bytes.
+GZIP_SLACK_BYTES = 16 << 20
+
+
 def spool_upload(stream, tmp_dir: Path, *, max_bytes: int, max_csv_bytes: int,
-                 deadline: float | None = None) -> Upload:
+                 deadline: float | None = None, max_ratio: float | None = None) -> Upload:
     """Copy an uploaded file object to ``tmp_dir`` as CSV, hashing as it goes.
 
     A gzip stream (by its magic bytes, not by its name) is decompressed on the fly, every
     member of it, in bounded chunks (:class:`Gunzip`); the SHA-256 is of the CSV bytes, so
     the same results gzipped or not are one submission. ``deadline`` (``time.monotonic``)
-    bounds the time spent. The file is created 0600 and fsynced before this returns.
+    bounds the time spent. ``max_ratio``: the CSV may grow to at most that many times
+    the compressed bytes received so far, plus ``GZIP_SLACK_BYTES``; a gzip bomb is
+    refused (:class:`UploadTooLarge`) the moment it passes that, with at most that much
+    on disk, not ``max_csv_bytes``. The file is created 0600 and fsynced before this
+    returns.
     """
     import time
 
@@ -159,6 +167,12 @@ def spool_upload(stream, tmp_dir: Path, *, max_bytes: int, max_csv_bytes: int,
                             f"the CSV is larger than the limit of {max_csv_bytes / 1e6:.0f} MB "
                             "after decompression"
                         )
+                    if max_ratio is not None and out > max_ratio * raw + GZIP_SLACK_BYTES:
+                        raise UploadTooLarge(
+                            f"the gzip file inflates more than {max_ratio:g} times (over "
+                            f"{out / 1e6:.0f} MB of CSV from {raw / 1e6:.1f} MB received): "
+                            "refused as a gzip bomb",
+                            hint="upload the plain CSV (or a .csv.gz of ordinary results)")
                     if deadline is not None and time.monotonic() > deadline:
                         raise U6DError("the upload took too long to process",
                                        hint="upload a smaller file")
@@ -184,6 +198,8 @@ class Validation:
     text: str = ""
     #: SHA-256 of the parsed rows (:func:`rows_digest`); "" if the file did not parse
     rows_sha256: str = ""
+    #: errors found, the ones not listed in ``errors`` included
+    n_errors: int = 0
 
 
 def rows_digest(table) -> str:
@@ -216,15 +232,23 @@ def _jsonable(v):
         return str(v)
 
 
-def validate_upload(path: Path, bundle, *, max_problems: int = 200) -> Validation:
-    """``u6d-validate``'s checks on an uploaded CSV against the split's bundle."""
+#: Findings of each severity an upload's validation keeps (the first by line; the rest
+#: are counted): what a request may hold, whatever the file.
+MAX_PROBLEMS = 100
+
+
+def validate_upload(path: Path, bundle, *, max_problems: int = MAX_PROBLEMS,
+                    deadline: float | None = None) -> Validation:
+    """``u6d-validate``'s checks on an uploaded CSV against the split's bundle, keeping
+    the first ``max_problems`` errors and warnings (the rest counted) and stopping at
+    ``deadline`` (``time.monotonic()``) with an error that says so."""
     try:
         from u6d_bench.results import validate_file
     except ImportError as e:
         raise U6DError(f"the results reader is not available: {e}") from None
     from u6d_bench.results.units import KIND as UNITS_KIND
 
-    report = validate_file(path, bundle=bundle)
+    report = validate_file(path, bundle=bundle, max_problems=max_problems, deadline=deadline)
     table = getattr(report, "table", None)
     errors = list(getattr(report, "errors", []))
     warnings = list(getattr(report, "warnings", []))
@@ -245,6 +269,7 @@ def validate_upload(path: Path, bundle, *, max_problems: int = 200) -> Validatio
         warnings=[_problem(p) for p in warnings[:max_problems]],
         text=text.replace(str(path), "results.csv"),
         rows_sha256="" if table is None else rows_digest(table),
+        n_errors=int(report.n_errors) + len(units),
     )
 
 

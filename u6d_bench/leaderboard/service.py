@@ -125,7 +125,8 @@ def accept(session, sessionmaker, blobs, settings, team_id: int, split: Split, s
         up = scoring.spool_upload(stream, settings.tmp_dir,
                                   max_bytes=settings.max_upload_bytes,
                                   max_csv_bytes=settings.max_csv_bytes,
-                                  deadline=time.monotonic() + settings.upload_timeout_s)
+                                  deadline=time.monotonic() + settings.upload_timeout_s,
+                                  max_ratio=settings.max_gzip_ratio)
     except scoring.UploadTooLarge:
         raise
     except U6DError as e:
@@ -139,12 +140,15 @@ def accept(session, sessionmaker, blobs, settings, team_id: int, split: Split, s
         session.commit()
         bundle = scoring.load_bundle(settings.bundle_dir / f"{split.bundle_sha256}.u6d")
         try:
-            v = scoring.validate_upload(up.path, bundle)
+            v = scoring.validate_upload(
+                up.path, bundle, deadline=time.monotonic() + settings.validation_timeout_s)
         except U6DError as e:
             raise Rejected(None, str(e).replace(str(up.path), "results.csv")) from None
         if not v.ok:
-            n = len(v.errors)
-            raise Rejected(v, f"the file has {n} error{'s' * (n != 1)}; nothing was stored")
+            n = max(v.n_errors, len(v.errors))
+            shown = f" (the first {len(v.errors)} listed)" if n > len(v.errors) else ""
+            raise Rejected(v, f"the file has {n} error{'s' * (n != 1)}{shown}; nothing was "
+                           "stored")
         if v.n_rows == 0:
             raise Rejected(v, "the file has no estimates (empty or a header only); "
                            "nothing was stored")

@@ -16,6 +16,7 @@ import csv
 import difflib
 import io
 import re
+import time
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from u6d_bench.errors import U6DError
-from u6d_bench.results.problems import ERROR, WARNING, Problem, shorten
+from u6d_bench.results.problems import ERROR, WARNING, Problem, ProblemList, shorten
 
 #: The BOP19 column order.
 COLUMNS = ("scene_id", "im_id", "obj_id", "score", "R", "t", "time")
@@ -33,6 +34,16 @@ WIDTHS = {"R": 9, "t": 3}
 _NUMBER = re.compile(
     r"[+-]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|nan|inf|infinity)\Z", re.IGNORECASE
 )
+#: A header (or first line) with more comma-separated fields than this is refused at
+#: once, before any per-column check (a result file has 7).
+MAX_HEADER_COLUMNS = 64
+#: Misspellings are looked for (difflib) only when at most this many columns are unknown.
+MAX_SUGGESTED_COLUMNS = 16
+#: Lines parsed at a time (and at most ``CHUNK_CHARS`` characters): what is kept of a
+#: chunk is its valid rows' numbers and the problems the cap keeps, so a file of
+#: malformed lines costs memory per chunk, not per line.
+CHUNK_LINES = 32768
+CHUNK_CHARS = 4 << 20
 _FIELD_HELP = {
     "R": "R must be 9 space-separated numbers: the rotation, row-major",
     "t": "t must be 3 space-separated numbers: the translation in millimetres",
@@ -55,6 +66,8 @@ class Parsed:
     fatal: bool = False
     #: ``max |R^T R - I|`` per row, filled by the checks (reused when building the table).
     rotation_error: np.ndarray | None = None
+    #: Findings kept per (severity, kind) (None: all); the checks of the rows keep the cap.
+    max_per_kind: int | None = None
 
     def __post_init__(self):
         if not self.values:
@@ -158,6 +171,7 @@ def _header(fields: list[str], line: int, problems: list[Problem]) -> tuple[str,
                                f"the header must be exactly {HEADER}.", ERROR, "header"))
         seen.add(n)
     missing = [c for c in COLUMNS if c not in names]
+    n_unknown = sum(n not in COLUMNS for n in names)
     for n in names:
         if n in COLUMNS:
             continue
@@ -166,7 +180,8 @@ def _header(fields: list[str], line: int, problems: list[Problem]) -> tuple[str,
                                f"the header must be exactly {HEADER}.", ERROR, "header"))
             continue
         guess = [c for c in missing if c.lower() == n.lower().replace(" ", "_")]
-        guess = guess or difflib.get_close_matches(n, missing, n=1, cutoff=0.5)
+        if not guess and n_unknown <= MAX_SUGGESTED_COLUMNS:
+            guess = difflib.get_close_matches(n, missing, n=1, cutoff=0.5)
         if guess:
             missing.remove(guess[0])
             bad.append(Problem(line, n, n, f"misspelled column {n!r}: did you mean {guess[0]!r}?",
@@ -320,8 +335,20 @@ def _empty(out: Parsed, line: int, header: bool) -> Parsed:
     return out
 
 
-def parse_text(text: str) -> Parsed:
+def parse_text(text: str, *, max_problems: int | None = None,
+               deadline: float | None = None) -> Parsed:
     """Parse the decoded text of a result file.
+
+    Parameters
+    ----------
+    text : str
+    max_problems : int, optional
+        Keep at most this many findings of each (severity, kind), the first by line
+        (:class:`~u6d_bench.results.problems.ProblemList`; the others are counted); None
+        keeps all.
+    deadline : float, optional
+        ``time.monotonic()`` after which parsing stops with a fatal ``deadline`` error
+        that says so and names the line reached.
 
     Returns
     -------
@@ -329,8 +356,8 @@ def parse_text(text: str) -> Parsed:
         The numeric rows (file order) with their 1-based line numbers and every
         problem of shape, header or number found on the way.
     """
-    out = Parsed()
-    problems = out.problems
+    out = Parsed(max_per_kind=max_problems)
+    out.problems = problems = ProblemList(max_problems)
     if "\r" in text:
         text = text.replace("\r\n", "\n").replace("\r", "\n")
     # The first non-blank line (only the head of the file is scanned).
@@ -343,26 +370,128 @@ def parse_text(text: str) -> Parsed:
         if nl < 0:
             return _empty(out, 1, header=False)
         pos, first = nl + 1, first + 1
+    n_fields = text.count(",", pos, end) + 1
+    if n_fields > MAX_HEADER_COLUMNS:  # before splitting it or suggesting names
+        problems.append(Problem(
+            first + 1, "", shorten(text[pos:pos + 200]),
+            f"the first line has {n_fields} comma-separated fields; a result file has "
+            f"{len(COLUMNS)} (at most {MAX_HEADER_COLUMNS} are read)",
+            f"the header must be exactly {HEADER}, then one estimate per line.", ERROR,
+            "header"))
+        out.fatal = True
+        return out
     fields = text[pos:end].strip().split(",")
     if len(fields) == len(COLUMNS) and _NUMBER.match(fields[0].strip()):
         problems.append(Problem(
             first + 1, "", "", "no header line: columns assumed in BOP's order",
             f"add the header line {HEADER}.", WARNING, "no_header"))
         cols: tuple[str, ...] = COLUMNS
-        body, start = text[pos:], first
+        body_at, start = pos, first
     else:
         named = _header(fields, first + 1, problems)
         if named is None:
             out.fatal = True
             return out
         cols = named
-        body, start = text[end + 1 :], first + 1
+        body_at, start = end + 1, first + 1
     out.columns = cols
     widths = [WIDTHS.get(c, 1) for c in cols]
     n_tok = sum(widths)
-    body = body.rstrip()
-    if not body:
+    stop = _rstripped_end(text, body_at)
+    if stop <= body_at:
         return _empty(out, first + 1, header=True)
+    lines_parts = []
+    # the rows' numbers go straight into one array: a row holds at least 2 characters a
+    # number, so this bounds their count; pages never written are never resident
+    all_vals = np.empty((min(text.count("\n", body_at, stop) + 1,
+                             (stop - body_at) // (2 * n_tok) + 1), n_tok))
+    m = 0  # rows in all_vals
+    n_rows, blank_first, n_blank = 0, 0, 0
+    a, line0 = body_at, start + 1  # a chunk's start and the line number there
+    while a < stop:
+        b = _chunk_end(text, a, stop)
+        chunk = text[a:b]
+        n_lines = chunk.count("\n") + 1
+        got = _parse_chunk(chunk, line0, cols, widths, problems, deadline)
+        if got is None:  # past the deadline
+            problems.append(Problem(
+                line0, "", "", f"validation stopped at line {line0} of the file: it ran "
+                "past its time limit (the file has too many malformed lines to check in "
+                "time)", "fix the errors listed (they repeat through the file) and check "
+                "the file again.", ERROR, "deadline"))
+            out.fatal = True
+            return out
+        line_no, vals, n, blanks = got
+        n_rows += n
+        if blanks and not n_blank:
+            blank_first = blanks[0]
+        n_blank += len(blanks) if blanks else 0
+        lines_parts.append(line_no)
+        all_vals[m:m + len(vals)] = vals
+        m += len(vals)
+        a, line0 = b + 1, line0 + n_lines
+    if n_blank:
+        problems.append(Problem(
+            blank_first, "", "", f"{n_blank} blank line(s) between rows, ignored", "",
+            WARNING, "blank_lines"))
+    out.n_rows = n_rows
+    out.line = np.concatenate(lines_parts) if len(lines_parts) > 1 else lines_parts[0]
+    all_vals = all_vals[:m]
+    offset = 0
+    for c, w in zip(cols, widths):
+        v = all_vals[:, offset : offset + w]
+        out.values[c] = v if c in WIDTHS else v[:, 0].copy()
+        offset += w
+    return out
+
+
+def _rstripped_end(text: str, lo: int) -> int:
+    """``len(text[lo:].rstrip()) + lo`` without copying the text."""
+    stop = len(text)
+    while stop > lo:
+        part = text[max(lo, stop - 65536):stop]
+        kept = len(part.rstrip())
+        if kept:
+            return stop - len(part) + kept
+        stop -= len(part)
+    return lo
+
+
+def _chunk_end(text: str, a: int, stop: int) -> int:
+    """The end (a newline, or ``stop``) of the chunk of lines starting at ``a``: at most
+    about ``CHUNK_LINES`` lines and ``CHUNK_CHARS`` characters, never a cut line."""
+    b = min(stop, a + CHUNK_CHARS)
+    n = text.count("\n", a, b)
+    if n > CHUNK_LINES:  # short lines: take about CHUNK_LINES of them
+        b = a + max(1, int((b - a) * CHUNK_LINES / n))
+    if b >= stop:
+        return stop
+    nl = text.find("\n", b, stop)
+    return stop if nl < 0 else nl
+
+
+def _commas_per_line(body: str) -> np.ndarray:
+    """The number of commas on each line of ``body`` (vectorised over its UTF-8 bytes:
+    neither a comma nor a newline occurs inside a multi-byte character)."""
+    b = np.frombuffer(body.encode("utf-8", "surrogatepass"), dtype=np.uint8)
+    nl = np.flatnonzero(b == 10)
+    before = np.concatenate([[0], np.cumsum(b == 44, dtype=np.int64)])
+    ends = np.concatenate([nl, [len(b)]])
+    starts = np.concatenate([[0], nl + 1])
+    return before[ends] - before[starts]
+
+
+def _parse_chunk(body: str, line0: int, cols, widths, problems, deadline):
+    """Rows of one chunk of whole lines (``line0``: the line number of its first line):
+    ``(line numbers, (m, k) numbers, non-blank lines, blank line numbers)`` of the rows
+    that parse, the problems of the others added to ``problems``; None past the
+    deadline."""
+    if deadline is not None and time.monotonic() > deadline:
+        return None
+    n_tok = sum(widths)
+    start = line0 - 1
+    blanks: list[int] = []
+    rows: list[str] | None = None  # the stripped non-blank lines (line-by-line path)
     if not _has_odd_space(body) and not _has_blank_line(body):
         # Common case: one row per line, nothing odd; no per-line Python work at all.
         n = body.count("\n") + 1
@@ -378,20 +507,17 @@ def parse_text(text: str) -> Parsed:
     else:
         lines = body.split("\n")
         stripped = [x.strip() for x in lines]
+        del lines
         idx = [i for i, x in enumerate(stripped) if x]
-        blank = [start + i + 1 for i in range(idx[-1] + 1) if not stripped[i]]
-        if blank:
-            problems.append(Problem(
-                blank[0], "", "", f"{len(blank)} blank line(s) between rows, ignored", "",
-                WARNING, "blank_lines"))
+        blanks = [start + i + 1 for i, x in enumerate(stripped) if not x]
         rows = [stripped[i] for i in idx]
+        del stripped
         n = len(rows)
         line_no = start + 1 + np.asarray(idx, dtype=np.int64)
-        vals = _bulk("\n".join(rows), widths)
+        vals = _bulk("\n".join(rows), widths) if n else np.zeros((0, n_tok))
 
         def row(i: int) -> str:
             return rows[i]
-    out.n_rows = n
     if vals is None or len(vals) != n:
         # The reader refused (a line with too many tokens): find the well-shaped lines
         # one by one, read those in bulk, send the rest down the slow path.
@@ -404,7 +530,22 @@ def parse_text(text: str) -> Parsed:
     fast = np.flatnonzero(good)
     vals = vals[fast]
     slow_lines, slow_vals = [], []
-    for i in np.flatnonzero(~good):
+    bad = np.flatnonzero(~good)
+    room = problems.room(ERROR, "field_count")
+    if room is not None and len(bad) > room:
+        # a line with the wrong number of fields gets one "field_count" finding: past
+        # the cap those are counted here at once, not made one by one
+        commas = _commas_per_line(body) if rows is None else np.array(
+            [r.count(",") for r in rows], dtype=np.int64)
+        wrong = np.flatnonzero(commas[bad] + 1 != len(cols))
+        if len(wrong) > room:
+            problems.omit(ERROR, "field_count", len(wrong) - room)
+            keep = np.ones(len(bad), dtype=bool)
+            keep[wrong[room:]] = False
+            bad = bad[keep]
+    for j, i in enumerate(bad):
+        if deadline is not None and j % 1024 == 1023 and time.monotonic() > deadline:
+            return None
         probs, nums = _line_problems(int(line_no[i]), row(int(i)), cols, widths)
         problems.extend(probs)
         if nums is not None:
@@ -413,14 +554,7 @@ def parse_text(text: str) -> Parsed:
     all_lines = np.concatenate([line_no[fast], np.asarray(slow_lines, dtype=np.int64)])
     all_vals = np.concatenate([vals, np.asarray(slow_vals, dtype=np.float64).reshape(-1, n_tok)])
     order = np.argsort(all_lines, kind="stable")
-    out.line = all_lines[order]
-    all_vals = all_vals[order]
-    offset = 0
-    for c, w in zip(cols, widths):
-        v = all_vals[:, offset : offset + w]
-        out.values[c] = v if c in WIDTHS else v[:, 0].copy()
-        offset += w
-    return out
+    return all_lines[order], all_vals[order], n, blanks
 
 
 def read_bytes(path: str | Path) -> bytes:
@@ -437,13 +571,15 @@ def read_bytes(path: str | Path) -> bytes:
         raise U6DError(f"cannot read the result file ({e.strerror})", path=path) from None
 
 
-def parse_file(path: str | Path) -> Parsed:
-    """:func:`decode` + :func:`parse_text` for a file on disk."""
+def parse_file(path: str | Path, *, max_problems: int | None = None,
+               deadline: float | None = None) -> Parsed:
+    """:func:`decode` + :func:`parse_text` for a file on disk (``max_problems`` and
+    ``deadline`` as there)."""
     path = Path(path)
     problems: list[Problem] = []
     text = decode(path, read_bytes(path), problems)
     if text is None:
         return Parsed(problems=problems, fatal=True)
-    parsed = parse_text(text)
+    parsed = parse_text(text, max_problems=max_problems, deadline=deadline)
     parsed.problems[:0] = problems
     return parsed

@@ -61,6 +61,50 @@ class Problem:
         }
 
 
+class ProblemList(list):
+    """A list of :class:`Problem` that keeps the first ``per_kind`` of each (severity,
+    kind), in the order they are added, and only counts the others (``omitted``).
+
+    The checks add each kind's findings in line order, so the first N findings of the
+    whole file by line are always among the kept ones: a file with a bad value on every
+    one of its 10^7 lines costs ``per_kind`` Problems per kind, not 10^7.
+    ``per_kind`` None keeps everything (a plain list).
+    """
+
+    def __init__(self, per_kind: int | None = None) -> None:
+        super().__init__()
+        self.per_kind = per_kind
+        self.omitted: Counter[tuple[str, str]] = Counter()  # (severity, kind) -> count
+        self._kept: Counter[tuple[str, str]] = Counter()
+
+    def room(self, severity: str, kind: str) -> int | None:
+        """How many more findings of this severity and kind are kept (None: all)."""
+        if self.per_kind is None:
+            return None
+        return max(0, self.per_kind - self._kept[(severity, kind)])
+
+    def omit(self, severity: str, kind: str, n: int) -> None:
+        """Count ``n`` findings that are not kept."""
+        if n > 0:
+            self.omitted[(severity, kind)] += n
+
+    def append(self, p: Problem) -> None:
+        key = (p.severity, p.kind)
+        if self.per_kind is not None and self._kept[key] >= self.per_kind:
+            self.omitted[key] += 1
+            return
+        self._kept[key] += 1
+        super().append(p)
+
+    def extend(self, problems) -> None:
+        for p in problems:
+            self.append(p)
+
+    def __iadd__(self, problems):
+        self.extend(problems)
+        return self
+
+
 def shorten(text: str, n: int = 60) -> str:
     """``text`` cut to ``n`` characters (with an ellipsis) for messages."""
     text = str(text)
@@ -84,6 +128,10 @@ class ValidationReport:
         Data rows in the file (non-blank lines after the header).
     fatal : bool
         True when an error concerns the whole file, so that dropping rows cannot help.
+    omitted : dict[str, dict[str, int]]
+        Findings found but not listed, ``{"error": {kind: n}, "warning": {kind: n}}``
+        (``validate_file(..., max_problems=N)`` lists the first N of each severity by
+        line); empty when every finding is listed.
     """
 
     path: Path
@@ -92,6 +140,17 @@ class ValidationReport:
     table: ResultTable | None = None
     n_rows: int = 0
     fatal: bool = False
+    omitted: dict[str, dict[str, int]] = field(default_factory=dict)
+
+    @property
+    def n_errors(self) -> int:
+        """Errors found, listed or not."""
+        return len(self.errors) + sum(self.omitted.get(ERROR, {}).values())
+
+    @property
+    def n_warnings(self) -> int:
+        """Warnings found, listed or not."""
+        return len(self.warnings) + sum(self.omitted.get(WARNING, {}).values())
 
     @property
     def ok(self) -> bool:
@@ -104,8 +163,11 @@ class ValidationReport:
         return sorted({p.line for p in self.errors})
 
     def counts(self) -> dict[str, int]:
-        """Number of findings per check kind."""
-        return dict(Counter(p.kind for p in self.errors + self.warnings))
+        """Number of findings per check kind (the ones not listed included)."""
+        c = Counter(p.kind for p in self.errors + self.warnings)
+        for per_kind in self.omitted.values():
+            c.update(per_kind)
+        return dict(c)
 
     def format(self, max_per_kind: int | None = 20) -> str:
         """Every problem with its line, value and fix, then a summary.
@@ -127,15 +189,22 @@ class ValidationReport:
             out.append(p.format(self.path))
         for kind, n in sorted(hidden.items()):
             out.append(f"... and {n} more '{kind}' findings (use --all to list them)")
+        n_omitted = self.n_errors + self.n_warnings - len(self.errors) - len(self.warnings)
+        if n_omitted:
+            out.append(f"... and {n_omitted} more findings not kept (only the first "
+                       "ones of each severity are listed; the counts are of all)")
         out.append(self.summary())
         return "\n".join(out)
 
     def summary(self) -> str:
         n_bad = len(self.invalid_lines)
+        lines = f"{n_bad} lines"
+        if self.omitted.get(ERROR):  # the lines of the errors not kept are not known
+            lines = f"at least {n_bad} lines"
         state = "OK" if self.ok else "INVALID"
         text = (
-            f"{self.path}: {state}: {self.n_rows} rows, {len(self.errors)} errors"
-            f" on {n_bad} lines, {len(self.warnings)} warnings"
+            f"{self.path}: {state}: {self.n_rows} rows, {self.n_errors} errors"
+            f" on {lines}, {self.n_warnings} warnings"
         )
         if self.table is not None:
             text += f"; {len(self.table)} valid rows"
@@ -149,6 +218,7 @@ class ValidationReport:
             "valid_rows": None if self.table is None else len(self.table),
             "fatal": self.fatal,
             "counts": self.counts(),
+            "omitted": self.omitted,
             "errors": [p.to_dict() for p in self.errors],
             "warnings": [p.to_dict() for p in self.warnings],
         }

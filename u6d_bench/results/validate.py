@@ -22,7 +22,14 @@ from u6d_bench.geometry.transforms import (
 from u6d_bench.keys import key_codes
 from u6d_bench.records import ResultTable
 from u6d_bench.results.parse import HEADER, Parsed, parse_file
-from u6d_bench.results.problems import ERROR, WARNING, Problem, ValidationReport, shorten
+from u6d_bench.results.problems import (
+    ERROR,
+    WARNING,
+    Problem,
+    ProblemList,
+    ValidationReport,
+    shorten,
+)
 
 #: R is refused beyond this ``max |R^T R - I|`` (and with det <= 0); the rule and its
 #: warning threshold live in :mod:`u6d_bench.geometry.transforms`.
@@ -34,6 +41,8 @@ METRES_MIN_GT_MM = 50.0
 #: Times of one image may differ by this much (seconds; BOP's own tolerance).
 TIME_TOL = 1e-3
 _MAX_ID = 2**53
+#: Rows re-orthonormalised at a time (bounds the SVD's temporary arrays).
+_BLOCK = 1 << 16
 
 
 def rotation_checks(R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -82,8 +91,15 @@ def _duplicates(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _rows(problems, mask, line, column, values, message, fix, kind, severity=ERROR):
-    """Add one Problem per flagged row; ``message`` may be a callable of the row index."""
-    for i in np.flatnonzero(mask):
+    """Add one Problem per flagged row; ``message`` may be a callable of the row index.
+    Where ``problems`` keeps only the first findings of a kind (:class:`ProblemList`),
+    the other rows are only counted (no Problem is made for them)."""
+    flagged = np.flatnonzero(mask)
+    room = problems.room(severity, kind) if isinstance(problems, ProblemList) else None
+    if room is not None and len(flagged) > room:
+        problems.omit(severity, kind, len(flagged) - room)
+        flagged = flagged[:room]
+    for i in flagged:
         msg = message(i) if callable(message) else message
         problems.append(
             Problem(int(line[i]), column, _fmt(values[i]), msg, fix, severity, kind)
@@ -103,7 +119,7 @@ def check_rows(parsed: Parsed, bundle=None) -> tuple[np.ndarray, list[Problem], 
     """
     v, line = parsed.values, parsed.line
     n = len(line)
-    p: list[Problem] = []
+    p: list[Problem] = ProblemList(parsed.max_per_kind)
     valid = np.ones(n, dtype=bool)
     ids = {}
     for c in ("scene_id", "im_id", "obj_id"):
@@ -272,8 +288,9 @@ def table_of(parsed: Parsed, rows: np.ndarray) -> ResultTable:
         err = parsed.rotation_error
         err = orthonormality_error(R) if err is None else err[rows]
         off = err > 1e-12
-        if off.any():  # BOP's 6-decimal rounding: use the nearest rotation
-            R[off] = orthonormalize(R[off])
+        off = np.flatnonzero(off)  # BOP's 6-decimal rounding: use the nearest rotation,
+        for k in range(0, len(off), _BLOCK):  # in blocks: the SVD's temporaries stay small
+            R[off[k:k + _BLOCK]] = orthonormalize(R[off[k:k + _BLOCK]])
     return ResultTable(
         scene_id=v["scene_id"][rows].astype(np.int64),
         im_id=v["im_id"][rows].astype(np.int64),
@@ -288,7 +305,8 @@ def table_of(parsed: Parsed, rows: np.ndarray) -> ResultTable:
     )
 
 
-def validate_file(path: str | Path, *, bundle=None) -> ValidationReport:
+def validate_file(path: str | Path, *, bundle=None, max_problems: int | None = None,
+                  deadline: float | None = None) -> ValidationReport:
     """Check a result file (``.csv`` or ``.csv.gz``) and parse its valid rows.
 
     Parameters
@@ -298,6 +316,14 @@ def validate_file(path: str | Path, *, bundle=None) -> ValidationReport:
     bundle : Bundle, optional
         With it, ids are checked against the split (unknown image or object: error;
         object not in that image: warning) and the metres check knows the GT depths.
+    max_problems : int, optional
+        List only the first ``max_problems`` errors and the first ``max_problems``
+        warnings (by line); the others are counted in ``report.omitted``, and no Problem
+        is ever made for them, so memory does not grow with the number of bad lines.
+        None (the default) lists every finding.
+    deadline : float, optional
+        ``time.monotonic()`` past which the line-by-line checks stop with a fatal
+        ``deadline`` error naming the line reached.
 
     Returns
     -------
@@ -310,20 +336,33 @@ def validate_file(path: str | Path, *, bundle=None) -> ValidationReport:
     U6DError
         Only if the file cannot be read at all (missing, a folder, no permission).
     """
+    from collections import Counter
+
+    if max_problems is not None:
+        max_problems = max(1, int(max_problems))
     path = Path(path)
-    parsed = parse_file(path)
+    parsed = parse_file(path, max_problems=max_problems, deadline=deadline)
     report = ValidationReport(path=path, n_rows=parsed.n_rows)
     problems = list(parsed.problems)
+    omitted: Counter = Counter(getattr(parsed.problems, "omitted", {}))
     fatal = parsed.fatal
     if not fatal:
         valid, more, fatal = check_rows(parsed, bundle)
         problems += more
+        omitted.update(getattr(more, "omitted", {}))
         if not fatal:
             report.table = table_of(parsed, np.flatnonzero(valid))
     report.fatal = fatal
     problems.sort(key=lambda q: q.line)
     report.errors = [q for q in problems if q.severity == ERROR]
     report.warnings = [q for q in problems if q.severity == WARNING]
+    if max_problems is not None:  # each kind kept its first ones: these are the first
+        for q in report.errors[max_problems:] + report.warnings[max_problems:]:
+            omitted[(q.severity, q.kind)] += 1
+        report.errors = report.errors[:max_problems]
+        report.warnings = report.warnings[:max_problems]
+    for (severity, kind), k in sorted(omitted.items()):
+        report.omitted.setdefault(severity, {})[kind] = k
     return report
 
 
