@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from u6d_bench.errors import U6DError
-from u6d_bench.leaderboard import scoring
+from u6d_bench.leaderboard import overlays, scoring
 from u6d_bench.leaderboard.storage import repository as repo
 from u6d_bench.leaderboard.storage.models import Split, Submission
 from u6d_bench.leaderboard.web.text import (
@@ -94,13 +94,17 @@ def store_submission(sessionmaker, blobs, *, spooled: Path, sha256: str, team_id
         return sub.id, created
 
 
-def delete_submission(sessionmaker, blobs, sub_id: int, sha256: str) -> None:
-    """Delete a submission; its file too if nothing else refers to it (under the lock)."""
+def delete_submission(sessionmaker, blobs, sub_id: int, sha256: str,
+                      overlay_dir: Path | None = None) -> None:
+    """Delete a submission; its file too if nothing else refers to it (under the lock),
+    and its cached overlays (in ``overlay_dir``) once the delete is committed."""
     with sessionmaker() as s:
         if repo.delete_submission(s, sub_id, sha256):
             blobs.delete(sha256)
             repo.forget_blob(s, sha256)
         s.commit()
+    if overlay_dir is not None:
+        overlays.forget(overlay_dir, sub_id)
 
 
 def accept(session, sessionmaker, blobs, settings, team_id: int, split: Split, stream,
@@ -121,6 +125,9 @@ def accept(session, sessionmaker, blobs, settings, team_id: int, split: Split, s
     link = clean_link(link)
     meta_json = json.dumps(clean_meta(meta), sort_keys=True)
     check_quota(session, split, team_id, settings.quota_per_day)
+    # no connection is held while the body is spooled, hashed and inflated (it can take
+    # minutes): the read transaction ends here; the next query takes one again, briefly
+    session.commit()
     try:
         up = scoring.spool_upload(stream, settings.tmp_dir,
                                   max_bytes=settings.max_upload_bytes,

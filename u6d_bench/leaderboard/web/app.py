@@ -30,10 +30,12 @@ from u6d_bench import __version__
 from u6d_bench.errors import U6DError
 from u6d_bench.leaderboard import migrate, security
 from u6d_bench.leaderboard.config import Settings
+from u6d_bench.leaderboard.overlays import OverlayRenderer
 from u6d_bench.leaderboard.storage import BlobStore, make_engine, make_sessionmaker
 from u6d_bench.leaderboard.web import deps
 from u6d_bench.leaderboard.web.middleware import (
     BodyLimitMiddleware,
+    FaultMiddleware,
     GateMiddleware,
     SecurityHeadersMiddleware,
 )
@@ -73,12 +75,16 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
     st.templates = make_templates()
     st.chart_cache = OrderedDict()  # (key) -> bytes, at most 256, least recently used out
     st.chart_lock = threading.Lock()
+    st.overlays = OverlayRenderer(settings, exists=lambda sub_id: _exists(st.sessionmaker,
+                                                                          sub_id))
 
     app.add_middleware(GateMiddleware, gate=lambda *a: deps.gate(st, *a),
                        anon_gate=lambda *a: deps.anon_gate(st, *a))
     app.add_middleware(SecurityHeadersMiddleware)
     # the multipart overhead is small; allow 1 MB on top of the file limit for form fields
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_upload_bytes + (1 << 20))
+    # the outermost: a fault anywhere inside (gate included) answers 503/507, never 500
+    app.add_middleware(FaultMiddleware)
     app.mount("/static", StaticFiles(directory=str(HERE / "static")), name="static")
 
     app.add_exception_handler(StarletteHTTPException, http_error)
@@ -142,6 +148,13 @@ def _clean_spool(tmp_dir: Path, max_age_s: float = 24 * 3600) -> None:
                 f.unlink()
         except OSError:
             pass
+
+
+def _exists(sessionmaker, sub_id: int) -> bool:
+    from u6d_bench.leaderboard.storage.models import Submission
+
+    with sessionmaker() as s:
+        return s.get(Submission, sub_id) is not None
 
 
 def app_from_env() -> FastAPI:

@@ -36,8 +36,30 @@ bearer = HTTPBearer(auto_error=False, description="API token from `add-team`")
 
 
 def db(request: Request):
+    """The request's session. It takes a connection at its first query and gives it back
+    at :func:`release` (which :func:`~u6d_bench.leaderboard.web.views.page` and
+    :func:`~u6d_bench.leaderboard.web.views.chart` call before rendering) or at the end."""
     with request.app.state.sessionmaker() as s:
+        request.state.db = s
         yield s
+
+
+def release(request: Request) -> None:
+    """Give the request session's connection back to the pool before slow work.
+
+    The read transaction is committed (the loaded objects stay usable: the sessions do
+    not expire on commit); a query after this takes a connection again, briefly. A
+    session with unflushed changes is left alone (its route commits them itself).
+    """
+    s = getattr(request.state, "db", None)
+    if s is not None and s.in_transaction() and not (s.new or s.dirty or s.deleted):
+        s.commit()
+
+
+def short_session(request: Request):
+    """A session of its own for one quick lookup (authentication): closed, with its
+    connection given back, before the route's slow work starts."""
+    return request.app.state.sessionmaker()
 
 
 DB = Annotated[Session, Depends(db)]
@@ -119,12 +141,13 @@ def gate(state, method: str, path: str, query: str, headers, client: str):
 
 
 def api_viewer(
-    request: Request, session: DB,
+    request: Request,
     creds: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]
 ) -> ApiToken | None:
     if creds is None:
         return None
-    rec = repo.authenticate(session, creds.credentials)
+    with short_session(request) as s:  # the connection goes back at once
+        rec = repo.authenticate(s, creds.credentials)
     if rec is None:
         raise HTTPException(401, "invalid or revoked token",
                             headers={"WWW-Authenticate": "Bearer"})
@@ -155,8 +178,12 @@ def web_session_id(request: Request) -> str | None:
                                request.cookies.get(SESSION_COOKIE))
 
 
-def web_viewer(request: Request, session: DB) -> ApiToken | None:
-    return repo.token_of_web_session(session, web_session_id(request), SESSION_MAX_AGE_S)
+def web_viewer(request: Request) -> ApiToken | None:
+    sid = web_session_id(request)
+    if sid is None:
+        return None
+    with short_session(request) as s:  # the connection goes back at once
+        return repo.token_of_web_session(s, sid, SESSION_MAX_AGE_S)
 
 
 WebViewer = Annotated[ApiToken | None, Depends(web_viewer)]

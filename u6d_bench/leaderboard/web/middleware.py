@@ -1,8 +1,56 @@
-"""ASGI middlewares: body size limit, the pre-body gate, security headers."""
+"""ASGI middlewares: infrastructure faults, body size limit, the pre-body gate, security
+headers."""
 
 from __future__ import annotations
 
 import json
+import logging
+
+log = logging.getLogger("u6d_bench.leaderboard.web")
+
+
+class FaultMiddleware:
+    """The one layer that turns infrastructure faults into answers a client can act on.
+
+    Whatever raises it (a route, a dependency, the gate, another middleware), an
+    exception that :func:`u6d_bench.leaderboard.faults.classify` recognises (a pool
+    timeout, the database down, restarting or locked, a full disk) answers HTTP 503 (507
+    for a full disk) with ``Retry-After`` instead of a 500. Added last, so that it wraps
+    every other middleware.
+    """
+
+    def __init__(self, app) -> None:
+        self.app = app
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        from u6d_bench.leaderboard.faults import classify
+
+        started = False
+
+        async def tracking_send(msg):
+            nonlocal started
+            if msg["type"] == "http.response.start":
+                started = True
+            await send(msg)
+
+        try:
+            await self.app(scope, receive, tracking_send)
+        except Exception as e:
+            fault = classify(e)
+            if fault is None or started:
+                raise
+            log.warning("%s %s: %s (%s: %s)", scope.get("method"), scope.get("path"),
+                        fault.detail, type(e).__name__, str(e).splitlines()[0][:300]
+                        if str(e) else "")
+            body = json.dumps({"detail": fault.detail}).encode()
+            await send({"type": "http.response.start", "status": fault.status, "headers": [
+                (b"content-type", b"application/json"),
+                (b"content-length", str(len(body)).encode()),
+                (b"retry-after", str(fault.retry_after_s).encode()),
+                (b"cache-control", b"no-store"), *SecurityHeadersMiddleware.HEADERS]})
+            await send({"type": "http.response.body", "body": body})
 
 
 class BodyTooLarge(Exception):

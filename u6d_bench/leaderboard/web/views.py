@@ -15,6 +15,7 @@ from u6d_bench.leaderboard.storage.models import ApiToken, Submission
 from u6d_bench.leaderboard.web.deps import (
     CSRF_COOKIE,
     _quota_http,
+    release,
     split_or_404,
     web_session_id,
 )
@@ -181,6 +182,7 @@ def wants_html(request: Request) -> bool:
 def page(request: Request, name: str, ctx: dict, *, status: int = 200,
          viewer: ApiToken | None = None, headers=None) -> HTMLResponse:
     settings = request.app.state.settings
+    release(request)  # rendering runs without a database connection
     cookie = request.cookies.get(CSRF_COOKIE)
     new_cookie = None
     if not cookie or len(cookie) > 200:
@@ -208,6 +210,7 @@ def chart(request: Request, key: tuple, fmt: str, draw) -> Response:
         if data is not None:
             chart_cache.move_to_end(key)
     if data is None:
+        release(request)  # drawing runs without a database connection
         data = draw()
         with chart_lock:
             chart_cache[key] = data

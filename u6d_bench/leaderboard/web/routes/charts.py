@@ -2,15 +2,15 @@
 
 # no `from __future__ import annotations`: FastAPI resolves the Annotated aliases
 
-import logging
-import threading
+import asyncio
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi import Path as PathParam
 from fastapi.responses import Response
 
-from u6d_bench.leaderboard import charts
+from u6d_bench.leaderboard import charts, overlays
+from u6d_bench.leaderboard.overlays import N_WORST
 from u6d_bench.leaderboard.web.deps import (
     DB,
     MAX_ID,
@@ -20,9 +20,6 @@ from u6d_bench.leaderboard.web.deps import (
     visible_or_404,
 )
 from u6d_bench.leaderboard.web.views import chart, curves_of, scores_of
-
-#: worst-case overlays per submission (``/submissions/{id}/worst/{k}.png``, k < this)
-N_WORST = 4
 
 router = APIRouter()
 
@@ -87,64 +84,47 @@ def overlays_shown(settings, s) -> bool:
             and settings.images_root(s.split.name) is not None)
 
 
+def _overlay_job(state, sub_id: int, team: int | None) -> overlays.OverlayJob:
+    """What the render needs, read in a short session of its own (given back at once)."""
+    with state.sessionmaker() as session:
+        s = visible_or_404(session, sub_id, team)
+        if not overlays_shown(state.settings, s):
+            raise HTTPException(404, f"no overlays for submission {sub_id}")
+        return overlays.OverlayJob(s.id, s.sha256, s.split.bundle_sha256, float(s.scored_at),
+                                   state.settings.images_root(s.split.name))
+
+
 @router.get("/submissions/{sub_id}/worst/{k}.png", tags=["charts"], response_class=Response,
             responses={200: {"content": {"image/png": {}}}})
-def worst(sub_id: IdParam, k: Annotated[int, PathParam(ge=0, le=N_WORST - 1)],
-          request: Request, session: DB, viewer: WebViewer, api: Viewer):
+async def worst(sub_id: IdParam, k: Annotated[int, PathParam(ge=0, le=N_WORST - 1)],
+                request: Request, viewer: WebViewer, api: Viewer):
     """The k-th worst matched instance by IADD (0 = worst), cropped, with the estimate
-    only (no GT outline); 404 where the split's images are not public or its GT hidden."""
+    only (no GT outline); 404 where the split's images are not public or its GT hidden.
+    Drawn by the app's bounded overlay executor (:mod:`u6d_bench.leaderboard.overlays`),
+    never while a database connection is held; 503 with ``Retry-After`` while it is busy."""
+    import anyio
+
     team = (viewer or api).team_id if (viewer or api) else None
-    s = visible_or_404(session, sub_id, team)
-    settings = request.app.state.settings
-    if not overlays_shown(settings, s):
-        raise HTTPException(404, f"no overlays for submission {sub_id}")
-    root = settings.images_root(s.split.name)
-    key = ("worst", s.id, s.scored_at, s.split.bundle_sha256, str(root), int(k))
-    cached = (settings.data_dir / "overlays"
-              / f"{s.id}-{s.split.bundle_sha256[:16]}-{s.scored_at!r}-{int(k)}.png")
-    return chart(request, key, "png", lambda: _worst_png(settings, s, int(k), root, cached))
-
-
-#: one overlay rendering at a time per process (each evaluates the whole submission)
-_RENDER_LOCK = threading.Lock()
-
-
-def _worst_png(settings, s, k: int, root, cached) -> bytes:
-    """The PNG from the disk cache, else all ``N_WORST`` drawn at once from the stored
-    results (one evaluation) and cached on disk; 404 where fewer instances matched."""
-    import io
-    import os
-
-    from PIL import Image
-
-    from u6d_bench.errors import U6DError
-    from u6d_bench.evaluation.vis.worst import worst_estimate_crops
-    from u6d_bench.leaderboard import scoring
-    from u6d_bench.leaderboard.storage.blobs import BlobStore
-    from u6d_bench.results import read_results
-
-    def path(j):
-        return cached.with_name(f"{cached.name.rsplit('-', 1)[0]}-{j}.png")
-
-    done = cached.with_name(cached.name.rsplit("-", 1)[0] + ".done")
-    with _RENDER_LOCK:
-        if not done.exists():
-            bundle = scoring.load_bundle(settings.bundle_dir / f"{s.split.bundle_sha256}.u6d")
-            try:
-                table = read_results(BlobStore(settings.blob_dir).path(s.sha256), bundle=bundle)
-                pics = worst_estimate_crops(bundle, table, N_WORST, root)
-            except U6DError as e:  # images or meshes missing under the configured root
-                logging.getLogger(__name__).warning("overlays of submission %s: %s", s.id, e)
-                raise HTTPException(404, "no overlay: the images are not available") from None
-            cached.parent.mkdir(mode=0o700, exist_ok=True)
-            for j, pic in enumerate(pics):
-                buf = io.BytesIO()
-                Image.fromarray(pic).save(buf, format="PNG", optimize=True)
-                tmp = path(j).with_name(f"{path(j).name}.{os.getpid()}.tmp")
-                tmp.write_bytes(buf.getvalue())
-                tmp.replace(path(j))
-            done.touch()
+    st = request.app.state
+    job = await anyio.to_thread.run_sync(_overlay_job, st, sub_id, team)
+    renderer = st.overlays
     try:
-        return path(k).read_bytes()
-    except FileNotFoundError:
-        raise HTTPException(404, f"fewer than {k + 1} matched instances") from None
+        data = renderer.cached(job, int(k))
+        if data is None:
+            # awaited, not blocking a thread: waiting requests cost no thread and no
+            # connection; asyncio.wait does not cancel the render, which others share
+            fut = asyncio.wrap_future(renderer.submit(job))
+            done, _ = await asyncio.wait([fut], timeout=renderer.wait_s)
+            if not done:
+                raise overlays.Busy(max(1, int(renderer.wait_s)))
+            fut.result()
+            data = renderer.cached(job, int(k))
+            if data is None:
+                raise overlays.Unavailable("no overlay")
+    except overlays.Busy as e:
+        raise HTTPException(503, str(e), headers={"Retry-After": str(e.retry_after_s)}) \
+            from None
+    except overlays.Unavailable as e:
+        raise HTTPException(404, str(e)) from None
+    return Response(data, media_type="image/png",
+                    headers={"cache-control": "private, max-age=60"})

@@ -119,7 +119,9 @@ def api_delete(request: Request, sub_id: IdParam, session: DB, rec: Token) -> Re
     s = own_or_404(session, sub_id, rec.team_id)
     sid, sha = s.id, s.sha256
     session.commit()  # end the read; the delete runs in its own transaction
-    service.delete_submission(request.app.state.sessionmaker, request.app.state.blobs, sid, sha)
+    st = request.app.state
+    service.delete_submission(st.sessionmaker, st.blobs, sid, sha,
+                              overlay_dir=st.settings.data_dir / "overlays")
     return Response(status_code=204)
 
 
