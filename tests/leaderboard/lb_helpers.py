@@ -147,11 +147,20 @@ class PostgresCluster:
         data = self.dir / "data"
         self._run(self.initdb, "-D", str(data), "-U", self.user, "-A", "trust", "-E", "UTF8",
                   "--no-sync")
+        self.start_server()
+        return self
+
+    def stop_server(self) -> None:
+        """Stop the server (fast shutdown: sessions are cut), keeping its data."""
+        self._run(self.pg_ctl, "-D", str(self.dir / "data"), "-m", "fast", "-w", "-t", "60",
+                  "stop")
+
+    def start_server(self) -> None:
+        """Start the server again after :meth:`stop_server` (same port, same data)."""
         opts = (f"-p {self.port} -k {self.dir} -c listen_addresses=127.0.0.1 -c fsync=off "
                 "-c synchronous_commit=off -c full_page_writes=off -c max_connections=200")
-        self._run(self.pg_ctl, "-D", str(data), "-o", opts, "-l", str(self.dir / "log"), "-w",
-                  "-t", "60", "start")
-        return self
+        self._run(self.pg_ctl, "-D", str(self.dir / "data"), "-o", opts, "-l",
+                  str(self.dir / "log"), "-w", "-t", "60", "start")
 
     def stop(self) -> None:
         with contextlib.suppress(Exception):

@@ -134,8 +134,12 @@ def spool_upload(stream, tmp_dir: Path, *, max_bytes: int, max_csv_bytes: int,
     """
     import time
 
+    from u6d_bench.leaderboard.storage.spool import owner_prefix
+
     tmp_dir.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(dir=tmp_dir, suffix=".csv")  # mode 0600
+    # named after this process (storage.spool): a restart deletes a dead one's at once
+    fd, name = tempfile.mkstemp(dir=tmp_dir, suffix=".csv",
+                                prefix=owner_prefix(tmp_dir))  # mode 0600
     path = Path(name)
     h = hashlib.sha256()
     raw = out = 0

@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import random
 import secrets
 import socket
 import threading
@@ -29,6 +30,7 @@ from sqlalchemy import Engine, or_, select, update
 from u6d_bench.errors import U6DError
 from u6d_bench.leaderboard import ranking, scoring
 from u6d_bench.leaderboard.config import Settings
+from u6d_bench.leaderboard.faults import classify
 from u6d_bench.leaderboard.storage.blobs import BlobStore
 from u6d_bench.leaderboard.storage.models import Job, Split, Submission
 
@@ -177,6 +179,50 @@ def finish_job(engine: Engine, claim: Claim, *, scores: dict | None = None,
                        replicates=replicates if isinstance(replicates, dict) else None)
 
 
+class _Backoff:
+    """Waits between retries of an operation that met an infrastructure fault: 0.25 s,
+    doubling up to ``cap_s``, with jitter; says in the log what it is waiting for."""
+
+    def __init__(self, stop: threading.Event, cap_s: float = 30.0) -> None:
+        self.stop, self.cap_s, self.n = stop, cap_s, 0
+
+    def wait(self, doing: str, exc: BaseException, fault) -> bool:
+        """Log and sleep; False if the worker was told to stop meanwhile."""
+        delay = min(self.cap_s, 0.25 * 2 ** self.n) * (0.75 + 0.5 * random.random())
+        self.n += 1
+        first = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
+        log.warning("%s: waiting for %s (%s: %s); retry %d in %.1f s", doing, fault.what,
+                    type(exc).__name__, first, self.n, delay)
+        return not self.stop.wait(delay)
+
+    def reset(self) -> None:
+        if self.n:
+            log.warning("back to work after %d retr%s", self.n, "y" if self.n == 1 else "ies")
+        self.n = 0
+
+
+def _retrying(stop: threading.Event, doing: str, fn, *args, **kwargs):
+    """``fn(*args, **kwargs)``, retried with backoff while it raises an infrastructure
+    fault (:func:`u6d_bench.leaderboard.faults.classify`); ``_STOPPED`` if the worker was
+    stopped while waiting. Any other exception propagates."""
+    backoff = _Backoff(stop)
+    while True:
+        try:
+            out = fn(*args, **kwargs)
+        except Exception as e:
+            fault = classify(e)
+            if fault is None:
+                raise
+            if not backoff.wait(doing, e, fault):
+                return _STOPPED
+            continue
+        backoff.reset()
+        return out
+
+
+_STOPPED = object()
+
+
 class _Heartbeat(threading.Thread):
     def __init__(self, engine: Engine, claim: Claim, every_s: float) -> None:
         super().__init__(daemon=True, name=f"heartbeat-{claim.job_id}")
@@ -190,40 +236,70 @@ class _Heartbeat(threading.Thread):
                 if not heartbeat(self.engine, self.claim):
                     self.lost = True
                     return
-            except Exception:  # noqa: BLE001 - a DB hiccup: try again next beat
-                log.exception("heartbeat failed")
+            except Exception as e:  # noqa: BLE001 - a DB hiccup: try again next beat
+                if classify(e) is None:
+                    log.exception("heartbeat failed")
+                else:
+                    log.warning("job %s: heartbeat not sent, waiting for the database "
+                                "(%s)", self.claim.job_id, type(e).__name__)
 
 
-def process_one(engine: Engine, settings: Settings, claim: Claim, scorer: Scorer) -> str:
-    """Score one claimed job; returns the final status."""
+def process_one(engine: Engine, settings: Settings, claim: Claim, scorer: Scorer,
+                stop: threading.Event | None = None) -> str:
+    """Score one claimed job; returns the final status ("scored", "failed", "lost", or
+    "left" when the worker was stopped while waiting for its infrastructure: the job's
+    lease then runs out and another worker claims it again).
+
+    The stored file is checked against its SHA-256 first
+    (:meth:`~u6d_bench.leaderboard.storage.blobs.BlobStore.verify`): damaged bytes are
+    quarantined and fail the job with that message, never scored. Infrastructure faults
+    (database down or locked, disk full) while scoring or recording the outcome are
+    retried with backoff, for as long as the claim is this worker's.
+    """
+    stop = stop or threading.Event()
     blobs = BlobStore(settings.blob_dir)
     beat = _Heartbeat(engine, claim, max(settings.lease_s / 4, 0.05))
     beat.start()
     try:
-        try:
-            bundle_path = settings.bundle_dir / f"{claim.bundle_sha256}.u6d"
-            bundle = scoring.load_bundle(bundle_path)
-            opts = ranking.evaluator_options(claim.rank_by)
-            out = scorer(blobs.path(claim.sha256), bundle, **opts)
-            scores, curves = out if isinstance(out, tuple) else (out, None)
-            if not isinstance(scores, dict):
-                raise U6DError(f"the scorer returned {type(scores).__name__}, not a dict")
-            scores = scoring.redact(scores, claim.filename)
-        except U6DError as e:
-            msg = str(e).replace(str(settings.data_dir), "<data>")
-            ok = finish_job(engine, claim, error=msg)
-            return "failed" if ok else "lost"
-        except Exception as e:  # noqa: BLE001 - record it; never kill the worker
-            log.error("job %s failed:\n%s", claim.job_id, traceback.format_exc())
-            ok = finish_job(engine, claim, error=f"internal error while scoring: "
-                            f"{type(e).__name__}: {e}"[:2000])
-            return "failed" if ok else "lost"
-        ok = finish_job(engine, claim, scores=scores, curves=curves,
-                        bundle_sha=claim.bundle_sha256)
-        return "scored" if ok else "lost"
+        backoff = _Backoff(stop)
+        while True:
+            try:
+                bundle_path = settings.bundle_dir / f"{claim.bundle_sha256}.u6d"
+                bundle = scoring.load_bundle(bundle_path)
+                results = blobs.verify(claim.sha256)
+                opts = ranking.evaluator_options(claim.rank_by)
+                out = scorer(results, bundle, **opts)
+                scores, curves = out if isinstance(out, tuple) else (out, None)
+                if not isinstance(scores, dict):
+                    raise U6DError(f"the scorer returned {type(scores).__name__}, not a dict")
+                scores = scoring.redact(scores, claim.filename)
+            except U6DError as e:
+                msg = str(e).replace(str(settings.data_dir), "<data>")
+                return _record(stop, engine, claim, "failed", error=msg)
+            except Exception as e:  # noqa: BLE001 - record it; never kill the worker
+                fault = classify(e)
+                if fault is not None and not beat.lost:
+                    if backoff.wait(f"job {claim.job_id}: scoring", e, fault):
+                        continue
+                    return "left"
+                log.error("job %s failed:\n%s", claim.job_id, traceback.format_exc())
+                return _record(stop, engine, claim, "failed", error=f"internal error while "
+                               f"scoring: {type(e).__name__}: {e}"[:2000])
+            break
+        return _record(stop, engine, claim, "scored", scores=scores, curves=curves,
+                       bundle_sha=claim.bundle_sha256)
     finally:
         beat.stop.set()
         beat.join()
+
+
+def _record(stop, engine, claim, status, **kw) -> str:
+    """finish_job, retried while the database is unreachable; the status it ends in."""
+    ok = _retrying(stop, f"job {claim.job_id}: recording the outcome", finish_job, engine,
+                   claim, **kw)
+    if ok is _STOPPED:
+        return "left"
+    return status if ok else "lost"
 
 
 def run_worker(
@@ -240,8 +316,10 @@ def run_worker(
     stop = stop or threading.Event()
     done = 0
     while not stop.is_set():
-        claim = claim_job(engine, worker=name, lease_s=settings.lease_s,
-                          max_attempts=settings.max_attempts)
+        claim = _retrying(stop, "claiming a job", claim_job, engine, worker=name,
+                          lease_s=settings.lease_s, max_attempts=settings.max_attempts)
+        if claim is _STOPPED:
+            break
         if claim is None:
             if once:
                 break
@@ -249,7 +327,7 @@ def run_worker(
             continue
         log.info("job %s (submission %s, split %s, attempt %s) claimed", claim.job_id,
                  claim.submission_id, claim.split, claim.attempts)
-        status = process_one(engine, settings, claim, scorer)
+        status = process_one(engine, settings, claim, scorer, stop)
         log.info("job %s: %s", claim.job_id, status)
         if on_status is not None:
             on_status(claim, status)

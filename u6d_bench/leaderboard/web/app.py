@@ -16,9 +16,7 @@ dependencies in :mod:`~u6d_bench.leaderboard.web.deps`; what they share is on
 """
 
 import threading
-import time
 from collections import OrderedDict
-from pathlib import Path
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -31,7 +29,7 @@ from u6d_bench.errors import U6DError
 from u6d_bench.leaderboard import migrate, security
 from u6d_bench.leaderboard.config import Settings
 from u6d_bench.leaderboard.overlays import OverlayRenderer
-from u6d_bench.leaderboard.storage import BlobStore, make_engine, make_sessionmaker
+from u6d_bench.leaderboard.storage import BlobStore, make_engine, make_sessionmaker, spool
 from u6d_bench.leaderboard.web import deps
 from u6d_bench.leaderboard.web.middleware import (
     BodyLimitMiddleware,
@@ -50,8 +48,9 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
     engine = engine or make_engine(settings.database_url)
     if migrate_db:
         migrate.upgrade(engine, lock_dir=settings.data_dir)
-    # an upload takes at most upload_timeout_s: anything older is a crashed request's
-    _clean_spool(settings.tmp_dir, max_age_s=2 * settings.upload_timeout_s + 60)
+    # the spools of dead processes go at once (storage.spool: their owner's lock is
+    # free), a live one's stay; unnamed strays after twice the upload deadline
+    spool.clean_dead(settings.tmp_dir, max_age_s=2 * settings.upload_timeout_s + 60)
 
     app = FastAPI(
         title="u6d-bench leaderboard",
@@ -137,17 +136,6 @@ def _problem_str(p: dict) -> dict:
         else:
             out[k] = None if v is None else str(v)[:500]
     return out
-
-
-def _clean_spool(tmp_dir: Path, max_age_s: float = 24 * 3600) -> None:
-    """Remove uploads a crashed server left half-received (nothing refers to them)."""
-    now = time.time()
-    for f in [*tmp_dir.glob("*.csv"), *tmp_dir.glob("*.part")]:
-        try:
-            if now - f.stat().st_mtime > max_age_s:
-                f.unlink()
-        except OSError:
-            pass
 
 
 def _exists(sessionmaker, sub_id: int) -> bool:
