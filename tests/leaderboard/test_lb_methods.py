@@ -59,6 +59,7 @@ def test_one_row_per_method_and_all(client, make_team, run_worker, bundle, tmp_p
 
 
 def test_rank_follows_sort(client, make_team, run_worker, bundle, tmp_path, stack):
+    from u6d_bench.leaderboard import board
     from u6d_bench.leaderboard.storage.models import Submission
 
     ids = _scored(client, make_team, run_worker, bundle, tmp_path)
@@ -66,6 +67,7 @@ def test_rank_follows_sort(client, make_team, run_worker, bundle, tmp_path, stac
     with stack[2]() as s:
         for name, v in (("p1", 50.0), ("p5", 10.0), ("s", 90.0)):
             s.get(Submission, ids[name]).add_auc = v
+        board.recompute_session(s, s.get(Submission, ids["p1"]).split_id)  # stored ranks
         s.commit()
     every = _board(client, "?sort=add&order=asc&all=1")
     # shown worst first; ranked by ADD, best first

@@ -88,8 +88,6 @@ def test_intervals_and_ties(client, make_team, run_worker, bundle, tmp_path, sta
 
 
 def test_ranking_helpers_pair_only_same_resampling():
-    from types import SimpleNamespace
-
     from u6d_bench.leaderboard import ranking
 
     class Res:
@@ -99,22 +97,17 @@ def test_ranking_helpers_pair_only_same_resampling():
     packed = {k: json.dumps(ranking.pack_replicates({("IADD", "auc_pooled"): v}, Res))
               for k, v in (("a", a), ("b", a + [0.1, -0.1, 0.05, -0.05]), ("far", a - 10.0))}
 
-    def sub(i, key, reps=None):
-        return SimpleNamespace(id=i, scores_json="{}", replicates_json=reps or packed[key])
+    def reps(key, text=None):
+        return ranking.unpack_replicates(text or packed[key], "iadd")
 
-    marks = ranking.board_marks([(1, sub(1, "b")), (2, sub(2, "a")), (3, sub(3, "far"))],
-                                "iadd", hidden=True)
-    assert [marks[i]["tie"] for i in (1, 2, 3)] == [False, True, False]
+    assert ranking.tie_flags([reps("b"), reps("a"), reps("far")]) == [False, True, False]
     other = json.loads(packed["a"])
     other["seed"] = 1  # another resampling: not paired, never marked
-    marks = ranking.board_marks([(1, sub(1, "a")), (2, sub(2, "a", json.dumps(other)))],
-                                "iadd", hidden=True)
-    assert not marks[2]["tie"]
-    # unranked (private) rows are skipped: the comparison is with the ranked row above
-    marks = ranking.board_marks([(1, sub(1, "far")), (None, sub(2, "a")), (2, sub(3, "far"))],
-                                "iadd", hidden=True)
-    assert marks[3]["tie"] and not marks[2]["tie"]
+    assert ranking.tie_flags([reps("a"), reps("a", json.dumps(other))]) == [False, False]
+    # an entry without replicates is never marked, nor the one below it
+    assert ranking.tie_flags([reps("a"), None, reps("a")]) == [False, False, False]
     assert ranking.unpack_replicates("not json", "iadd") is None
+    assert ranking.unpack_replicates(json.loads(packed["a"]), "iadd")[0] == (4, 0, 3)
 
 
 def test_translations_in_centimetres_are_refused(client, make_team, bundle, tmp_path):
@@ -283,7 +276,7 @@ def test_submission_page_counts_errors_rank_of(client, make_team, run_worker, bu
 
 
 def test_team_filter_and_pages(client, make_team, run_worker, bundle, tmp_path, monkeypatch):
-    from u6d_bench.leaderboard import ranking
+    from u6d_bench.leaderboard import board
 
     ha, _ = make_team("alpha")
     hb, _ = make_team("beta & co")
@@ -291,7 +284,7 @@ def test_team_filter_and_pages(client, make_team, run_worker, bundle, tmp_path, 
         p = lb_helpers.results_csv(bundle, tmp_path / f"{m}.csv", noise_mm=1.0 + 4 * i, seed=i)
         assert upload(client, h, p, method=m).status_code == 202
     assert run_worker() == 3
-    monkeypatch.setattr(ranking, "PER_PAGE", 2)
+    monkeypatch.setattr(board, "PER_PAGE", 2)
     html = client.get("/splits/tiny").text
     assert set(_rows(html)) == {"a1", "b1"} and "page 1 of 2" in html
     assert "page=2" in html

@@ -243,6 +243,10 @@ def add_split(data_dir, db_url, bundle, name, replace, quota_per_day, public_gt,
         split.gt_hidden = not public_gt
         if quota_per_day is not None:
             split.quota_per_day = quota_per_day
+        session.flush()
+        for warning in repo.check_gt_visibility(session, split):  # raises on a mix
+            click.echo(f"warning: {warning}", err=True)
+        split.ranked_at = None  # the stored ranking is redone (rounding, metric) at next view
         session.commit()
         click.echo(f"split {split.name!r} -> bundle {split.bundle_sha256[:12]}, ranked by "
                    f"{split.rank_by or 'iadd'}")

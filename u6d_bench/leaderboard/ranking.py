@@ -75,14 +75,14 @@ def check_rank_by(rank_by: str, bundle) -> str:
     return rank_by
 
 
-def columns(split, rows) -> list[tuple[str, str, str]]:
+def columns(split, present) -> list[tuple[str, str, str]]:
     """``[(key, label, submission column)]`` of a ranking: the AUCs, and the BOP scores
-    where the split is ranked by one or a row has it."""
+    where the split is ranked by one or some submission has it (``present``: those BOP
+    keys, :func:`u6d_bench.leaderboard.board.bop_columns`)."""
     # a headline metric registered at run time has no submission column to rank by
     out = [(k, label, COLUMN[k]) for k, (label, _) in scoring.HEADLINE.items() if k in COLUMN]
     for key, (label, _, _, col) in BOP.items():
-        if getattr(split, "rank_by", None) == key or any(
-                getattr(s, col, None) is not None for _, s in rows):
+        if getattr(split, "rank_by", None) == key or key in present:
             out.append((key, label, col))
     return out
 
@@ -103,41 +103,6 @@ def rank_sort(split, sort: str) -> str:
     if sort in RANK_BY or sort in MEAN_SORTS:
         return sort
     return getattr(split, "rank_by", None) or "iadd"
-
-
-def mean_of(s, key: str) -> float | None:
-    """The unweighted mean of a submission's per-object AUCs (%) of a headline metric."""
-    try:
-        scores = json.loads(s.scores_json) if s.scores_json else {}
-    except ValueError:
-        return None
-    v = scoring.mean_per_object_auc(scoring.metric_entry(scores, key))
-    return None if v is None or not np.isfinite(v) else float(v)
-
-
-def by_mean(subs: list, key: str, descending: bool) -> list:
-    """Submissions sorted by their mean per-object AUC of ``key`` (missing last, then
-    the earlier submission first, like the database's sorts)."""
-    def k(s):
-        v = mean_of(s, key)
-        return (v is None, 0.0 if v is None else (-v if descending else v),
-                s.created_at, s.id)
-    return sorted(subs, key=k)
-
-
-def rank_ids(subs: list, *, per_method: bool) -> dict[int, int]:
-    """``{submission id: rank}`` of public submissions given best first; ``per_method``:
-    only each (team, method)'s first (best) one is ranked, the others get none."""
-    out: dict[int, int] = {}
-    seen: set = set()
-    for s in subs:
-        if per_method:
-            k = (s.team_id, s.method)
-            if k in seen:
-                continue
-            seen.add(k)
-        out[s.id] = len(out) + 1
-    return out
 
 
 def bootstrap(ev, bundle, n_resamples: int = RESAMPLES, seed: int = SEED) -> tuple[dict, dict]:
@@ -176,12 +141,13 @@ def pack_replicates(rep: dict, resampling) -> dict:
     return out
 
 
-def unpack_replicates(text: str | None, key: str) -> tuple[tuple, np.ndarray] | None:
-    """``(resampling identity, (B,) resampled pooled AUC %)`` of a headline metric, or None."""
+def unpack_replicates(text: str | dict | None, key: str) -> tuple[tuple, np.ndarray] | None:
+    """``(resampling identity, (B,) resampled pooled AUC %)`` of a headline metric, or None
+    (``text``: the stored JSON, or it decoded)."""
     if not text:
         return None
     try:
-        d = json.loads(text)
+        d = text if isinstance(text, dict) else json.loads(text)
         raw = base64.b64decode(d["auc_pooled"][key], validate=True)
         ident = (int(d["resamples"]), int(d["seed"]), int(d["images"]))
     except (ValueError, KeyError, TypeError):
@@ -191,8 +157,11 @@ def unpack_replicates(text: str | None, key: str) -> tuple[tuple, np.ndarray] | 
 
 
 def interval(scores: dict, key: str, *, hidden: bool) -> tuple[float, float] | None:
-    """The 95 % interval (percent) of a headline metric's pooled AUC in a scores dict;
-    rounded to 0.01 like the AUCs when the split's GT is hidden."""
+    """The 95 % interval (percent) of a headline metric's pooled AUC in a scores dict, as
+    a split may show it (:func:`u6d_bench.leaderboard.egress.shown`: rounded to 0.01 like
+    the AUCs when the split's GT is hidden)."""
+    from u6d_bench.leaderboard import egress
+
     block = scores.get("confidence_intervals") if isinstance(scores, dict) else None
     ints = block.get("intervals") if isinstance(block, dict) else None
     if not isinstance(ints, dict):
@@ -203,24 +172,8 @@ def interval(scores: dict, key: str, *, hidden: bool) -> tuple[float, float] | N
             lo, hi = scoring._num(e.get("low")), scoring._num(e.get("high"))
             if lo is None or hi is None:
                 return None
-            return (round(lo, 2), round(hi, 2)) if hidden else (lo, hi)
+            return egress.shown(hidden, lo), egress.shown(hidden, hi)
     return None
-
-
-def coarsen_intervals(block) -> dict | None:
-    """A ``confidence_intervals`` block as a hidden-GT split may show it: AUC-like bounds
-    (percent) rounded to 0.01, the method; nothing else."""
-    if not isinstance(block, dict) or not isinstance(block.get("intervals"), dict):
-        return None
-    out = {k: block[k] for k in ("method", "unit", "images", "resamples", "seed", "level")
-           if k in block}
-    out["intervals"] = {
-        str(g): {str(f): {k: (None if scoring._num(v.get(k)) is None
-                              else round(scoring._num(v.get(k)), 2))
-                          for k in ("estimate", "low", "high")}
-                 for f, v in fields.items() if isinstance(v, dict)}
-        for g, fields in block["intervals"].items() if isinstance(fields, dict)}
-    return out
 
 
 def tied(a: np.ndarray, b: np.ndarray, level: float = LEVEL) -> bool:
@@ -233,35 +186,16 @@ def tied(a: np.ndarray, b: np.ndarray, level: float = LEVEL) -> bool:
     return bool(lo <= 0.0 <= hi)
 
 
-def board_marks(rows, sort: str, *, hidden: bool) -> dict[int, dict]:
-    """Per submission id of a ranking: ``{"ci": (low, high) or None, "tie": bool}``.
-
-    ``rows`` is the page's ``[(rank, Submission)]`` in display order. ``tie``: the
-    submission's paired difference (on the sorted headline metric; IADD when the page is
-    sorted by date or method) to the ranked submission shown just above it is not
-    significant at 95 %. Only ranked (public, current-bundle) rows are compared.
-    """
-    # BOP's scores have no stored replicates: no interval, no tie mark when sorted by them
-    sort = metric_of(sort)
-    key = sort if sort in scoring.HEADLINE or sort in BOP else "iadd"
-    out: dict[int, dict] = {}
+def tie_flags(reps: list) -> list[bool]:
+    """For ranked entries best first, each one's tie mark: its paired difference to the
+    entry just above (on the same resampling: same seed, count and images) is not
+    significant at 95 %. ``reps``: :func:`unpack_replicates` of each entry (None: none)."""
+    out = []
     above = None
-    for rank, s in rows:
-        try:
-            scores = json.loads(s.scores_json) if s.scores_json else {}
-        except ValueError:
-            scores = {}
-        mark = {"ci": interval(scores, key, hidden=hidden), "tie": False,
-                "time_s": time_per_image(scores),
-                "mean": scoring.mean_per_object_auc(scoring.metric_entry(scores, key))
-                if key in scoring.HEADLINE else None}
-        out[s.id] = mark
-        if rank is None:
-            continue
-        reps = unpack_replicates(getattr(s, "replicates_json", None), key)
-        if reps is not None and above is not None and reps[0] == above[0]:
-            mark["tie"] = tied(reps[1], above[1])
-        above = reps
+    for mine in reps:
+        out.append(mine is not None and above is not None and mine[0] == above[0]
+                   and tied(mine[1], above[1]))
+        above = mine
     return out
 
 
@@ -271,45 +205,8 @@ def api_marks(marks: dict[int, dict], sub_id: int) -> dict:
     return {"ci": None if m.get("ci") is None else list(m["ci"]), "tie": bool(m.get("tie"))}
 
 
-def coarsen_bop(scores: dict) -> dict:
-    """The BOP headline fractions of a hidden-GT split, rounded to 1e-4 (0.01 %, like the
-    AUCs): ``{"bop19": {"bop19_average_recall": f, ...}, "bop24": {...}}``."""
-    out = {}
-    for _, block, field, _ in BOP.values():
-        b = scores.get(block) if isinstance(scores, dict) else None
-        if not isinstance(b, dict):
-            continue
-        keep = {}
-        for k, v in b.items():
-            if str(k).startswith(field) and not isinstance(v, dict | list):
-                f = scoring._num(v)
-                keep[str(k)] = None if f is None else round(f, 4)
-        out[block] = keep
-    return out
-
-
 def time_per_image(scores: dict) -> float | None:
     """The file's mean runtime per image, s (the CSV's ``time`` column; scores.json's
     ``mean_time_per_image_s``), or None where the file gave none (time -1)."""
     v = scoring._num(scores.get("mean_time_per_image_s")) if isinstance(scores, dict) else None
     return None if v is None or v < 0 else v
-
-
-#: rows per page of a ranking page
-PER_PAGE = 50
-
-
-def page_of(rows: list, *, team: str | None, page: int, per_page: int | None = None) -> dict:
-    """One page of a ranking, optionally one team's rows only.
-
-    Returns ``{"rows", "page", "pages", "total", "team"}``; ranks stay those of the whole
-    ranking (a filtered page shows each row's rank among all). A page past the end is
-    the last page.
-    """
-    per_page = per_page or PER_PAGE
-    if team:
-        rows = [r for r in rows if r[1].team.name == team]
-    pages = max(1, -(-len(rows) // per_page))
-    page = min(max(1, page), pages)
-    return {"rows": rows[(page - 1) * per_page:page * per_page], "page": page,
-            "pages": pages, "total": len(rows), "team": team or ""}

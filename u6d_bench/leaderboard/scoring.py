@@ -311,61 +311,12 @@ def redact(scores: dict, filename: str) -> dict:
     return scores
 
 
-#: what a per-object entry of a hidden-GT split keeps: names, object facts, counts
-_OBJECT_KEEP = ("name", "gt", "matched", "missing", "extra", "symmetry", "diameter_m",
-                "box_diagonal_m", "auc_threshold_m")
-_COUNT_KEYS = ("gt", "estimates", "matched", "missing", "extra", "extra_beyond_top_n",
-               "extra_without_gt", "images_in_split", "images_with_estimates")
-
-
-def _round_auc(v):
-    f = _num(v)
-    return None if f is None else round(f, 2)
-
-
 def coarsen(scores: dict) -> dict:
-    """The scores of a split whose GT is hidden, as the API may show them.
+    """The scores of a hidden-GT split as they may be shown: see
+    :func:`u6d_bench.leaderboard.egress.coarsen` (the one place that coarsens)."""
+    from u6d_bench.leaderboard import egress
 
-    Errors are never given (no median or mean error, no per-object error): a team could
-    otherwise place a few one-row probes and trilaterate a GT translation from the exact
-    distances. What remains: AUCs rounded to 0.01 (percent), counts, names and options.
-    """
-    out = {k: scores.get(k) for k in ("format", "format_version", "package_version",
-                                      "results", "bundle", "options",
-                                      "mean_time_per_image_s") if k in scores}
-    counts = scores.get("counts")
-    if isinstance(counts, dict):
-        out["counts"] = {k: counts[k] for k in _COUNT_KEYS if k in counts}
-    per = scores.get("per_object")
-    if isinstance(per, dict):
-        out["per_object"] = {str(o): {k: v[k] for k in _OBJECT_KEEP if k in v}
-                             for o, v in per.items() if isinstance(v, dict)}
-    metrics = {}
-    for name, e in (scores.get("metrics") or {}).items():
-        if not isinstance(e, dict):
-            continue
-        po = e.get("per_object") if isinstance(e.get("per_object"), dict) else {}
-        metrics[name] = {
-            "key": e.get("key"), "unit": e.get("unit"), "auc_kind": e.get("auc_kind"),
-            "gt_evaluated": e.get("gt_evaluated"),
-            "objects_excluded": e.get("objects_excluded", {}),
-            "auc_pooled": _round_auc(e.get("auc_pooled")),
-            "auc_mean_per_object": _round_auc(e.get("auc_mean_per_object")),
-            "per_object": {str(o): {"name": (v or {}).get("name", ""),
-                                    "auc": _round_auc((v or {}).get("auc")),
-                                    "gt": (v or {}).get("gt")}
-                           for o, v in po.items() if isinstance(v, dict)},
-        }
-    out["metrics"] = metrics
-    from u6d_bench.leaderboard.ranking import coarsen_bop, coarsen_intervals
-
-    out.update(coarsen_bop(scores))
-
-    ci = coarsen_intervals(scores.get("confidence_intervals"))
-    if ci is not None:
-        out["confidence_intervals"] = ci
-    out["gt_hidden"] = True
-    return out
+    return egress.coarsen(scores)
 
 
 @functools.lru_cache(maxsize=8)

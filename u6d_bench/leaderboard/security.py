@@ -126,6 +126,22 @@ def strip_bidi(text: str) -> str:
     return BIDI.sub("", text)
 
 
+#: characters that draw nothing but are not Unicode format characters (Cf): the Hangul
+#: fillers and the blank Braille pattern, favourites for "empty" names
+_BLANKS = "\u115f\u1160\u3164\uffa0\u2800"
+
+
+def strip_invisible(text: str) -> str:
+    """``text`` without the characters that draw nothing: Unicode format characters (Cf:
+    zero-width space, joiners, word joiner, BOM, soft hyphen, bidi controls...) and the
+    blank letters of :data:`_BLANKS`. Two names that differ only by them look the same;
+    a name made only of them looks empty."""
+    import unicodedata
+
+    return "".join(c for c in text
+                   if unicodedata.category(c) != "Cf" and c not in _BLANKS)
+
+
 def skeleton(name: str) -> str:
     """A name reduced to what it looks like (after Unicode TR39's idea of a skeleton):
     compatibility forms folded, accents and invisible characters dropped, case folded,

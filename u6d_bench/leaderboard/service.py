@@ -96,10 +96,15 @@ def store_submission(sessionmaker, blobs, *, spooled: Path, sha256: str, team_id
 
 def delete_submission(sessionmaker, blobs, sub_id: int, sha256: str) -> None:
     """Delete a submission; its file too if nothing else refers to it (under the lock)."""
+    from u6d_bench.leaderboard import board
+
     with sessionmaker() as s:
-        if repo.delete_submission(s, sub_id, sha256):
+        split_ids: list[int] = []
+        if repo.delete_submission(s, sub_id, sha256, split_ids):
             blobs.delete(sha256)
             repo.forget_blob(s, sha256)
+        for split_id in split_ids:  # its rows leave the stored ranking in the same commit
+            board.recompute_session(s, split_id)
         s.commit()
 
 
@@ -114,9 +119,11 @@ def accept(session, sessionmaker, blobs, settings, team_id: int, split: Split, s
     :class:`~u6d_bench.leaderboard.scoring.UploadTooLarge`; the web layer turns the last
     two into HTTP 429 and 413.
     """
-    method = clean_text(method, 200)
+    raw_method, method = method, clean_text(method, 200)
     if not method:
-        raise Rejected(None, "a method name is required")
+        raise Rejected(None, "a method name is required" if not (raw_method or "").strip()
+                       else "the method name is made only of invisible characters "
+                       "(zero-width, joiners, fillers): write a visible name")
     description = clean_text(description, 5000, one_line=False)
     link = clean_link(link)
     meta_json = json.dumps(clean_meta(meta), sort_keys=True)

@@ -150,6 +150,13 @@ def _finish(conn, job_id, sub_id, token, status, *, error="", scores=None, curve
                                       for k, v in ranking.bop_headline(scores).items()},
         )
     conn.execute(update(Submission).where(Submission.id == sub_id).values(**values))
+    if scores is not None:  # its split's stored ranking, in the same transaction
+        from u6d_bench.leaderboard import board
+
+        split_id = conn.execute(select(Submission.split_id)
+                                .where(Submission.id == sub_id)).scalar()
+        if split_id is not None:
+            board.recompute(conn, split_id)
     return True
 
 

@@ -73,6 +73,8 @@ class Split(Base):
     quota_per_day: Mapped[int | None] = mapped_column(Integer, nullable=True)
     #: the metric that ranks the split: iadd, add, adds, acpd, bop19, bop24 (migration 0005)
     rank_by: Mapped[str] = mapped_column(String(20), default="iadd", server_default="iadd")
+    #: when its stored ranking (``rankings``) was last computed; None: never (migration 0007)
+    ranked_at: Mapped[float | None] = mapped_column(Float, nullable=True)
 
 
 class Blob(Base):
@@ -178,3 +180,39 @@ class Job(Base):
     heartbeat_at: Mapped[float | None] = mapped_column(Float, nullable=True)
     created_at: Mapped[float] = mapped_column(Float)
     finished_at: Mapped[float | None] = mapped_column(Float, nullable=True)
+
+
+class Ranking(Base):
+    """One scored submission's place in one sort of its split's ranking, computed once per
+    change of the split's scored submissions (:func:`u6d_bench.leaderboard.board.recompute`),
+    never at page time (migration 0007). Every scored submission against the split's
+    current bundle has a row per sort, private ones too (unranked, placed by value, for
+    their team's own view); the figures are those :mod:`u6d_bench.leaderboard.egress`
+    lets the split show."""
+
+    __tablename__ = "rankings"
+    __table_args__ = (Index("ix_rankings_order", "split_id", "sort", "position"),)
+
+    split_id: Mapped[int] = mapped_column(ForeignKey("splits.id", ondelete="CASCADE"),
+                                          primary_key=True)
+    #: a metric (iadd, add, adds, acpd, bop19, bop24) or a mean per object (iadd_mean, ...)
+    sort: Mapped[str] = mapped_column(String(40), primary_key=True)
+    submission_id: Mapped[int] = mapped_column(
+        ForeignKey("submissions.id", ondelete="CASCADE"), primary_key=True, index=True)
+    #: 1-based place of the whole split, best first, missing values last
+    position: Mapped[int] = mapped_column(Integer)
+    has_value: Mapped[bool] = mapped_column(Boolean)
+    #: the sorted figure as shown (rounded on a hidden split)
+    value: Mapped[float | None] = mapped_column(Float, nullable=True)
+    #: rank among all public submissions / among each (team, method)'s best; None: not
+    rank_all: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    rank_method: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    #: not significantly different from the ranked row above (paired bootstrap, 95 %)
+    tie_all: Mapped[bool] = mapped_column(Boolean, default=False)
+    tie_method: Mapped[bool] = mapped_column(Boolean, default=False)
+    #: the sorted metric's 95 % interval and mean per object (percent, as shown)
+    ci_low: Mapped[float | None] = mapped_column(Float, nullable=True)
+    ci_high: Mapped[float | None] = mapped_column(Float, nullable=True)
+    mean: Mapped[float | None] = mapped_column(Float, nullable=True)
+    #: the file's mean runtime per image, s
+    time_s: Mapped[float | None] = mapped_column(Float, nullable=True)

@@ -22,6 +22,7 @@ from u6d_bench.leaderboard.security import (
     new_token,
     skeleton,
     strip_bidi,
+    strip_invisible,
     tokens_equal,
 )
 from u6d_bench.leaderboard.storage.models import (
@@ -35,21 +36,9 @@ from u6d_bench.leaderboard.storage.models import (
     WebSession,
 )
 
-#: sort keys of the leaderboard -> column
-SORT_COLUMNS = {
-    "iadd": Submission.iadd_auc,
-    "add": Submission.add_auc,
-    "adds": Submission.adds_auc,
-    "acpd": Submission.acpd_auc,
-    "bop19": Submission.bop19_ar,
-    "bop24": Submission.bop24_ap,
-    "date": Submission.created_at,
-    "method": Submission.method,
-}
-
 
 def _clean_name(name: str, what: str) -> str:
-    name = strip_bidi(name or "").strip()
+    name = " ".join(strip_invisible(strip_bidi(name or "")).split())
     if not name or len(name) > 100 or any(ord(c) < 32 for c in name):
         raise U6DError(f"invalid {what} name {name[:100]!r}", hint="use 1-100 printable characters")
     return name
@@ -203,6 +192,7 @@ def add_split(
                 hint="pass --replace to score new submissions against the new bundle",
             )
         split.bundle_sha256, split.info_json = bundle.sha256, info
+        split.ranked_at = None  # its stored ranking is redone at the next view
     else:
         split = Split(
             name=name, bundle_sha256=bundle.sha256, info_json=info, created_at=time.time()
@@ -210,6 +200,29 @@ def add_split(
         session.add(split)
     session.flush()
     return split
+
+
+def check_gt_visibility(session: Session, split: Split) -> list[str]:
+    """Refuse one bundle registered as a hidden-GT split and as a public-GT one (the
+    public split's unrounded scores, curves and overlays would give away exactly what the
+    hidden one withholds; a warning would come after the leak). Returns the warnings: the
+    other hidden splits of the same bundle (each gives every team its own quota)."""
+    others = list(session.scalars(select(Split).where(
+        Split.bundle_sha256 == split.bundle_sha256, Split.id != split.id)))
+    clash = [o for o in others if bool(o.gt_hidden) != bool(split.gt_hidden)]
+    if clash:
+        o = clash[0]
+        raise U6DError(
+            f"bundle {split.bundle_sha256[:12]} is already split {o.name!r} with its GT "
+            f"{'hidden' if o.gt_hidden else 'public'}: registering it as split "
+            f"{split.name!r} with its GT {'hidden' if split.gt_hidden else 'public'} would "
+            "publish the hidden split's GT through the public one's scores, curves and "
+            "overlays",
+            hint=("register it the same way as the other split (drop or add --public-gt), "
+                  "or remove the other split first"))
+    return [f"bundle {split.bundle_sha256[:12]} is also split {o.name!r} (GT hidden): "
+            "each split gives every team its own quota, so the same GT gets more probes"
+            for o in others if split.gt_hidden]
 
 
 def get_split(session: Session, name: str) -> Split | None:
@@ -295,48 +308,6 @@ def create_submission(session: Session, **fields) -> tuple[Submission, bool]:
     raise U6DError("could not draw a free submission id", hint="try again")
 
 
-def leaderboard(
-    session: Session, split: Split, viewer_team_id: int | None = None, *,
-    sort: str = "iadd", descending: bool = True, limit: int = 1000,
-) -> list[Submission]:
-    """Scored submissions of a split, visible to the viewer, ranked.
-
-    Default ranking: IADD AUC (pooled, %) descending, ties by the earlier submission.
-    Missing values (a metric not computed) sort last either way.
-    """
-    col = SORT_COLUMNS.get(sort, Submission.iadd_auc)
-    order = col.desc() if descending else col.asc()
-    return list(
-        session.scalars(
-            select(Submission)
-            .options(joinedload(Submission.team))
-            .where(
-                Submission.split_id == split.id,
-                Submission.status == "scored",
-                # scores against a bundle the split no longer has are not ranked with the
-                # new ones (add-split --replace)
-                Submission.bundle_sha256 == split.bundle_sha256,
-                _visible(viewer_team_id),
-            )
-            .order_by(col.is_(None), order, Submission.created_at, Submission.id)
-            .limit(limit)
-        )
-    )
-
-
-def ranks(session: Session, split: Split) -> dict[int, int]:
-    """Public rank (1-based, by the split's ``rank_by`` metric, IADD AUC by default) of
-    every public scored submission of a split."""
-    col = SORT_COLUMNS.get(getattr(split, "rank_by", None) or "iadd", Submission.iadd_auc)
-    ids = session.scalars(
-        select(Submission.id)
-        .where(Submission.split_id == split.id, Submission.status == "scored", Submission.public,
-               Submission.bundle_sha256 == split.bundle_sha256)
-        .order_by(col.is_(None), col.desc(), Submission.created_at, Submission.id)
-    ).all()
-    return {i: r for r, i in enumerate(ids, 1)}
-
-
 def team_submissions(session: Session, team_id: int) -> list[Submission]:
     return list(
         session.scalars(
@@ -371,13 +342,18 @@ def lock_team(session: Session, team_id: int) -> None:
     session.execute(select(Team.id).where(Team.id == team_id).with_for_update())
 
 
-def delete_submission(session: Session, sub_id: int, sha256: str) -> bool:
+def delete_submission(session: Session, sub_id: int, sha256: str,
+                      split_id_out: list | None = None) -> bool:
     """Delete a submission and its job under the lock of its file (:func:`lock_blob`).
 
     Returns True if no submission refers to the file any more: the caller removes the file
-    (and :func:`forget_blob`) *before* committing, still under the lock.
+    (and :func:`forget_blob`) *before* committing, still under the lock. The deleted
+    submission's split id is appended to ``split_id_out`` (its ranking must be redone).
     """
     lock_blob(session, sha256)
+    split_id = session.scalar(select(Submission.split_id).where(Submission.id == sub_id))
+    if split_id is not None and split_id_out is not None:
+        split_id_out.append(split_id)
     session.execute(delete(Job).where(Job.submission_id == sub_id))
     session.execute(delete(Submission).where(Submission.id == sub_id))
     session.flush()
@@ -409,12 +385,17 @@ def count_by_status(session: Session) -> dict[str, int]:
 
 
 def queued_position(session: Session, sub: Submission) -> int | None:
-    """1-based place in the queue of a queued submission."""
+    """1-based place in the queue of a queued submission, counting the queued public
+    submissions and the submitting team's own before it: another team's private
+    submissions are nobody else's business (not even their number)."""
     if sub.status != "queued":
         return None
     job_id = select(Job.id).where(Job.submission_id == sub.id).scalar_subquery()
     n = session.scalar(
-        select(func.count()).select_from(Job).where(Job.status == "queued", Job.id <= job_id)
+        select(func.count()).select_from(Job)
+        .join(Submission, Submission.id == Job.submission_id)
+        .where(Job.status == "queued", Job.id <= job_id,
+               or_(Submission.public, Submission.team_id == sub.team_id))
     )
     return int(n or 0) or None
 

@@ -75,6 +75,9 @@ class LeaderboardOut(BaseModel):
     split: str
     sort: str
     order: str
+    page: int = Field(1, description="this page (1-based)")
+    pages: int = Field(1, description="pages of per_page entries")
+    total: int = Field(0, description="entries on all pages")
     entries: list[LeaderboardEntry]
 
 

@@ -23,11 +23,16 @@ _CTRL = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]")
 
 
 def clean_text(s: str | None, max_len: int, *, one_line: bool = True) -> str:
-    """Strip control characters (and newlines for one-line fields); cap the length."""
+    """Strip control characters (and newlines for one-line fields); cap the length.
+
+    One-line fields (method names, links, metadata) also lose the characters that draw
+    nothing (:func:`~u6d_bench.leaderboard.security.strip_invisible`: zero-width ones,
+    joiners, Hangul fillers...), so that two names cannot differ by them alone and a name
+    made only of them is empty (and refused where a name is required)."""
     s = unicodedata.normalize("NFC", s or "")
     s = security.strip_bidi(_CTRL.sub("", s))
     if one_line:
-        s = " ".join(s.split())
+        s = " ".join(security.strip_invisible(s).split())
     return s.strip()[:max_len]
 
 

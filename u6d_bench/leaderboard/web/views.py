@@ -1,5 +1,6 @@
 """What the routes share: page rendering, cached charts, the JSON shapes of submissions,
-the ranking rows, and the HTTP face of :func:`u6d_bench.leaderboard.service.accept`."""
+and the HTTP face of :func:`u6d_bench.leaderboard.service.accept`. Every number read
+out of a submission goes through :mod:`u6d_bench.leaderboard.egress`."""
 
 import json
 from pathlib import Path
@@ -9,7 +10,7 @@ from fastapi.responses import HTMLResponse, Response
 from sqlalchemy.orm import Session
 
 from u6d_bench import __version__
-from u6d_bench.leaderboard import ranking, scoring, security, service
+from u6d_bench.leaderboard import egress, scoring, security, service
 from u6d_bench.leaderboard.storage import repository as repo
 from u6d_bench.leaderboard.storage.models import ApiToken, Submission
 from u6d_bench.leaderboard.web.deps import (
@@ -49,16 +50,12 @@ def base_url(request: Request) -> str:
 
 def sub_out(request: Request, session: Session, s: Submission, viewer_team: int | None,
             *, duplicate: bool = False, rank: int | None = None) -> SubmissionOut:
-    try:
-        warnings = json.loads(s.warnings_json or "[]")
-    except ValueError:
-        warnings = []
     return SubmissionOut(
         id=s.id, split=s.split.name, team=s.team.name, method=s.method,
         description=s.description, link=s.link, public=s.public, status=s.status,
         error=s.error, sha256=s.sha256, filename=s.filename, size_bytes=s.size_bytes,
         n_rows=s.n_rows, created_at=s.created_at, scored_at=s.scored_at,
-        scores=headline_of(s), warnings=warnings[:50],
+        scores=headline_of(s), warnings=egress.warnings(s),
         queue_position=repo.queued_position(session, s),
         rank=rank, own=viewer_team == s.team_id, duplicate=duplicate,
         old_bundle=bool(s.bundle_sha256) and s.bundle_sha256 != s.split.bundle_sha256,
@@ -67,11 +64,8 @@ def sub_out(request: Request, session: Session, s: Submission, viewer_team: int 
 
 
 def headline_of(s: Submission) -> Headline:
-    vals = {"iadd": s.iadd_auc, "add": s.add_auc, "adds": s.adds_auc, "acpd": s.acpd_auc,
-            "bop19": s.bop19_ar, "bop24": s.bop24_ap}
-    if s.split.gt_hidden:  # see scoring.coarsen
-        vals = {k: None if v is None else round(v, 2) for k, v in vals.items()}
-    return Headline(**vals)
+    """The headline figures of a submission as its split may show them (egress)."""
+    return Headline(**egress.headline(s))
 
 
 def quotas_of(request: Request, session: Session, team_id: int) -> list[tuple[str, dict]]:
@@ -85,13 +79,14 @@ def quotas_of(request: Request, session: Session, team_id: int) -> list[tuple[st
 
 
 def scores_of(s: Submission) -> dict:
-    if s.status != "scored" or not s.scores_json:
+    """The scores a scored submission's split may show (egress); 409 if not scored."""
+    if s.status != "scored" or not egress.has_scores(s):
         raise HTTPException(409, f"submission {s.id} is {s.status}, not scored")
-    return json.loads(s.scores_json)
+    return egress.scores(s)
 
 
 def curves_of(s: Submission) -> dict | None:
-    return json.loads(s.curves_json) if s.curves_json else None
+    return egress.curves(s)
 
 
 def accept(request: Request, session: Session, team_id: int, split_name: str,
@@ -112,54 +107,20 @@ def accept(request: Request, session: Session, team_id: int, split_name: str,
         raise _quota_http(e) from None
 
 
-def _ordered(session, split, viewer_team, sort, descending):
-    base = ranking.metric_of(sort)
-    subs = repo.leaderboard(session, split, viewer_team, sort=base, descending=descending)
-    return ranking.by_mean(subs, base, descending) if sort in ranking.MEAN_SORTS else subs
-
-
-def board_ranks(session, split, sort, *, per_method=True) -> dict[int, int]:
-    """Public ranks that follow ``sort`` (see :func:`ranking.rank_sort`); ``per_method``:
-    one rank per (team, method), its best public submission by that metric."""
-    public = _ordered(session, split, None, ranking.rank_sort(split, sort), True)
-    return ranking.rank_ids(public, per_method=per_method)
-
-
-def board_rows(session, split, viewer_team, sort, order, *, per_method=True):
-    """``[(rank or None, Submission)]`` of a ranking in display order; ``per_method``:
-    each (team, method) once, its best public submission (the viewer's private ones
-    all stay, unranked)."""
-    subs = _ordered(session, split, viewer_team, sort, order == "desc")
-    ranks = board_ranks(session, split, sort, per_method=per_method)
-    if per_method:
-        subs = [s for s in subs if not s.public or s.id in ranks]
-    return [(ranks.get(s.id), s) for s in subs]
-
-
-def rank_of(session, sub) -> tuple[int | None, int, bool]:
-    """``(rank, of how many, per method)`` of a scored submission in its split's default
-    ranking: among the methods' best rows when it is its method's best, else among
-    all public submissions."""
-    if sub.status != "scored":
-        return None, 0, True
-    for per_method in (True, False):
-        ranks = board_ranks(session, sub.split, ranking.default_sort(sub.split, None),
-                            per_method=per_method)
-        if sub.id in ranks:
-            return ranks[sub.id], len(ranks), per_method
-    return None, 0, True
+def marks_of(rows) -> dict[int, dict]:
+    """``{submission id: {"ci", "tie", "time_s", "mean"}}`` of a page of
+    :func:`u6d_bench.leaderboard.board.board` (the stored marks)."""
+    return {e.sub.id: {"ci": e.ci, "tie": e.tie, "time_s": e.time_s, "mean": e.mean}
+            for e in rows}
 
 
 def compare_data(sa: Submission, sb: Submission):
-    da = json.loads(sa.scores_json) if sa.scores_json else {}
-    db_ = json.loads(sb.scores_json) if sb.scores_json else {}
-    if sa.split.gt_hidden:
-        da = scoring.coarsen(da)
-    if sb.split.gt_hidden:
-        db_ = scoring.coarsen(db_)
+    da = egress.scores(sa) if sa.status == "scored" else {}
+    db_ = egress.scores(sb) if sb.status == "scored" else {}
     ha, hb = scoring.headline(da), scoring.headline(db_)
     metrics = {k: {"a": ha[k], "b": hb[k],
-                   "diff": None if ha[k] is None or hb[k] is None else hb[k] - ha[k]}
+                   "diff": egress.diff(sa.split if egress.hidden(sa.split) else sb.split,
+                                       ha[k], hb[k])}
                for k in scoring.HEADLINE}
     pa = {r["obj_id"]: r for r in scoring.per_object(da, "iadd")}
     pb = {r["obj_id"]: r for r in scoring.per_object(db_, "iadd")}

@@ -10,7 +10,7 @@ from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi import Path as PathParam
 from fastapi.responses import Response
 
-from u6d_bench.leaderboard import charts
+from u6d_bench.leaderboard import charts, egress
 from u6d_bench.leaderboard.web.deps import (
     DB,
     MAX_ID,
@@ -35,6 +35,8 @@ def curves(sub_id: IdParam, fmt: Annotated[str, PathParam(pattern="^(svg|png)$")
     team = (viewer or api).team_id if (viewer or api) else None
     s = visible_or_404(session, sub_id, team)
     scores = scores_of(s)
+    if not egress.curves_shown(s.split):
+        raise HTTPException(404, egress.NOT_DRAWN)
     return chart(request, ("curves", s.id, s.scored_at, s.method, fmt), fmt,
                  lambda: charts.curves_chart([(s.method, scores, curves_of(s))], fmt=fmt))
 
@@ -44,7 +46,8 @@ def curves(sub_id: IdParam, fmt: Annotated[str, PathParam(pattern="^(svg|png)$")
 def per_object(sub_id: IdParam, fmt: Annotated[str, PathParam(pattern="^(svg|png)$")],
                request: Request, session: DB, viewer: WebViewer, api: Viewer,
                metric: Annotated[str, Query(pattern="^(iadd|add|adds|acpd)$")] = "iadd"):
-    """AUC per object of one metric (bars)."""
+    """AUC per object of one metric (bars), drawn from the AUCs the split may show
+    (rounded where its GT is hidden: the coordinates carry nothing finer)."""
     team = (viewer or api).team_id if (viewer or api) else None
     s = visible_or_404(session, sub_id, team)
     scores = scores_of(s)
@@ -60,6 +63,8 @@ def visibility(sub_id: IdParam, fmt: Annotated[str, PathParam(pattern="^(svg|png
     team = (viewer or api).team_id if (viewer or api) else None
     s = visible_or_404(session, sub_id, team)
     scores = scores_of(s)
+    if not egress.analysis_shown(s.split):
+        raise HTTPException(404, egress.NOT_DRAWN)
     return chart(request, ("visibility", s.id, s.scored_at, fmt), fmt,
                  lambda: charts.visibility_chart(scores, fmt=fmt))
 
@@ -73,6 +78,8 @@ def compare_curves(fmt: Annotated[str, PathParam(pattern="^(svg|png)$")], sessio
     """The curves of two submissions overlaid."""
     team = (viewer or api).team_id if (viewer or api) else None
     sa, sb = visible_or_404(session, a, team), visible_or_404(session, b, team)
+    if not (egress.curves_shown(sa.split) and egress.curves_shown(sb.split)):
+        raise HTTPException(404, egress.NOT_DRAWN)
     series = [(f"#{sa.id} {sa.method}", scores_of(sa), curves_of(sa)),
               (f"#{sb.id} {sb.method}", scores_of(sb), curves_of(sb))]
     key = ("compare", sa.id, sa.scored_at, sa.method, sb.id, sb.scored_at, sb.method, fmt)

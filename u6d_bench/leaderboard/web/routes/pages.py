@@ -11,7 +11,7 @@ from typing import Annotated
 from fastapi import APIRouter, File, Form, Query, Request, UploadFile
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 
-from u6d_bench.leaderboard import ranking, scoring, security, service
+from u6d_bench.leaderboard import board, egress, ranking, scoring, security, service
 from u6d_bench.leaderboard.storage import repository as repo
 from u6d_bench.leaderboard.web.deps import (
     DB,
@@ -29,11 +29,10 @@ from u6d_bench.leaderboard.web.routes.charts import N_WORST, overlays_shown
 from u6d_bench.leaderboard.web.text import META, Rejected, _fmt_time, meta_rows
 from u6d_bench.leaderboard.web.views import (
     accept,
-    board_rows,
     compare_data,
+    marks_of,
     page,
     quotas_of,
-    rank_of,
 )
 
 #: Metrics the per-object chart route draws (its ``metric`` query).
@@ -56,13 +55,17 @@ def split_page(request: Request, split: SplitParam, session: DB, viewer: WebView
                all_: Annotated[int, Query(alias="all", ge=0, le=1)] = 0):
     s = split_or_404(session, split)
     sort = ranking.default_sort(s, sort)
-    rows = board_rows(session, s, viewer.team_id if viewer else None, sort, order,
-                      per_method=not all_)
-    pg = ranking.page_of(rows, team=team, page=page_no)  # marks: of the whole ranking
+    # one page in one query; ranks, ties and marks are the stored ones of the whole split
+    pg = board.board(session, s, viewer.team_id if viewer else None, sort, order,
+                     per_method=not all_, team=team, page=page_no,
+                     per_page=board.PER_PAGE)
+    rows = [(e.rank, e.sub) for e in pg["rows"]]
     return page(request, "split.html", {
-        "pg": pg, "split": s, "info": json.loads(s.info_json), "rows": pg["rows"],
-        "sort": sort, "order": order, "columns": ranking.columns(s, rows),
-        "marks": ranking.board_marks(rows, sort, hidden=s.gt_hidden),
+        "pg": pg, "split": s, "info": json.loads(s.info_json), "rows": rows,
+        "sort": sort, "order": order,
+        "columns": ranking.columns(s, board.bop_columns(session, s)),
+        "marks": marks_of(pg["rows"]), "heads": {x.id: egress.headline(x) for _, x in rows},
+        "ci_key": ranking.metric_of(ranking.rank_sort(s, sort)),
         "all": all_, "mean_sort": ranking.metric_of(sort) + "_mean"
         if ranking.metric_of(sort) in scoring.HEADLINE else "iadd_mean",
     }, viewer=viewer)
@@ -75,10 +78,12 @@ def split_csv(split: SplitParam, session: DB):
     w = csv.writer(buf, quoting=csv.QUOTE_ALL)  # and every cell defused
     w.writerow(["rank", "id", "team", "method", "iadd_auc", "add_auc", "adds_auc",
                 "acpd_auc", "link", "submitted_utc"])
-    for r, x in board_rows(session, s, None, ranking.default_sort(s, None), "desc"):
+    pg = board.board(session, s, None, ranking.default_sort(s, None), "desc", per_page=None)
+    for e in pg["rows"]:
+        x, head = e.sub, egress.headline(e.sub)
         w.writerow([security.csv_cell(v) for v in (
-            r, x.id, x.team.name, x.method, x.iadd_auc, x.add_auc, x.adds_auc,
-            x.acpd_auc, x.link, _fmt_time(x.created_at))])
+            e.rank, x.id, x.team.name, x.method, head["iadd"], head["add"], head["adds"],
+            head["acpd"], x.link, _fmt_time(x.created_at))])
     return Response(buf.getvalue(), media_type="text/csv; charset=utf-8", headers={
         "content-disposition": f'attachment; filename="leaderboard-{s.id}.csv"'})
 
@@ -89,16 +94,20 @@ def submission_page(request: Request, sub_id: IdParam, session: DB, viewer: WebV
     """A submission's scores; ``chart`` picks the metric of the per-object chart."""
     team = viewer.team_id if viewer else None
     s = visible_or_404(session, sub_id, team)
-    scores = json.loads(s.scores_json) if s.status == "scored" and s.scores_json else {}
+    scores = egress.scores(s) if s.status == "scored" else {}
     keys = [k for k in scoring.HEADLINE if scoring.metric_entry(scores, k)]
     per = {}
     for k in keys:
         for r in scoring.per_object(scores, k):
             per.setdefault(r["obj_id"], {"name": r["name"]})[k] = r["auc"]
-    rank, n_ranked, per_method = rank_of(session, s)
-    others = [x for x in repo.leaderboard(session, s.split, team) if x.id != s.id][:50]
+    rank, n_ranked, per_method = board.rank_of(session, s)
+    others = []
+    if s.status == "scored":
+        near = board.board(session, s.split, team, ranking.default_sort(s.split, None),
+                           per_method=False, per_page=51)
+        others = [e.sub for e in near["rows"] if e.sub.id != s.id][:50]
     return page(request, "submission.html", {
-        "s": s, "scores": scores, "keys": keys,
+        "s": s, "scores": scores, "keys": keys, "head": egress.headline(s),
         "labels": {k: scoring.HEADLINE[k][0] for k in scoring.HEADLINE},
         "means": {k: scoring.mean_per_object_auc(scoring.metric_entry(scores, k))
                   for k in keys},
@@ -106,7 +115,9 @@ def submission_page(request: Request, sub_id: IdParam, session: DB, viewer: WebV
         "pooled": {k: scoring.pooled_auc(scoring.metric_entry(scores, k)) for k in keys},
         "per_object": sorted(per.items()), "rank": rank, "own": team == s.team_id,
         "n_ranked": n_ranked, "rank_per_method": per_method,
-        "warnings": json.loads(s.warnings_json or "[]")[:50],
+        "warnings": egress.warnings(s),
+        "curves_shown": egress.curves_shown(s.split),
+        "analysis_shown": egress.analysis_shown(s.split),
         "queue_position": repo.queued_position(session, s), "others": others,
         "meta": meta_rows(s.meta_json),
         # The per-object chart's metric switch (the AUC metrics the scores have).
@@ -128,6 +139,7 @@ def compare_page(request: Request, session: DB, viewer: WebViewer,
         "a": sa, "b": sb, "metrics": metrics, "per_object": per,
         "labels": {k: scoring.HEADLINE[k][0] for k in scoring.HEADLINE},
         "both_scored": sa.status == "scored" and sb.status == "scored",
+        "curves_shown": egress.curves_shown(sa.split) and egress.curves_shown(sb.split),
     }, viewer=viewer)
 
 
@@ -137,7 +149,9 @@ def me_page(request: Request, session: DB, viewer: WebViewer):
         return RedirectResponse("/login", status_code=303)
     subs = repo.team_submissions(session, viewer.team_id)
     pending = any(s.status in ("queued", "scoring") for s in subs)
-    return page(request, "me.html", {"subs": subs, "pending": pending}, viewer=viewer)
+    return page(request, "me.html", {"subs": subs, "pending": pending,
+                                     "heads": {s.id: egress.headline(s) for s in subs}},
+                viewer=viewer)
 
 
 @router.get("/submit", response_class=HTMLResponse, include_in_schema=False)
@@ -198,6 +212,7 @@ def visibility_form(request: Request, sub_id: IdParam, session: DB, viewer: WebV
     rec = web_login_required(viewer)
     s = own_or_404(session, sub_id, rec.team_id)
     s.public = public == "1"
+    board.recompute_session(session, s.split_id)
     session.commit()
     return RedirectResponse(f"/submissions/{s.id}", status_code=303)
 

@@ -8,7 +8,7 @@ from fastapi import APIRouter, File, Form, HTTPException, Query, Request, Upload
 from fastapi.responses import JSONResponse, Response
 
 from u6d_bench import __version__
-from u6d_bench.leaderboard import scoring, service
+from u6d_bench.leaderboard import board, service
 from u6d_bench.leaderboard.storage import repository as repo
 from u6d_bench.leaderboard.web.deps import (
     DB,
@@ -28,7 +28,7 @@ from u6d_bench.leaderboard.web.schemas import (
     SubmissionOut,
 )
 from u6d_bench.leaderboard.web.text import clean_text
-from u6d_bench.leaderboard.web.views import accept, compare_data, rank_of, scores_of, sub_out
+from u6d_bench.leaderboard.web.views import accept, compare_data, scores_of, sub_out
 
 router = APIRouter()
 
@@ -80,7 +80,7 @@ def api_submission(request: Request, sub_id: IdParam, session: DB,
                    viewer: Viewer) -> SubmissionOut:
     team = viewer.team_id if viewer else None
     s = visible_or_404(session, sub_id, team)
-    rank = rank_of(session, s)[0]
+    rank = board.rank_of(session, s)[0]
     return sub_out(request, session, s, team, rank=rank)
 
 
@@ -90,8 +90,7 @@ def api_scores(sub_id: IdParam, session: DB, viewer: Viewer, web: WebViewer) -> 
     """The full scores (the ``scores.json`` that ``u6d-eval`` writes)."""
     viewer = viewer or web  # the submission page's download link, logged in on the web
     s = visible_or_404(session, sub_id, viewer.team_id if viewer else None)
-    scores = scores_of(s)
-    return scoring.coarsen(scores) if s.split.gt_hidden else scores
+    return scores_of(s)  # coarsened where the GT is hidden (egress)
 
 
 @router.patch("/api/v1/submissions/{sub_id}", response_model=SubmissionOut,
@@ -105,10 +104,13 @@ def api_patch(request: Request, sub_id: IdParam, body: PatchIn, session: DB,
     if body.method is not None:
         m = clean_text(body.method, 200)
         if not m:
-            raise HTTPException(422, "the method name cannot be empty")
+            raise HTTPException(422, "the method name cannot be empty or made only of "
+                                "invisible characters")
         s.method = m
     if body.description is not None:
         s.description = clean_text(body.description, 5000, one_line=False)
+    if body.public is not None or body.method is not None:  # the ranking changes with them
+        board.recompute_session(session, s.split_id)
     session.commit()
     return sub_out(request, session, s, rec.team_id)
 
