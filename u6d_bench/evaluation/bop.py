@@ -267,10 +267,20 @@ def pair_errors(tables, results, pairs: Pairs, error: str) -> np.ndarray:
 
     Vertices and symmetry sets per object (``misc.get_symmetry_transformations(info,
     0.01)``), raw GT rotations; MSSD is inf where ``||t_e - t_g|| >= diameter``.
+
+    The fast kernels (:mod:`u6d_bench.metrics.bop_errors`) agree with the toolkit to a few
+    ulps; every value they put within :func:`~u6d_bench.metrics.bop_toolkit_order.band`
+    of a decision is recomputed in the toolkit's own order of operations
+    (:mod:`u6d_bench.metrics.bop_toolkit_order`), so that each decision is the toolkit's:
+    the centre-distance shortcut, every threshold of BOP19 and BOP24 (normalised and mm),
+    the choice between two GT instances of nearly equal error, and non-finite values.
     """
-    from u6d_bench.metrics.bop_errors import mspd_set, mssd_set
+    from u6d_bench.metrics.bop_errors import hull_candidates, mspd_set, mssd_set
+    from u6d_bench.metrics.bop_toolkit_order import band, center_distance
     from u6d_bench.symmetry.formats import bop_symmetry_transformations
 
+    if error not in ("mssd", "mspd"):
+        raise U6DError(f"unknown BOP error {error!r}", hint="use mssd or mspd.")
     gt = tables.gt
     P = len(pairs.pair_est)
     out = np.full(P, np.nan)
@@ -283,23 +293,85 @@ def pair_errors(tables, results, pairs: Pairs, error: str) -> np.ndarray:
     obj = gt["obj_id"][g]
     if error == "mspd":
         K = _image_column(tables, "K", gt["scene_id"][g], gt["im_id"][g])
+        width = _image_column(tables, "width", gt["scene_id"][g], gt["im_id"][g])
+    recompute = np.zeros(P, bool)
     for oid in np.unique(obj):
         sel = np.flatnonzero(obj == oid)
         info = tables.models_info[int(oid)]
         Rs, ts = bop_symmetry_transformations(info, MAX_SYM_DISC_STEP, obj=int(oid))
         pts = tables.vertices[int(oid)]
         if error == "mssd":
-            near = np.linalg.norm(t_e[sel] - t_g[sel], axis=1) < float(info["diameter"])
+            diam = float(info["diameter"])
+            dist = np.linalg.norm(t_e[sel] - t_g[sel], axis=1)
+            for i in np.flatnonzero(np.abs(dist - diam) <= band(diam)):
+                dist[i] = center_distance(t_e[sel[i]], t_g[sel[i]])
+            near = dist < diam
             vals = np.full(len(sel), np.inf)
             s = sel[near]
             if len(s):
-                vals[near] = mssd_set(R_e[s], t_e[s], R_g[s], t_g[s], pts, Rs, ts)
+                vals[near] = mssd_set(R_e[s], t_e[s], R_g[s], t_g[s], pts, Rs, ts,
+                                      candidates=hull_candidates(pts))
             out[sel] = vals
-        elif error == "mspd":
-            out[sel] = mspd_set(R_e[sel], t_e[sel], R_g[sel], t_g[sel], K[sel], pts, Rs, ts)
+            raw_th = np.array([th * diam for th in MSSD_THRESHOLDS] + list(MSSD_MM_THRESHOLDS))
+            recompute[sel] = _near_any(vals, raw_th[None, :])
         else:
-            raise U6DError(f"unknown BOP error {error!r}", hint="use mssd or mspd.")
+            out[sel] = mspd_set(R_e[sel], t_e[sel], R_g[sel], t_g[sel], K[sel], pts, Rs, ts)
+            # factor * e < th with factor = 640 / width: e meets th at th * width / 640
+            raw_th = np.asarray(MSPD_THRESHOLDS)[None, :] * (
+                width[sel].astype(np.float64)[:, None] / 640.0)
+            recompute[sel] = _near_any(out[sel], raw_th) | ~np.isfinite(out[sel])
+    recompute |= _near_ties(pairs, out)
+    _recompute_in_toolkit_order(tables, error, np.flatnonzero(recompute), out, obj,
+                                R_e, t_e, R_g, t_g, K if error == "mspd" else None)
     return out
+
+
+def _near_any(vals: np.ndarray, raw_th: np.ndarray) -> np.ndarray:
+    """Finite values within the recompute band of any of their thresholds (rows of raw_th)."""
+    from u6d_bench.metrics.bop_toolkit_order import band
+
+    v = vals[:, None]
+    with np.errstate(invalid="ignore"):
+        return (np.abs(v - raw_th) <= band(raw_th)).any(axis=1) & np.isfinite(vals)
+
+
+def _near_ties(pairs: Pairs, err: np.ndarray) -> np.ndarray:
+    """Pairs of one estimate whose errors are within the band of each other.
+
+    Greedy matching takes the GT of smallest error: two errors that round differently
+    here and in the toolkit could swap which GT an estimate takes.
+    """
+    from u6d_bench.metrics.bop_toolkit_order import band
+
+    out = np.zeros(len(err), bool)
+    multi = np.flatnonzero(pairs.group_n_gt[pairs.pair_group] > 1)
+    if len(multi) < 2:
+        return out
+    order = multi[np.lexsort((err[multi], pairs.pair_est[multi]))]
+    same = pairs.pair_est[order[1:]] == pairs.pair_est[order[:-1]]
+    a, b = err[order[:-1]], err[order[1:]]
+    with np.errstate(invalid="ignore"):
+        close = same & np.isfinite(a) & (np.abs(b - a) <= band(a))
+    out[order[:-1][close]] = True
+    out[order[1:][close]] = True
+    return out
+
+
+def _recompute_in_toolkit_order(tables, error, rows, out, obj, R_e, t_e, R_g, t_g, K):
+    """out[rows] = the toolkit's value, computed in its order (pose_error.mssd / mspd)."""
+    from u6d_bench.metrics.bop_toolkit_order import mspd_one, mssd_one, symmetry_transformations
+
+    syms: dict[int, list] = {}
+    for r in rows.tolist():
+        oid = int(obj[r])
+        if oid not in syms:
+            syms[oid] = symmetry_transformations(tables.models_info[oid], MAX_SYM_DISC_STEP)
+        pts = tables.vertices[oid]
+        if error == "mssd":
+            if np.isfinite(out[r]):  # inf: beyond the centre-distance shortcut
+                out[r] = mssd_one(R_e[r], t_e[r], R_g[r], t_g[r], pts, syms[oid])
+        else:
+            out[r] = mspd_one(R_e[r], t_e[r], R_g[r], t_g[r], K[r], pts, syms[oid])
 
 
 def raw_estimates(results) -> tuple[np.ndarray, np.ndarray]:
