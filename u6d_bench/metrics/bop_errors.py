@@ -164,7 +164,8 @@ def mssd_set(R_e, t_e, R_g, t_g, pts, Rs, ts, *, candidates=None) -> np.ndarray:
 def _projected(pts, P, p):
     """Pixel coordinates (N, q, 2) of ``P_q x + p_q`` (the camera matrix folded in)."""
     h = stacked_transform(pts, P, p)
-    return h[..., :2] / h[..., 2:3]
+    with np.errstate(divide="ignore", invalid="ignore"):  # a vertex on the camera plane
+        return h[..., :2] / h[..., 2:3]
 
 
 def mspd_set(R_e, t_e, R_g, t_g, K, pts, Rs, ts) -> np.ndarray:
