@@ -145,11 +145,16 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
                 bars: list = []
 
                 def accepted(report, path=path, label=label, stack=stack, bars=bars):
-                    dropped = report.n_rows - len(report.table)
+                    kept = report.table if report.bop_table is None else report.bop_table
+                    dropped = report.n_rows - len(kept)
                     if dropped:
                         click.echo(f"warning: {path}: dropped {dropped} invalid rows of "
                                    f"{report.n_rows} (--skip-invalid-rows)", err=True)
-                    if report.warnings and talk:
+                    if report.warnings and talk and (bop19 or bop24):
+                        # the BOP modes' findings: one line per kind, with its count
+                        for w in report.warnings:
+                            click.echo(w.format(path), err=True)
+                    elif report.warnings and talk:
                         click.echo(f"{path}: {len(report.warnings)} warnings (u6d-validate "
                                    "lists them)", err=True)
                     big = talk and len(report.table) >= LARGE_JOB_ROWS

@@ -84,3 +84,49 @@ def find_bundle(split: str, data_dir: str | Path | None = None) -> Path:
         hint="build one with `u6d-bench build ... -o X.u6d` and `u6d-bench register X.u6d`, "
         "set U6D_DATA to the data directory that holds it, or pass --bundle PATH.",
     )
+
+
+#: At most this many registered bundles are opened to find a file's split.
+MAX_SUGGEST_BUNDLES = 20
+
+
+def splits_holding(image_keys, exclude=None, data_dir: str | Path | None = None) -> list[str]:
+    """Registered splits that hold some of these images, most rows first.
+
+    Parameters
+    ----------
+    image_keys : (n, 2) int
+        (scene_id, im_id) of a result file's rows.
+    exclude : Bundle, optional
+        Leave out this split (the one the file was checked against).
+    data_dir : str or Path, optional
+        Default :func:`default_data_dir`.
+
+    Returns
+    -------
+    list[str]
+        Split names; a bundle that cannot be read is skipped.
+    """
+    import numpy as np
+
+    from u6d_bench.datasets.bundle import load_bundle
+    from u6d_bench.keys import key_codes
+
+    keys = np.asarray(image_keys, dtype=np.int64).reshape(-1, 2)
+    if not len(keys):
+        return []
+    skip = getattr(exclude, "split", None)
+    found = []
+    for name, path in list(list_bundles(data_dir).items())[:MAX_SUGGEST_BUNDLES]:
+        if name == skip:
+            continue
+        try:
+            b = load_bundle(path)
+        except (U6DError, OSError, ValueError):
+            continue
+        img = np.stack([b.images.scene_id, b.images.im_id], 1).astype(np.int64)
+        a, c = key_codes(keys, img)
+        hits = int(np.isin(a, c).sum())
+        if hits:
+            found.append((-hits, name))
+    return [n for _, n in sorted(found)]

@@ -58,11 +58,56 @@ BOP24_MAX_PER_IMAGE = {"xyzibd": 200}
 BOP24_MAX_PER_IMAGE_DEFAULT = 100
 
 
+def dataset_from_result_name(path) -> str | None:
+    """The dataset of a result file named the BOP way, as ``inout.parse_result_filename``.
+
+    ``METHOD_DATASET-SPLIT[-TYPE][_ID].csv``: the part after the first ``_``, up to its
+    first ``-``; None where the name is not of that form (the toolkit refuses such a name).
+    """
+    from pathlib import Path
+
+    stem = Path(str(path)).name.split(".")[0]
+    parts = stem.split("_")
+    if len(parts) < 2 or "-" not in parts[1] or not parts[1].split("-")[0]:
+        return None
+    return parts[1].split("-")[0]
+
+
+def dataset_rules(bundle, result_path=None) -> dict:
+    """Which dataset's rules (VSD delta, BOP24's estimates per image) the protocols apply.
+
+    The toolkit takes them from the result file's name (``METHOD_DATASET-SPLIT``); so do
+    the BOP modes when the file is named that way, else from the bundle's dataset.
+
+    Returns
+    -------
+    dict
+        ``dataset`` (the name used), ``from`` ("result file name" or "bundle"),
+        ``bundle_dataset``.
+    """
+    own = getattr(getattr(bundle, "bop", None), "dataset", None) or ""
+    named = None if result_path is None else dataset_from_result_name(result_path)
+    if named:
+        return {"dataset": named, "from": "result file name", "bundle_dataset": own}
+    return {"dataset": own, "from": "bundle", "bundle_dataset": own}
+
+
+def _with_dataset(tables, dataset: str | None):
+    """``tables`` under another dataset name (the rules keyed on it)."""
+    import dataclasses
+
+    if not dataset or dataset == tables.dataset:
+        return tables
+    return dataclasses.replace(tables, dataset=dataset)
+
+
 def protocols(bundle, results, *, bop19: bool = False, bop24: bool = False,
-              timings: dict | None = None, vsd=None) -> dict:
+              timings: dict | None = None, vsd=None, dataset: str | None = None) -> dict:
     """``{"bop19": ..., "bop24": ...}`` for the protocols asked (scores.json entries).
 
     ``vsd``: passed to :func:`bop19` (AR_VSD; :func:`u6d_bench.evaluation.vsd_inputs.bop19_vsd`).
+    ``dataset``: the dataset whose rules apply (:func:`dataset_rules`; default the
+    bundle's).
     """
     import time
 
@@ -73,8 +118,8 @@ def protocols(bundle, results, *, bop19: bool = False, bop24: bool = False,
     for name, on in (("bop19", bop19), ("bop24", bop24)):
         if on:
             t0 = time.perf_counter()
-            out[name] = (run_bop19(bundle, results, vsd=vsd) if name == "bop19"
-                         else run_bop24(bundle, results))
+            out[name] = (run_bop19(bundle, results, vsd=vsd, dataset=dataset)
+                         if name == "bop19" else run_bop24(bundle, results, dataset=dataset))
             if timings is not None:
                 timings[name] = time.perf_counter() - t0
     return out
@@ -82,7 +127,8 @@ def protocols(bundle, results, *, bop19: bool = False, bop24: bool = False,
 
 def protocol_scores(bundle, results, *, bop19: bool = False, bop24: bool = False,
                     vsd: bool | None = None, data_root=None,
-                    timings: dict | None = None) -> tuple[dict, dict]:
+                    timings: dict | None = None, rules: dict | None = None
+                    ) -> tuple[dict, dict]:
     """The scores.json entries of the protocols asked, and what the bootstrap resamples.
 
     Parameters
@@ -97,10 +143,17 @@ def protocol_scores(bundle, results, *, bop19: bool = False, bop24: bool = False
     per_gt : dict
         ``"bop19"``: per GT instance (validity, hits per error); ``"bop24"``: per
         detection; both taken out of the entries.
+    rules : dict, optional
+        :func:`dataset_rules` (default: the bundle's dataset); recorded in each entry
+        as ``dataset_rules``.
     """
     timings = {} if timings is None else timings
     vsd_fn = vsd_step(bundle, vsd, data_root, timings) if bop19 else None
-    entries = protocols(bundle, results, bop19=bop19, bop24=bop24, timings=timings, vsd=vsd_fn)
+    rules = dataset_rules(bundle) if rules is None else rules
+    entries = protocols(bundle, results, bop19=bop19, bop24=bop24, timings=timings, vsd=vsd_fn,
+                        dataset=rules.get("dataset"))
+    for entry in entries.values():
+        entry["dataset_rules"] = dict(rules)
     per_gt = {}
     if "bop19" in entries:
         per_gt["bop19"] = entries["bop19"].pop("_per_gt")
@@ -467,7 +520,7 @@ def _average_time(results, rows: np.ndarray) -> float:
     return float(np.mean(t[np.sort(first)]))
 
 
-def bop19(bundle, results, *, vsd=None) -> dict:
+def bop19(bundle, results, *, vsd=None, dataset: str | None = None) -> dict:
     """BOP19 as ``scripts/eval_bop19_pose.py``: AR_MSSD, AR_MSPD (and AR_VSD if given).
 
     Parameters
@@ -478,6 +531,8 @@ def bop19(bundle, results, *, vsd=None) -> dict:
     vsd : callable(tables, results, Localization) -> dict, optional
         Returns ``average_recall`` etc. of VSD (e.g. :func:`average_recall` on its
         errors); then ``bop19_average_recall`` is the mean of the three, as the script.
+    dataset : str, optional
+        The dataset whose rules apply (VSD's delta; default the bundle's).
 
     Returns
     -------
@@ -485,7 +540,7 @@ def bop19(bundle, results, *, vsd=None) -> dict:
         The script's names (``bop19_average_recall_mssd``, ...; fractions in [0, 1]), the
         per-threshold recalls and match counts, and the protocol's provenance.
     """
-    tables = tables_of(bundle)
+    tables = _with_dataset(tables_of(bundle), dataset)
     loc = localization(tables, results)
     out: dict[str, Any] = {"protocol": "bop19", "script": "scripts/eval_bop19_pose.py",
            "toolkit_commit": TOOLKIT_COMMIT}

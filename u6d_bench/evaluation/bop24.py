@@ -25,6 +25,7 @@ from u6d_bench.evaluation.bop import (
     _pairs,
     _rank_in_group,
     _require_visibility,
+    _with_dataset,
     greedy_match,
     normalise,
     pair_errors,
@@ -166,10 +167,13 @@ def mean_ap(tables, det: Detection, err_norm: np.ndarray, thresholds, n_est: int
             "thresholds": list(thresholds)}
 
 
-def bop24(bundle, results) -> dict:
+def bop24(bundle, results, *, dataset: str | None = None) -> dict:
     """BOP24 as ``scripts/eval_bop24_pose.py``: bop24_mAP_mssd, _mssd_mm, _mspd, bop24_mAP,
-    bop25_mAP, bop25_mAP_mm (fractions in [0, 1]), with per-object APs and provenance."""
-    tables = tables_of(bundle)
+    bop25_mAP, bop25_mAP_mm (fractions in [0, 1]), with per-object APs and provenance.
+
+    ``dataset``: the dataset whose rules apply (the estimates kept per image: 200 for
+    xyzibd, else 100; default the bundle's)."""
+    tables = _with_dataset(tables_of(bundle), dataset)
     det = detection(tables, results)
     n_est = len(results)
     per = {}

@@ -302,6 +302,8 @@ def evaluate(
     results_info: dict | None = None,
     vsd: bool | None = None,
     data_root: str | Path | None = None,
+    bop_results: ResultTable | None = None,
+    bop_rules: dict | None = None,
 ) -> Evaluation:
     """Score a result table against a bundle.
 
@@ -334,6 +336,13 @@ def evaluate(
         Called as pairs are evaluated (units: pair x metric).
     results_info : dict, optional
         Provenance of the results (path, sha256, rows, dropped rows) for ``scores.json``.
+    bop_results : ResultTable, optional
+        The rows the BOP protocols score, where they differ from ``results`` (the file
+        read with the toolkit's rules: ``ValidationReport.bop_table``); default
+        ``results``.
+    bop_rules : dict, optional
+        Whose dataset rules the BOP protocols apply
+        (:func:`u6d_bench.evaluation.bop.dataset_rules`; default the bundle's).
 
     Returns
     -------
@@ -395,8 +404,9 @@ def evaluate(
     if bop19 or bop24:
         from u6d_bench.evaluation.bop import protocol_scores
 
-        entries, per_gt_extra = protocol_scores(bundle, results, bop19=bop19, bop24=bop24,
-                                                vsd=vsd, data_root=data_root, timings=timings)
+        entries, per_gt_extra = protocol_scores(
+            bundle, results if bop_results is None else bop_results, bop19=bop19,
+            bop24=bop24, vsd=vsd, data_root=data_root, timings=timings, rules=bop_rules)
         scores.update(entries)
     add_statistics(scores, table.errors)  # recall at 0.1 d, ADD(-S), error statistics
     timings["total"] = time.perf_counter() - t_start
@@ -471,6 +481,11 @@ def evaluate_file(
         Called once the file is accepted, before scoring (``u6d-eval`` says there how
         many rows it dropped and how many warnings there are).
 
+    With ``bop19``/``bop24`` the file is read with the toolkit's rules
+    (``validate_file(..., bop=True)``): the BOP protocols score every row the toolkit's
+    scripts read (``results.bop_rows``), the default metrics the rows they can score;
+    the dataset rules come from the file's name where it is named the BOP way.
+
     Raises
     ------
     InvalidResultFile
@@ -484,7 +499,11 @@ def evaluate_file(
 
         bundle = load_bundle(bundle)
     path = Path(results_path)
-    report = validate_file(path, bundle=bundle)
+    bop = bool(options.get("bop19") or options.get("bop24"))
+    from u6d_bench.datasets.store import splits_holding
+
+    report = validate_file(path, bundle=bundle, bop=bop,
+                           suggest_splits=lambda keys: splits_holding(keys, exclude=bundle))
     # raises with the first problem unless rows may be dropped
     table = checked_table(report, skip_invalid_rows=skip_invalid_rows, warn=False)
     units = [w for w in report.warnings if w.kind == UNITS_KIND]
@@ -505,4 +524,18 @@ def evaluate_file(
         "skip_invalid_rows": bool(skip_invalid_rows),
         "warnings": len(report.warnings),
     }
+    if bop:
+        from u6d_bench.evaluation.bop import dataset_rules
+
+        bop_table = report.bop_table if report.bop_table is not None else table
+        # rows with errors are dropped; the rest are scored by the BOP protocols, and
+        # those the default metrics cannot score (ignored by the toolkit, or NaN, ...)
+        # are counted apart
+        info["dropped_invalid_rows"] = report.n_rows - len(bop_table)
+        info["bop_rows"] = len(bop_table)
+        info["rows_not_in_default_metrics"] = len(bop_table) - len(table)
+        info["bop_mode_warnings"] = {
+            q.kind: q.message for q in report.warnings}
+        options.setdefault("bop_rules", dataset_rules(bundle, path))
+        options.setdefault("bop_results", bop_table)
     return evaluate(bundle, table, results_info=info, **options)

@@ -186,10 +186,11 @@ def vsd_errors(
 def bop19_vsd(source, *, fast: bool | None = None, timings: dict | None = None):
     """The ``vsd`` callable of :func:`u6d_bench.evaluation.bop.bop19`: AR_VSD as
     ``eval_bop19_pose.py`` (tau and theta 0.05..0.5, delta by dataset) on the raw BOP
-    tables (raw GT rotations, ``models_info.json`` diameters)."""
+    tables (raw GT rotations, ``models_info.json`` diameters) and the file's estimates as
+    written (``R_raw``, ``t_mm``: rotations off orthonormal are rendered as they are)."""
 
     def run(tables, results, loc) -> dict:
-        from u6d_bench.evaluation.bop import average_recall
+        from u6d_bench.evaluation.bop import average_recall, raw_estimates
 
         p = loc.pairs
         gt = tables.gt
@@ -203,8 +204,10 @@ def bop19_vsd(source, *, fast: bool | None = None, timings: dict | None = None):
         img = np.array([code[(int(a), int(b))] for a, b in zip(
             gt["scene_id"][g].tolist(), gt["im_id"][g].tolist())], dtype=np.int64)
         delta = vsd_delta_m(tables.dataset or source.dataset)
+        # The file's matrices as written (never re-orthonormalised), as the toolkit renders.
+        R_file, t_file_mm = raw_estimates(results)
         errs = vsd_errors(
-            np.asarray(results.R, np.float64)[e], np.asarray(results.t_m, np.float64)[e],
+            R_file[e], t_file_mm[e] / 1000.0,
             np.asarray(gt["R"], np.float64)[g], np.asarray(gt["t_mm"], np.float64)[g] / 1000.0,
             obj, g, img, ims["scene_id"], ims["im_id"], ims["K"], diam, source,
             widths=ims.get("width"), taus=BOP19_TAUS, delta_m=delta, fast=fast, timings=timings)

@@ -55,6 +55,9 @@ class Parsed:
     fatal: bool = False
     #: ``max |R^T R - I|`` per row, filled by the checks (reused when building the table).
     rotation_error: np.ndarray | None = None
+    #: The rows the BOP modes score (what the toolkit reads), filled by the checks in
+    #: the BOP modes (None otherwise).
+    toolkit_rows: np.ndarray | None = None
 
     def __post_init__(self):
         if not self.values:
@@ -320,8 +323,16 @@ def _empty(out: Parsed, line: int, header: bool) -> Parsed:
     return out
 
 
-def parse_text(text: str) -> Parsed:
+def parse_text(text: str, *, bop: bool = False) -> Parsed:
     """Parse the decoded text of a result file.
+
+    Parameters
+    ----------
+    text : str
+    bop : bool
+        The BOP modes' reading: a header line that contains BOP's header among other
+        names is skipped and the rows read by position, as the toolkit's
+        ``inout.load_bop_results`` does (a warning), instead of a header error.
 
     Returns
     -------
@@ -344,6 +355,14 @@ def parse_text(text: str) -> Parsed:
             return _empty(out, 1, header=False)
         pos, first = nl + 1, first + 1
     fields = text[pos:end].strip().split(",")
+    if bop and HEADER in text[pos:end] and [f.strip() for f in fields] != list(COLUMNS):
+        # The toolkit skips a first line that contains its header and reads every row's
+        # 7 fields by position: so do the BOP modes.
+        problems.append(Problem(
+            first + 1, "", shorten(text[pos:end].strip()), "the header has more than BOP's "
+            "column names; read as BOP's 7 columns by position, as the toolkit does",
+            f"write the header as {HEADER}.", WARNING, "header_extra"))
+        fields = list(COLUMNS)
     if len(fields) == len(COLUMNS) and _NUMBER.match(fields[0].strip()):
         problems.append(Problem(
             first + 1, "", "", "no header line: columns assumed in BOP's order",
@@ -437,13 +456,23 @@ def read_bytes(path: str | Path) -> bytes:
         raise U6DError(f"cannot read the result file ({e.strerror})", path=path) from None
 
 
-def parse_file(path: str | Path) -> Parsed:
-    """:func:`decode` + :func:`parse_text` for a file on disk."""
+def parse_file(path: str | Path, *, bop: bool = False) -> Parsed:
+    """:func:`decode` + :func:`parse_text` for a file on disk.
+
+    ``bop``: the BOP modes' reading (:func:`parse_text`), and a warning for every reason
+    the toolkit's own scripts would reject the file
+    (:func:`u6d_bench.results.toolkit_rules.toolkit_rejections`).
+    """
     path = Path(path)
     problems: list[Problem] = []
-    text = decode(path, read_bytes(path), problems)
+    raw = read_bytes(path)
+    text = decode(path, raw, problems)
     if text is None:
         return Parsed(problems=problems, fatal=True)
-    parsed = parse_text(text)
+    parsed = parse_text(text, bop=bop)
     parsed.problems[:0] = problems
+    if bop:
+        from u6d_bench.results.toolkit_rules import toolkit_rejections
+
+        parsed.problems += toolkit_rejections(raw, text, parsed)
     return parsed

@@ -92,6 +92,9 @@ class ValidationReport:
     table: ResultTable | None = None
     n_rows: int = 0
     fatal: bool = False
+    #: The BOP modes' rows (``validate_file(..., bop=True)``): every row the toolkit's
+    #: scripts read, scored by the BOP protocols (None outside the BOP modes).
+    bop_table: ResultTable | None = None
 
     @property
     def ok(self) -> bool:
