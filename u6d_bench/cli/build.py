@@ -74,6 +74,14 @@ def _canonical_command(kind, root, opts: dict) -> str:
 @click.option("--objects", "objects_", help="Only these object ids, e.g. 1,5-9.")
 @click.option("--models", default=None, help="bop: model folder (models or models_eval).")
 @click.option(
+    "--dataset",
+    "dataset_name",
+    default=None,
+    help="bop, synthetic: the dataset's name (object names, symmetry_specs/NAME, the "
+    "split name NAME-SPLIT, the BOP toolkit's dataset rules). Default: the tree's folder "
+    "name, said on the first output line.",
+)
+@click.option(
     "--no-xml-check",
     is_flag=True,
     help="graspnet: skip cross-checking annotations/*.xml against meta/*.mat.",
@@ -107,6 +115,7 @@ def build(
     scenes,
     objects_,
     models,
+    dataset_name,
     no_xml_check,
     with_depth,
     do_register,
@@ -125,6 +134,7 @@ def build(
     from u6d_bench.datasets.build import build_bundle
     from u6d_bench.datasets.registry import get_kind, open_dataset
     from u6d_bench.datasets.store import register_bundle
+    from u6d_bench.errors import U6DError
 
     takes = get_kind(kind).options  # a loader-specific flag is ignored by the others
     options = {}
@@ -136,7 +146,19 @@ def build(
         options["models"] = models
     if no_xml_check and "check_annotations" in takes:
         options["check_annotations"] = False
+    if dataset_name and "name" in takes:
+        options["name"] = dataset_name
+    elif dataset_name:
+        raise U6DError(f"--dataset is for BOP-layout trees, not {kind}",
+                       hint="leave it out: the dataset of this kind is fixed.")
     ds = open_dataset(kind, root, split=split, camera=camera, **options)
+    if "name" in takes:
+        from u6d_bench.datasets.build import dataset_name_notes
+
+        first, notes = dataset_name_notes(ds, given=bool(dataset_name))
+        click.echo(first)
+        for note in notes:
+            click.echo(f"warning: {note}", err=True)
     command = _canonical_command(
         kind,
         root,
@@ -153,6 +175,7 @@ def build(
             "--scenes": scenes,
             "--objects": objects_,
             "--models": models,
+            "--dataset": dataset_name,
             "--no-xml-check": no_xml_check,
             "--with-depth": with_depth is True,
             "--no-depth": with_depth is False,

@@ -101,6 +101,73 @@ def spec_search_dirs(dataset_name: str) -> list[Path]:
     ]
 
 
+def shipped_spec_sets() -> dict[str, Path]:
+    """The datasets with specs under a ``symmetry_specs/`` folder: name -> folder."""
+    out: dict[str, Path] = {}
+    for d in spec_search_dirs("_"):
+        base = d.parent
+        if base.is_dir():
+            for sub in sorted(base.iterdir()):
+                if sub.is_dir() and not sub.name.startswith(".") and sub.name not in out:
+                    out[sub.name] = sub
+    return out
+
+
+#: Two diameters (mm) are "the same" within this relative difference.
+SAME_DIAMETER_RTOL = 5e-3
+
+
+def dataset_name_notes(dataset: Dataset, *, given: bool) -> tuple[str, list[str]]:
+    """What ``u6d-bench build`` says about a BOP tree's dataset name.
+
+    Parameters
+    ----------
+    dataset : Dataset
+        A BOP-layout dataset (``.dataset`` is its name).
+    given : bool
+        Whether the name came from ``--dataset`` (else from the folder name).
+
+    Returns
+    -------
+    (line, warnings)
+        The first output line (the name in use and where it came from), and warnings:
+        no shipped specs for that name (with the known names), and the shipped spec sets
+        whose objects (count and ``models_info.json`` diameters) the tree's equal.
+    """
+    name = str(getattr(dataset, "dataset", dataset.name))
+    where = "from --dataset" if given else (
+        f"from the folder name {Path(dataset.root).name!r}; --dataset NAME sets it")
+    line = (f"dataset {name!r} ({where}): object names, symmetry_specs/{name}, the split "
+            "name and the BOP toolkit's dataset rules follow it")
+    shipped = shipped_spec_sets()
+    notes = []
+    spec_name = getattr(dataset, "spec_dataset", name)
+    if spec_name not in shipped:
+        notes.append(f"no shipped specs for {name!r}; known datasets: "
+                     f"{', '.join(sorted(shipped)) or 'none'} (symmetry specs then come "
+                     "from the tree's models_info.json)")
+    info = dataset.models_info() if hasattr(dataset, "models_info") else {}
+    diam = {int(k): float(v.get("diameter", "nan")) for k, v in info.items()
+            if isinstance(v, dict)}
+    for other, folder in sorted(shipped.items()):
+        ref_path = folder / "models_info.json"
+        if other == spec_name or not ref_path.is_file() or not diam:
+            continue
+        try:
+            import json
+
+            ref = {int(k): float(v["diameter"]) for k, v in
+                   json.loads(ref_path.read_text()).items()}
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+        if sorted(ref) == sorted(diam) and all(
+                abs(diam[k] - ref[k]) <= SAME_DIAMETER_RTOL * ref[k] for k in ref):
+            notes.append(f"the tree looks like {other!r} (same {len(ref)} objects and "
+                         f"diameters as symmetry_specs/{other}): pass --dataset {other} "
+                         "to use its reviewed specs and names")
+    return line, notes
+
+
 def resolve_specs(
     dataset: Dataset, obj_ids, specs=None, assume_asymmetric: bool = False
 ) -> tuple[dict[int, SymmetrySpec], dict[int, str]]:

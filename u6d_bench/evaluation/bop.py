@@ -336,6 +336,9 @@ def pair_errors(tables, results, pairs: Pairs, error: str) -> np.ndarray:
     obj = gt["obj_id"][g]
     if error == "mspd":
         K = _image_column(tables, "K", gt["scene_id"][g], gt["im_id"][g])
+    # Placeholder rows (NaN/inf in R or t): the toolkit's errors are NaN there (inf for
+    # MSSD, whose centre-distance shortcut fails first); neither matches at any threshold.
+    finite = np.isfinite(R_e).all(axis=(1, 2)) & np.isfinite(t_e).all(axis=1)
     for oid in np.unique(obj):
         sel = np.flatnonzero(obj == oid)
         info = tables.models_info[int(oid)]
@@ -343,13 +346,16 @@ def pair_errors(tables, results, pairs: Pairs, error: str) -> np.ndarray:
         pts = tables.vertices[int(oid)]
         if error == "mssd":
             near = np.linalg.norm(t_e[sel] - t_g[sel], axis=1) < float(info["diameter"])
-            vals = np.full(len(sel), np.inf)
+            vals = np.where(finite[sel] | ~near, np.inf, np.nan)
+            near &= finite[sel]
             s = sel[near]
             if len(s):
                 vals[near] = mssd_set(R_e[s], t_e[s], R_g[s], t_g[s], pts, Rs, ts)
             out[sel] = vals
         elif error == "mspd":
-            out[sel] = mspd_set(R_e[sel], t_e[sel], R_g[sel], t_g[sel], K[sel], pts, Rs, ts)
+            f = sel[finite[sel]]
+            if len(f):
+                out[f] = mspd_set(R_e[f], t_e[f], R_g[f], t_g[f], K[f], pts, Rs, ts)
         else:
             raise U6DError(f"unknown BOP error {error!r}", hint="use mssd or mspd.")
     return out

@@ -130,6 +130,16 @@ def check_rows(parsed: Parsed, bundle=None, *, bop: bool = False
         ids[c] = np.where(bad, -1, np.nan_to_num(x)).astype(np.int64)
     score = v["score"]
     bad = ~np.isfinite(score)
+    if bop:
+        # +-inf ranks as the toolkit's sorted() ranks it; NaN has no rank: the toolkit's
+        # order then depends on Python's sort internals and the rows around it.
+        nan = np.isnan(score)
+        _rows(p, nan, line, "score", score, "score is NaN: the toolkit ranks NaN scores "
+              "by the accidents of Python's sort (not reproduced here)",
+              "write a finite score (-1 for a placeholder row), or pass --skip-invalid-rows "
+              "to drop these rows.", "score_nan")
+        bad &= ~nan
+        valid &= ~nan
     _rows(p, bad, line, "score", score, "score is NaN or infinite",
           "write a finite confidence (higher = more confident).", "score")
     valid &= ~bad
@@ -197,6 +207,7 @@ def check_rows(parsed: Parsed, bundle=None, *, bop: bool = False
         # check_consistent_timings: negative times are skipped, the first non-negative
         # time of an image is its reference.
         valid &= ~_time_differs(p, keys, tm, line, toolkit_ok & (tm >= 0), "")
+        _time_mixed(p, keys, tm, line, toolkit_ok)
     vi = np.flatnonzero(valid) if not bop else np.zeros(0, np.int64)
     if len(vi):
         img, _ = _key_codes(keys[vi, :2], keys[:0, :2])
@@ -273,7 +284,7 @@ def check_rows(parsed: Parsed, bundle=None, *, bop: bool = False
 #: Row errors of the default rules that the toolkit's scripts score (the BOP modes say
 #: them as one warning per kind and leave those rows out of the default metrics only).
 TOOLKIT_SCORES = {
-    "score": "NaN or infinite scores",
+    "score": "infinite scores",
     "not_finite": "NaN or inf in R or t",
     "not_rotation": "R not a rotation (all-zero or badly scaled placeholders?)",
     "reflection": "R a reflection (det < 0)",
@@ -308,6 +319,25 @@ def _time_differs(p, keys, tm, line, rows, _unused="") -> np.ndarray:
           "write the image's total time on every row of that image (BOP requires it).",
           "time_differs")
     return diff
+
+
+def _time_mixed(p, keys, tm, line, rows) -> None:
+    """One warning per image whose rows mix a negative (unknown) time with real ones."""
+    vi = np.flatnonzero(rows & np.isfinite(tm))
+    if not len(vi):
+        return
+    img, _ = _key_codes(keys[vi, :2], keys[:0, :2])
+    neg = np.bincount(img, weights=(tm[vi] < 0), minlength=img.max() + 1)
+    pos = np.bincount(img, weights=(tm[vi] >= 0), minlength=img.max() + 1)
+    mixed = (neg > 0) & (pos > 0)
+    for code in np.flatnonzero(mixed):
+        i = vi[np.flatnonzero((img == code) & (tm[vi] < 0))[0]]
+        p.append(Problem(
+            int(line[i]), "time", f"{tm[i]:g}",
+            f"image (scene {keys[i, 0]}, image {keys[i, 1]}) mixes an unknown (negative) "
+            "time with real times: the time per image is then unknown (-1), as in the "
+            "toolkit", "write the image's time on every row of it, or -1 on all.", WARNING,
+            "time_mixed"))
 
 
 def _id_scheme(bundle) -> str:
