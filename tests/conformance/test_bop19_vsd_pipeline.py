@@ -4,8 +4,9 @@
 Every other estimate's rotation is scaled by 1.02 (the file's matrices are rendered, as
 the toolkit renders them). AR_MSSD, AR_MSPD and the time per image are equal to 1e-12.
 Every pair's VSD errors equal the toolkit's (its error files) within ERR_TOL: the
-pixels the two renderers decide differently (docs/evaluation.md). AR_VSD can then differ only through (pair, tau, theta)
-whose error lies that close to theta, each moving one recall by 1 / valid GT:
+pixels the two renderers decide differently (docs/evaluation.md). AR_VSD can then differ
+only through (pair, tau, theta) whose error lies that close to theta, each moving one
+recall by 1 / valid GT:
 ``|dAR_VSD| <= n_close / (100 n_valid)``.
 """
 
