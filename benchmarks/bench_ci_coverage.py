@@ -1,49 +1,117 @@
 """Coverage of `u6d-eval --ci`'s 95 % percentile bootstrap intervals by simulation.
 
-Synthetic benchmarks of N images with 1-4 instances each, per-instance scores Beta(2, 5)
-(true mean 2/7), resampled by image exactly as `u6d_bench.evaluation.bootstrap` does; the
-share of intervals that contain the true mean is the coverage (docs/evaluation.md, 7).
+Two generators, resampled exactly as `u6d_bench.evaluation.bootstrap` does (its count
+matrices); the share of intervals that contain the true value is the coverage
+(docs/evaluation.md, section 8):
 
-    python benchmarks/bench_ci_coverage.py [--images 60 300] [--sims 2000] [--resamples 1000]
+* ``independent``: N images with 1-4 instances each, per-instance scores Beta(2, 5)
+  (true mean 2/7), images independent (the image bootstrap's own assumption);
+* ``ar1``: video-like scenes of consecutive frames (1-4 instances each) with an AR(1)
+  per-frame effect ``u_t = rho u_(t-1) + sqrt(1 - rho^2) e_t`` (stationary N(0, 1)); an
+  instance is a hit when ``a + u_t + n > 0`` with ``n`` N(0, 1) noise, so the true recall
+  is ``Phi(a / sqrt(2))``. Neighbouring frames are correlated: the image bootstrap should
+  under-cover and the block bootstrap (``--ci-unit block:N``) should not.
+
+    python benchmarks/bench_ci_coverage.py [--sims 1000] [--resamples 1000]
+    python benchmarks/bench_ci_coverage.py --model independent --images 60 300
+    python benchmarks/bench_ci_coverage.py --model ar1 --scenes 1 --frames 200 --rho 0.9
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 
 import numpy as np
 
 from u6d_bench.evaluation.bootstrap import Statistic, evaluate_statistics, resample_images
 
+#: The AR(1) generator's hit threshold offset a (true recall Phi(a / sqrt 2) = 58.4 %).
+OFFSET = 0.3
 
-def coverage(n_img: int, n_sim: int, n_resamples: int, seed: int) -> float:
+
+def _phi(x: float) -> float:
+    return 0.5 * (1.0 + math.erf(x / math.sqrt(2.0)))
+
+
+def ar1_benchmark(rng, n_scenes: int, n_frames: int, rho: float):
+    """(scene_id, im_id) per image, instance image index, per-instance hit (0/1), truth."""
+    n_img = n_scenes * n_frames
+    e = rng.normal(size=(n_scenes, n_frames))
+    u = np.empty_like(e)
+    u[:, 0] = e[:, 0]
+    s = math.sqrt(1.0 - rho * rho)
+    for t in range(1, n_frames):
+        u[:, t] = rho * u[:, t - 1] + s * e[:, t]
+    k = rng.integers(1, 5, n_img)
+    image = np.repeat(np.arange(n_img), k)
+    hit = (OFFSET + u.reshape(-1)[image] + rng.normal(size=len(image)) > 0).astype(float)
+    scene_id = np.repeat(np.arange(n_scenes), n_frames)
+    im_id = np.tile(np.arange(n_frames), n_scenes)
+    return scene_id, im_id, image, hit, _phi(OFFSET / math.sqrt(2.0))
+
+
+def independent_benchmark(rng, n_img: int):
+    k = rng.integers(1, 5, n_img)
+    image = np.repeat(np.arange(n_img), k)
+    return np.zeros(n_img), np.arange(n_img), image, rng.beta(2, 5, len(image)), 2 / 7
+
+
+def coverage(make, units, n_sim: int, n_resamples: int, seed: int) -> dict:
+    """Per unit (coverage, mean interval width in points) over ``n_sim`` benchmarks."""
     rng = np.random.default_rng(seed)
-    true = 2 / 7
-    hits = 0
+    hits = {u: 0 for u in units}
+    width = {u: 0.0 for u in units}
     for s in range(n_sim):
-        k = rng.integers(1, 5, n_img)
-        image = np.repeat(np.arange(n_img), k)
-        x = rng.beta(2, 5, len(image))
-        res = resample_images(np.zeros(n_img), np.arange(n_img), n_resamples, s)
+        scene_id, im_id, image, x, true = make(rng)
         stat = {"m": Statistic(x, np.ones(len(x)))}
-        reps = evaluate_statistics(stat, image, n_img, res.counts)["m"] / 100
-        lo, hi = np.percentile(reps, [2.5, 97.5])
-        hits += lo <= true <= hi
-    return hits / n_sim
+        for u in units:
+            res = resample_images(scene_id, im_id, n_resamples, s, unit=u)
+            # one (scene_id, im_id) per image, in (scene, im_id) order: codes = indices
+            reps = evaluate_statistics(stat, image, res.n_images, res.counts)["m"] / 100
+            lo, hi = np.percentile(reps, [2.5, 97.5])
+            hits[u] += lo <= true <= hi
+            width[u] += 100 * (hi - lo) / n_sim
+    return {u: (hits[u] / n_sim, width[u]) for u in units}
+
+
+def _report(title: str, result: dict, n_sim: int, n_resamples: int) -> None:
+    print(title)
+    for u, (c, w) in result.items():
+        se = np.sqrt(c * (1 - c) / n_sim)
+        print(f"  {u:9s} simulations {n_sim}, resamples {n_resamples}: coverage "
+              f"{100 * c:.1f} % (binomial SE {100 * se:.1f}), mean width {w:.2f} points")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--images", type=int, nargs="+", default=[60, 300])
-    ap.add_argument("--sims", type=int, default=2000)
+    ap.add_argument("--model", choices=["ar1", "independent", "both"], default="both")
+    ap.add_argument("--images", type=int, nargs="+", default=[60, 300],
+                    help="independent model: images per benchmark")
+    ap.add_argument("--scenes", type=int, nargs="+", default=[1, 12],
+                    help="ar1 model: scenes per benchmark (each --frames long)")
+    ap.add_argument("--frames", type=int, nargs="+", default=[200, 75],
+                    help="ar1 model: frames per scene, one per --scenes entry")
+    ap.add_argument("--rho", type=float, nargs="+", default=[0.9, 0.0],
+                    help="ar1 model: lag-1 correlation of the per-frame effect")
+    ap.add_argument("--block", type=int, default=20)
+    ap.add_argument("--sims", type=int, default=1000)
     ap.add_argument("--resamples", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=7)
     args = ap.parse_args()
-    for n in args.images:
-        c = coverage(n, args.sims, args.resamples, args.seed)
-        se = np.sqrt(c * (1 - c) / args.sims)
-        print(f"images {n}, simulations {args.sims}, resamples {args.resamples}: "
-              f"coverage {100 * c:.1f} % (binomial SE {100 * se:.1f})")
+    if args.model in ("independent", "both"):
+        for n in args.images:
+            r = coverage(lambda rng, n=n: independent_benchmark(rng, n), ["image"],
+                         args.sims, args.resamples, args.seed)
+            _report(f"independent: {n} images", r, args.sims, args.resamples)
+    if args.model in ("ar1", "both"):
+        for n_sc, n_fr in zip(args.scenes, args.frames):
+            for rho in args.rho:
+                units = ["image", f"block:{args.block}"] + (["scene"] if n_sc > 1 else [])
+                r = coverage(lambda rng, a=n_sc, b=n_fr, c=rho: ar1_benchmark(rng, a, b, c),
+                             units, args.sims, args.resamples, args.seed)
+                _report(f"ar1: {n_sc} scene(s) x {n_fr} frames, rho {rho:g}", r,
+                        args.sims, args.resamples)
 
 
 if __name__ == "__main__":

@@ -52,7 +52,8 @@ def load_bundle(split_or_path: str | os.PathLike, *, data_dir: str | os.PathLike
 
 
 def evaluate(results, bundle, *, metrics: Sequence[str] | None = None,
-             skip_invalid_rows: bool = False, **options):
+             skip_invalid_rows: bool = False, ci: bool = False, ci_unit: str | None = None,
+             ci_resamples: int = 1000, seed: int = 0, **options):
     """Score estimates against a split and return typed :class:`Scores`.
 
     Parameters
@@ -73,6 +74,10 @@ def evaluate(results, bundle, *, metrics: Sequence[str] | None = None,
         Default ADD, ADD-S, IADD, ACPD.
     skip_invalid_rows : bool
         Drop invalid rows (counted in the scores' provenance) instead of refusing.
+    ci, ci_unit, ci_resamples, seed
+        As ``u6d-eval --ci --ci-unit --ci-resamples --seed``: 95 % bootstrap intervals
+        (the same numbers), in ``scores.to_json()["confidence_intervals"]``; ``ci_unit``
+        ``image``, ``scene`` or ``block:N``, None for the split's default.
     **options
         As for :func:`u6d_bench.evaluation.evaluate`: ``auc``, ``max_threshold_m``,
         ``threshold``, ``factor``, ``bop19``, ``continuous_steps``.
@@ -113,15 +118,31 @@ def evaluate(results, bundle, *, metrics: Sequence[str] | None = None,
     kw = dict(options, skip_invalid_rows=skip_invalid_rows)
     if metrics is not None:
         kw["metrics"] = list(metrics)
+    resampling = None
+    if ci_unit is not None and not ci:
+        raise U6DError("ci_unit without ci=True", hint="pass ci=True, or drop ci_unit.")
+    if ci:
+        from u6d_bench.evaluation.bootstrap import resampling_for
+
+        resampling = resampling_for(bundle, ci_resamples, seed, ci_unit)
+
+    def scored(path):
+        ev = evaluate_file(path, bundle, **kw)
+        if resampling is not None:
+            from u6d_bench.evaluation.bootstrap import attach_intervals
+
+            attach_intervals(ev, resampling)
+        return ev.scores
+
     if isinstance(results, (str, os.PathLike)):
-        return Scores.from_json(evaluate_file(results, bundle, **kw).scores)
+        return Scores.from_json(scored(results))
     text, source = _as_csv(results)
     fd, tmp = tempfile.mkstemp(prefix="u6d-results-", suffix=".csv")
     try:
         with os.fdopen(fd, "w", encoding="ascii") as f:
             f.write(text)
         try:
-            scores = evaluate_file(tmp, bundle, **kw).scores
+            scores = scored(tmp)
         except U6DError as e:
             if e.path != tmp:
                 raise

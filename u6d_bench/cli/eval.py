@@ -67,8 +67,14 @@ def _stem(path: Path) -> str:
 @click.option("--units-ok", is_flag=True,
               help="Score files whose translations look like another unit than mm.")
 @click.option("--ci", is_flag=True,
-              help="95 % bootstrap intervals (images resampled) for every AUC, recall, AR "
-                   "and AP; with several files also a paired test of each against the first.")
+              help="95 % bootstrap intervals for every AUC, recall, AR and AP; with several "
+                   "files also a paired test of each against the first (Holm-adjusted).")
+@click.option("--ci-unit", default=None, metavar="image|scene|block:N",
+              help="What --ci resamples: images, whole scenes, or blocks of N consecutive "
+                   "frames within each scene (circular block bootstrap). Default: per "
+                   "split (block:N for video-like test sets such as LM-O and YCB-V, scene "
+                   "for GraspNet or many scenes, image when every image is its own "
+                   "scene); the unit and its reason are printed with the intervals.")
 @click.option("--ci-resamples", type=click.IntRange(min=10), default=1000, show_default=True,
               help="Bootstrap resamples for --ci.")
 @click.option("--seed", type=int, default=0, show_default=True,
@@ -78,7 +84,7 @@ def _stem(path: Path) -> str:
 @friendly_errors
 def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kind, factor,
          bop19, data_root, no_vsd, bop24, continuous_steps, out_dir, skip_invalid_rows,
-         no_plots, label_opts, units_ok, ci, ci_resamples, seed, quiet, as_json):
+         no_plots, label_opts, units_ok, ci, ci_unit, ci_resamples, seed, quiet, as_json):
     """Score BOP19 result files (scene_id,im_id,obj_id,score,R,t,time; t in mm).
 
     Each file is validated first; a file with errors is refused (listing them) unless
@@ -134,10 +140,12 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
 
         open_depth(b)  # no depth: fail before any scoring, naming the fixes
     resampling = None
+    if ci_unit is not None and not ci:
+        raise U6DError("--ci-unit without --ci", hint="add --ci, or drop --ci-unit.")
     if ci:
-        from u6d_bench.evaluation.bootstrap import resample_images
+        from u6d_bench.evaluation.bootstrap import resampling_for
 
-        resampling = resample_images(b.gt.scene_id, b.gt.im_id, ci_resamples, seed)
+        resampling = resampling_for(b, ci_resamples, seed, ci_unit)
     evaluations, outs, replicas, invalid = {}, {}, {}, {}
     for path, label in zip(paths, labels):
         try:
@@ -188,11 +196,9 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
             invalid[path] = "invalid"
             continue
         if resampling is not None:
-            from u6d_bench.evaluation.bootstrap import confidence_intervals, replicates
+            from u6d_bench.evaluation.bootstrap import attach_intervals
 
-            replicas[label] = replicates(ev, resampling)
-            ev.scores["confidence_intervals"] = confidence_intervals(
-                ev, resampling, reps=replicas[label])
+            replicas[label] = attach_intervals(ev, resampling)
         if out_dir is None:
             out = path.parent / f"{_stem(path)}_eval"
         else:
@@ -211,11 +217,11 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
         comp_dir = Path(out_dir) if out_dir else paths[0].parent / "comparison"
         paired = None
         if resampling is not None:
-            from u6d_bench.evaluation.bootstrap import paired_test
+            from u6d_bench.evaluation.bootstrap import adjust_paired, paired_test
 
             first, *rest = list(evaluations)
-            paired = {f"{lab} - {first}": paired_test(replicas[lab], replicas[first],
-                                                       resampling) for lab in rest}
+            paired = adjust_paired({f"{lab} - {first}": paired_test(
+                replicas[lab], replicas[first], resampling) for lab in rest})
         removed = []
         comp = write_comparison(evaluations, comp_dir, plots=not no_plots, paired=paired,
                                 removed=removed)

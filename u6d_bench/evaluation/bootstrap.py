@@ -1,4 +1,5 @@
-"""Bootstrap confidence intervals and paired tests of the scores, resampling images.
+"""Bootstrap confidence intervals and paired tests of the scores, resampling images, scenes
+or blocks of consecutive frames (``--ci-unit``).
 
 The independent unit of a benchmark is the image (instances of one image share the
 lighting, clutter and the estimator's mistakes), so images are resampled with
@@ -64,11 +65,19 @@ BLOCK = 250
 
 @dataclass(frozen=True, eq=False)
 class Resampling:
-    """Image resamples shared by every file scored against one split.
+    """Resamples of the split's images shared by every file scored against it.
 
     The count matrix (how often each image is drawn in each resample) is generated in
     blocks of :data:`BLOCK` resamples from one seeded stream, so memory stays at BLOCK x
-    images numbers and the same seed always gives the same resamples.
+    images numbers and the same seed always gives the same resamples. What is drawn
+    depends on ``unit`` (:func:`parse_ci_unit`):
+
+    * ``image``: I images with replacement;
+    * ``scene``: as many scenes as the split has, with replacement, each with all its
+      images (a cluster bootstrap);
+    * ``block:N``: within each scene, a circular block bootstrap over its frames (in
+      ``im_id`` order): ``ceil(n / N)`` blocks of N consecutive frames with uniformly
+      drawn starts, wrapping around the scene's end, cut to the scene's n frames.
 
     Attributes
     ----------
@@ -77,22 +86,52 @@ class Resampling:
     n_images : int
     n_resamples : int
     seed : int
+    unit : str
+        ``image``, ``scene`` or ``block:N``.
+    scene : (I,) int or None
+        Each image's scene index 0..S-1 (images ordered by (scene, im_id)).
+    reason : str
+        Why this unit (the default's reason, or "asked for").
     """
 
     image: np.ndarray
     n_images: int
     n_resamples: int
     seed: int
+    unit: str = "image"
+    scene: np.ndarray | None = None
+    reason: str = ""
+
+    @property
+    def block_length(self) -> int | None:
+        """N of ``block:N``, else None."""
+        return int(self.unit.split(":")[1]) if self.unit.startswith("block:") else None
+
+    @property
+    def n_scenes(self) -> int:
+        return 1 if self.scene is None or len(self.scene) == 0 else int(self.scene.max()) + 1
+
+    def _scene_images(self) -> list[np.ndarray]:
+        """Per scene its image indices in frame order (image codes are sorted by
+        (scene, im_id), so a scene's images are consecutive)."""
+        scene = np.zeros(self.n_images, np.int64) if self.scene is None else self.scene
+        bounds = np.flatnonzero(np.diff(scene)) + 1
+        return np.split(np.arange(self.n_images), bounds)
 
     def blocks(self):
-        """Yield the count matrix by blocks of rows: (b, I) float, each row sums to I."""
+        """Yield the count matrix by blocks of rows: (b, I) float."""
         rng = np.random.default_rng(self.seed)
         n = self.n_images
+        scenes = self._scene_images() if self.unit != "image" else []
         for start in range(0, self.n_resamples, BLOCK):
             b = min(BLOCK, self.n_resamples - start)
-            draws = rng.integers(0, n, size=(b, n), dtype=np.int64)
-            draws += (np.arange(b, dtype=np.int64) * n)[:, None]
-            yield np.bincount(draws.ravel(), minlength=b * n).reshape(b, n).astype(np.float32)
+            if self.unit == "image":
+                yield _multinomial_counts(rng, b, n).astype(np.float32)
+            elif self.unit == "scene":
+                per_scene = _multinomial_counts(rng, b, len(scenes))
+                yield per_scene[:, self.scene].astype(np.float32)
+            else:
+                yield _block_counts(rng, b, n, scenes, self.block_length or 1)
 
     @property
     def counts(self) -> np.ndarray:
@@ -100,8 +139,31 @@ class Resampling:
         return np.concatenate(list(self.blocks()), axis=0)
 
 
+def _multinomial_counts(rng, b: int, n: int) -> np.ndarray:
+    """(b, n) int: how often each of n units is drawn in b draws of n with replacement."""
+    draws = rng.integers(0, n, size=(b, n), dtype=np.int64)
+    draws += (np.arange(b, dtype=np.int64) * n)[:, None]
+    return np.bincount(draws.ravel(), minlength=b * n).reshape(b, n)
+
+
+def _block_counts(rng, b: int, n: int, scenes: list[np.ndarray], length: int) -> np.ndarray:
+    """(b, n) float32 counts of a circular block bootstrap within each scene."""
+    out = np.zeros((b, n), np.float32)
+    rows = np.arange(b, dtype=np.int64)[:, None]
+    for frames in scenes:
+        m = len(frames)
+        L = min(length, m)
+        k = -(-m // L)
+        starts = rng.integers(0, m, size=(b, k), dtype=np.int64)
+        idx = ((starts[:, :, None] + np.arange(L)) % m).reshape(b, k * L)[:, :m]
+        flat = (rows * n + frames[idx]).ravel()
+        out += np.bincount(flat, minlength=b * n).reshape(b, n).astype(np.float32)
+    return out
+
+
 def image_codes(scene_id: np.ndarray, im_id: np.ndarray) -> tuple[np.ndarray, int]:
-    """Per GT instance its image index 0..I-1 (images with GT only), and I."""
+    """Per GT instance its image index 0..I-1 (images with GT only, in (scene, im_id)
+    order), and I."""
     keys = np.stack([np.asarray(scene_id, np.int64), np.asarray(im_id, np.int64)], 1)
     if len(keys) == 0:
         return np.zeros(0, np.int64), 0
@@ -109,8 +171,68 @@ def image_codes(scene_id: np.ndarray, im_id: np.ndarray) -> tuple[np.ndarray, in
     return code, int(code.max()) + 1
 
 
+def _scene_of_image(scene_id, image: np.ndarray, n: int) -> np.ndarray:
+    """(I,) each image's scene index 0..S-1 (non-decreasing: codes are (scene, im_id)
+    ordered)."""
+    scene = np.zeros(n, np.int64)
+    if n:
+        scene[image] = np.unique(np.asarray(scene_id, np.int64),
+                                 return_inverse=True)[1].reshape(-1)
+    return scene
+
+
+#: The default block length (frames), and from how many scenes on the default resamples
+#: whole scenes instead of blocks.
+DEFAULT_BLOCK = 20
+SCENES_FOR_SCENE_UNIT = 30
+
+
+def parse_ci_unit(text: str) -> str:
+    """``image``, ``scene`` or ``block:N`` (N >= 1 frames), normalised; U6DError if not."""
+    t = str(text).strip().lower()
+    if t in ("image", "scene"):
+        return t
+    if t.startswith("block:"):
+        n = t.split(":", 1)[1]
+        if n.isdigit() and int(n) >= 1:
+            return f"block:{int(n)}"
+    raise U6DError(f"--ci-unit {text!r} is not a resampling unit",
+                   hint="use image, scene or block:N (N consecutive frames, e.g. block:20).")
+
+
+def default_ci_unit(scene_of_image: np.ndarray, kind: str = "") -> tuple[str, str]:
+    """The resampling unit for a split's structure and dataset kind, and why.
+
+    Parameters
+    ----------
+    scene_of_image : (I,) int
+        Each image's scene index (images in (scene, im_id) order).
+    kind : str
+        The bundle's dataset kind (``graspnet``, ``ycbv``, ``bop``, ``synthetic``), "" if
+        unknown.
+
+    Returns
+    -------
+    (unit, reason)
+    """
+    per_scene = np.bincount(scene_of_image) if len(scene_of_image) else np.zeros(1, int)
+    n_scenes = len(per_scene)
+    if per_scene.max() <= 1:
+        return "image", "every image is its own scene, so images are independent"
+    if kind == "graspnet" or n_scenes >= SCENES_FOR_SCENE_UNIT:
+        why = ("GraspNet scenes are 256 views of one static layout" if kind == "graspnet"
+               else f"{n_scenes} scenes of several frames each")
+        return "scene", f"{why}: frames of a scene are not independent, scenes are"
+    n = int(min(DEFAULT_BLOCK, max(2, np.median(per_scene) // 5)))
+    return f"block:{n}", (f"{n_scenes} scene{'s' if n_scenes > 1 else ''} of "
+                          f"{int(np.median(per_scene))} frames (median): video-like "
+                          "sequences whose neighbouring frames are correlated, too few "
+                          "scenes to resample whole")
+
+
 def resample_images(scene_id, im_id, n_resamples: int = DEFAULT_RESAMPLES,
-                    seed: int = DEFAULT_SEED) -> Resampling:
+                    seed: int = DEFAULT_SEED, unit: str = "image",
+                    reason: str = "asked for") -> Resampling:
     """Bootstrap resamples of the images that hold GT instances.
 
     Parameters
@@ -120,15 +242,47 @@ def resample_images(scene_id, im_id, n_resamples: int = DEFAULT_RESAMPLES,
     n_resamples : int
         Number of resamples B (>= 10).
     seed : int
-        numpy ``default_rng`` seed: the same seed, split and B give the same resamples.
+        numpy ``default_rng`` seed: the same seed, split, unit and B give the same resamples.
+    unit : str
+        ``image``, ``scene`` or ``block:N`` (:class:`Resampling`).
+    reason : str
+        Why this unit, stored with the intervals.
     """
     if n_resamples < 10:
         raise U6DError(f"{n_resamples} bootstrap resamples are too few",
                        hint="use at least 100 (default 1000).")
+    unit = parse_ci_unit(unit)
     image, n = image_codes(scene_id, im_id)
     if n == 0:
         raise U6DError("the split has no GT instances: nothing to resample")
-    return Resampling(image=image, n_images=n, n_resamples=int(n_resamples), seed=int(seed))
+    res = Resampling(image=image, n_images=n, n_resamples=int(n_resamples), seed=int(seed),
+                     unit=unit, scene=_scene_of_image(scene_id, image, n),
+                     reason=reason)
+    if unit == "scene" and res.n_scenes < 2:
+        raise U6DError("--ci-unit scene needs at least 2 scenes; the split has 1",
+                       hint="use block:N (consecutive frames) for one video sequence.")
+    L = res.block_length
+    if L is not None and max(len(f) for f in res._scene_images()) <= L:
+        raise U6DError(f"--ci-unit {unit}: no scene has more than {L} frames, so the "
+                       "blocks would resample nothing",
+                       hint="use a shorter block, or --ci-unit scene.")
+    return res
+
+
+def resampling_for(bundle, n_resamples: int = DEFAULT_RESAMPLES, seed: int = DEFAULT_SEED,
+                   unit: str | None = None) -> Resampling:
+    """The resamples of ``bundle``'s GT images in ``unit``, or in the split's default unit
+    (:func:`default_ci_unit`, its reason kept) when ``unit`` is None or ``auto``."""
+    gt = bundle.gt
+    if unit is None or str(unit).strip().lower() == "auto":
+        image, n = image_codes(gt.scene_id, gt.im_id)
+        scene = _scene_of_image(gt.scene_id, image, n)
+        kind = str((getattr(bundle, "manifest", None) or {}).get("source", ""))
+        unit, reason = default_ci_unit(scene, kind)
+        reason = f"default: {reason}"
+    else:
+        reason = "asked for (--ci-unit)"
+    return resample_images(gt.scene_id, gt.im_id, n_resamples, seed, unit=unit, reason=reason)
 
 
 def _per_image(x: np.ndarray, image: np.ndarray, n: int, obj_idx=None, n_obj: int = 1):
@@ -358,15 +512,48 @@ def _nest(flat: dict) -> dict:
     return out
 
 
+#: Resampled differences within this many points of 0 count as exactly 0 (the float32
+#: products of two identical columns can differ in the last bits).
+ZERO_DIFFERENCE = 1e-6
+#: A difference that is 0 in at least this share of the resamples: "almost identical".
+IDENTICAL_SHARE = 0.5
+
+
+def unit_words(resampling: Resampling) -> str:
+    """The resampling unit in words: ``images``, ``scenes``, ``blocks of 20 frames``."""
+    if resampling.unit == "image":
+        return f"{resampling.n_images} images"
+    if resampling.unit == "scene":
+        return f"{resampling.n_scenes} scenes"
+    return (f"blocks of {resampling.block_length} consecutive frames within each of "
+            f"{resampling.n_scenes} scene{'s' if resampling.n_scenes > 1 else ''} "
+            f"({resampling.n_images} images)")
+
+
 def method_info(resampling: Resampling, level: float = LEVEL) -> dict:
+    kind = {"image": "percentile bootstrap over images (with replacement)",
+            "scene": "percentile bootstrap over scenes (with replacement), each with all "
+                     "its images"}.get(resampling.unit,
+                                       "percentile circular block bootstrap over the frames "
+                                       "of each scene (im_id order)")
     return {
-        "method": "percentile bootstrap over images (with replacement)",
-        "unit": "image",
+        "method": kind,
+        "unit": resampling.unit,
+        "unit_reason": resampling.reason,
         "images": resampling.n_images,
+        "scenes": resampling.n_scenes,
         "resamples": resampling.n_resamples,
         "seed": resampling.seed,
         "level": level,
     }
+
+
+def attach_intervals(ev, resampling: Resampling, level: float = LEVEL) -> tuple[dict, dict]:
+    """Set ``ev.scores["confidence_intervals"]`` and return the replicates (for paired
+    tests): what ``u6d-eval --ci`` and ``u6d_bench.evaluate(..., ci=True)`` both do."""
+    reps = replicates(ev, resampling)
+    ev.scores["confidence_intervals"] = confidence_intervals(ev, resampling, level, reps=reps)
+    return reps
 
 
 def confidence_intervals(ev, resampling: Resampling, level: float = LEVEL,
@@ -389,7 +576,7 @@ def confidence_intervals(ev, resampling: Resampling, level: float = LEVEL,
 
 def paired_test(reps_a: tuple[dict, dict], reps_b: tuple[dict, dict],
                 resampling: Resampling, level: float = LEVEL) -> dict:
-    """Paired bootstrap of A - B per score over the same resampled images.
+    """Paired bootstrap of A - B per score over the same resamples (the same unit).
 
     Parameters
     ----------
@@ -400,7 +587,11 @@ def paired_test(reps_a: tuple[dict, dict], reps_b: tuple[dict, dict],
     dict
         The method and ``differences``: group -> field -> {"difference" (A - B, points),
         "low", "high", "significant" (the interval excludes 0), "p_value" (two-sided
-        bootstrap: twice the smaller share of resampled differences on either side of 0)}.
+        bootstrap: twice the smaller share of resampled differences on either side of 0),
+        "zero_share" (share of resamples where A - B is 0), "almost_identical"
+        (``zero_share`` >= :data:`IDENTICAL_SHARE`: the files differ in so few images that
+        most resamples miss them all; no interval nor p is then meaningful, and neither
+        is "significant")}. :func:`adjust_paired` adds Holm-adjusted p-values.
     """
     (pa, ra), (pb, rb) = reps_a, reps_b
     flat = {}
@@ -408,11 +599,51 @@ def paired_test(reps_a: tuple[dict, dict], reps_b: tuple[dict, dict],
         if k not in rb:
             continue
         d = ra[k] - rb[k]
-        lo, hi = _interval(d, level)
         fin = d[np.isfinite(d)]
+        zero = float(np.mean(np.abs(fin) <= ZERO_DIFFERENCE)) if len(fin) else 0.0
+        same = zero >= IDENTICAL_SHARE
+        lo, hi = _interval(d, level)
         p = (min(1.0, 2.0 * min(float(np.mean(fin <= 0)), float(np.mean(fin >= 0))))
              if len(fin) else None)
         flat[k] = {"difference": pa[k] - pb[k], "low": lo, "high": hi,
-                   "significant": bool(lo is not None and hi is not None and (lo > 0 or hi < 0)),
-                   "p_value": p}
+                   "significant": bool(not same and lo is not None and hi is not None
+                                       and (lo > 0 or hi < 0)),
+                   "p_value": p, "zero_share": zero, "almost_identical": same}
     return {**method_info(resampling, level), "differences": _nest(flat)}
+
+
+def holm(p_values) -> np.ndarray:
+    """Holm's step-down adjusted p-values (same order; controls the family-wise error)."""
+    p = np.asarray(p_values, dtype=np.float64)
+    m = len(p)
+    if m == 0:
+        return p
+    order = np.argsort(p, kind="stable")
+    adj = np.maximum.accumulate((m - np.arange(m)) * p[order])
+    out = np.empty(m)
+    out[order] = np.minimum(adj, 1.0)
+    return out
+
+
+def adjust_paired(tests: dict, level: float = LEVEL) -> dict:
+    """Holm-adjust every p-value of several :func:`paired_test` blocks at once (in place).
+
+    The family is every (pair, score) tested together, the almost identical ones left out
+    (they get no p): each entry gets ``p_holm`` and ``significant_holm`` (``p_holm`` <
+    1 - level), each block ``tests`` (the family's size) and ``adjustment``.
+    """
+    entries = [v for block in tests.values() for fields in block["differences"].values()
+               for v in fields.values() if v["p_value"] is not None
+               and not v["almost_identical"]]
+    adj = holm([v["p_value"] for v in entries])
+    for v, a in zip(entries, adj):
+        v["p_holm"] = float(a)
+        v["significant_holm"] = bool(a < 1.0 - level)
+    for block in tests.values():
+        block["tests"] = len(entries)
+        block["adjustment"] = "Holm over every (pair, score) tested together"
+        for fields in block["differences"].values():
+            for v in fields.values():
+                v.setdefault("p_holm", None)
+                v.setdefault("significant_holm", False)
+    return tests
