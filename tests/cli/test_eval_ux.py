@@ -153,7 +153,9 @@ def test_ci_intervals_are_reproducible_and_paired(files, lmo_bundle):
     assert r.exit_code == 0, r.output
     doc = json.loads((out / "comparison.json").read_text())
     ci = doc["cosypose~wrefine"]["confidence_intervals"]
-    assert ci["resamples"] == 200 and ci["seed"] == 3 and ci["unit"] == "image"
+    # LM-O is one video sequence: the default unit is blocks of consecutive frames
+    assert ci["resamples"] == 200 and ci["seed"] == 3 and ci["unit"] == "block:20"
+    assert ci["unit_reason"].startswith("default: 1 scene of")
     add = ci["intervals"]["ADD"]["auc_pooled"]
     assert add["low"] < add["estimate"] < add["high"]
     assert add["estimate"] == pytest.approx(doc["cosypose~wrefine"]["metrics"]["ADD"]["auc_pooled"])

@@ -224,10 +224,10 @@ def default_ci_unit(scene_of_image: np.ndarray, kind: str = "") -> tuple[str, st
                else f"{n_scenes} scenes of several frames each")
         return "scene", f"{why}: frames of a scene are not independent, scenes are"
     n = int(min(DEFAULT_BLOCK, max(2, np.median(per_scene) // 5)))
-    return f"block:{n}", (f"{n_scenes} scene{'s' if n_scenes > 1 else ''} of "
-                          f"{int(np.median(per_scene))} frames (median): video-like "
-                          "sequences whose neighbouring frames are correlated, too few "
-                          "scenes to resample whole")
+    frames = (f"1 scene of {int(per_scene[0])} frames" if n_scenes == 1 else
+              f"{n_scenes} scenes of {int(np.median(per_scene))} frames (median)")
+    return f"block:{n}", (f"{frames}: video-like sequences whose neighbouring frames are "
+                          "correlated, too few scenes to resample whole ones")
 
 
 def resample_images(scene_id, im_id, n_resamples: int = DEFAULT_RESAMPLES,
@@ -515,8 +515,6 @@ def _nest(flat: dict) -> dict:
 #: Resampled differences within this many points of 0 count as exactly 0 (the float32
 #: products of two identical columns can differ in the last bits).
 ZERO_DIFFERENCE = 1e-6
-#: A difference that is 0 in at least this share of the resamples: "almost identical".
-IDENTICAL_SHARE = 0.5
 
 
 def unit_words(resampling: Resampling) -> str:
@@ -588,10 +586,12 @@ def paired_test(reps_a: tuple[dict, dict], reps_b: tuple[dict, dict],
         The method and ``differences``: group -> field -> {"difference" (A - B, points),
         "low", "high", "significant" (the interval excludes 0), "p_value" (two-sided
         bootstrap: twice the smaller share of resampled differences on either side of 0),
-        "zero_share" (share of resamples where A - B is 0), "almost_identical"
-        (``zero_share`` >= :data:`IDENTICAL_SHARE`: the files differ in so few images that
-        most resamples miss them all; no interval nor p is then meaningful, and neither
-        is "significant")}. :func:`adjust_paired` adds Holm-adjusted p-values.
+        "zero_share" (share of resamples where A - B is exactly 0), "almost_identical"
+        (``zero_share`` >= (1 - level) / 2: the files differ in so few images that that
+        many resamples miss them all, so an end of the interval is exactly 0 and the
+        p-value counts those zeros on both sides; neither means anything then, and the
+        difference is never "significant")}. :func:`adjust_paired` adds Holm-adjusted
+        p-values.
     """
     (pa, ra), (pb, rb) = reps_a, reps_b
     flat = {}
@@ -601,7 +601,7 @@ def paired_test(reps_a: tuple[dict, dict], reps_b: tuple[dict, dict],
         d = ra[k] - rb[k]
         fin = d[np.isfinite(d)]
         zero = float(np.mean(np.abs(fin) <= ZERO_DIFFERENCE)) if len(fin) else 0.0
-        same = zero >= IDENTICAL_SHARE
+        same = zero >= (1.0 - level) / 2.0
         lo, hi = _interval(d, level)
         p = (min(1.0, 2.0 * min(float(np.mean(fin <= 0)), float(np.mean(fin >= 0))))
              if len(fin) else None)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import re
+import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -20,7 +21,9 @@ from pathlib import Path
 MAX_LABEL = 16
 #: Terminal width the tables fit.
 WIDTH = 100
-_BOP_NAME = re.compile(r"^([^_]+)_([A-Za-z0-9]+(?:-[A-Za-z0-9]+)*)$")
+#: BOP's METHOD_DATASET-SPLIT, optionally with the BOP website's _UUID (hex and dashes).
+_BOP_NAME = re.compile(r"^([^_]+)_([A-Za-z0-9]+(?:-[A-Za-z0-9]+)*)"
+                       r"(?:_[0-9a-fA-F]{8}(?:-[0-9a-fA-F]{4}){3}-[0-9a-fA-F]{12})?$")
 
 
 def file_stem(path: str | Path) -> str:
@@ -42,7 +45,8 @@ def _cut(name: str, n: int) -> str:
 def short_labels(paths: Sequence[str | Path], max_len: int = MAX_LABEL) -> list[str]:
     """A short unique label per result file.
 
-    BOP result files are named ``METHOD_DATASET-SPLIT.csv``: the method is the label. Names
+    BOP result files are named ``METHOD_DATASET-SPLIT.csv`` (the BOP website's downloads
+    ``METHOD_DATASET-SPLIT_UUID.csv``): the method is the label. Names
     longer than ``max_len`` are cut in the middle (``cosypose~refine``); labels that still
     clash get ``-1``, ``-2``, ... in file order.
     """
@@ -147,17 +151,43 @@ def format_comparison(all_scores: Mapping[str, dict], width: int = WIDTH) -> str
     return "\n".join(lines)
 
 
-_FIELD_NAMES = {"auc_pooled": "AUC pooled", "auc_mean_per_object": "AUC mean/obj",
+_FIELD_NAMES = {"auc_pooled": "AUC", "auc_mean_per_object": "AUC mean/obj",
                 "recall_0.1d": "<0.1d"}
 
 
-def _score_name(group: str, field: str) -> str:
-    return field if group in ("bop19", "bop24") else f"{group} {_FIELD_NAMES.get(field, field)}"
+def score_label(group: str, field: str) -> str:
+    """The one display name of a score in every table (terminal, --table, intervals).
+
+    ``(metric, "auc_pooled")`` -> ``ADD AUC``, ``(metric, "auc_mean_per_object")`` ->
+    ``ADD AUC mean/obj``, ``(metric, "recall_0.1d")`` -> ``ADD <0.1d``; BOP figures as
+    :data:`BOP_ROWS` (``AR_MSSD (BOP19)``, ``mAP_MSSD (BOP24)``). scores.json keeps its
+    keys (``bop24_mAP_mssd``, ...): they are the toolkit's own names.
+    """
+    if group in ("bop19", "bop24"):
+        key = (f"bop19_average_recall_{field[3:].lower()}"
+               if group == "bop19" and field.startswith("AR_") else field)
+        return BOP_LABELS.get(key, f"{field} ({group.upper()})")
+    return f"{group} {_FIELD_NAMES.get(field, field)}"
+
+
+def unit_line(block: dict) -> str:
+    """The resampling unit and why, for the line under an interval table."""
+    from u6d_bench.evaluation.bootstrap import parse_ci_unit
+
+    unit = parse_ci_unit(block.get("unit", "image"))
+    n_sc = block.get("scenes")
+    what = {"image": f"{block['images']} images resampled",
+            "scene": f"{n_sc} scenes resampled, each with all its images"}.get(
+        unit, f"blocks of {unit[6:]} consecutive frames resampled within each of {n_sc} "
+              f"scene{'s' if n_sc != 1 else ''} ({block['images']} images)")
+    why = block.get("unit_reason")
+    return textwrap.fill(f"unit {unit}: {what}" + (f"; {why}" if why else ""), WIDTH,
+                         subsequent_indent="  ")
 
 
 def _method_line(block: dict, what: str) -> str:
-    return (f"{what} ({block['level']:.0%} percentile bootstrap over {block['images']} images, "
-            f"{block['resamples']} resamples, seed {block['seed']}):")
+    return (f"{what} ({block['level']:.0%} percentile bootstrap, {block['resamples']} "
+            f"resamples, seed {block['seed']}, unit {block.get('unit', 'image')}):")
 
 
 def format_intervals(block: dict) -> str:
@@ -165,29 +195,63 @@ def format_intervals(block: dict) -> str:
     rows = [["score", "estimate", f"{block['level']:.0%} interval"]]
     for group, fields in block["intervals"].items():
         for field, v in fields.items():
-            rows.append([_score_name(group, field), _fmt(v["estimate"]),
+            rows.append([score_label(group, field), _fmt(v["estimate"]),
                          f"[{_fmt(v['low'])}, {_fmt(v['high'])}]"])
-    return "\n".join([_method_line(block, "Confidence intervals")] + fit_table(rows))
+    return "\n".join([_method_line(block, "Confidence intervals")] + fit_table(rows)
+                     + [unit_line(block)])
+
+
+def _note(text: str) -> str:
+    return textwrap.fill(text, WIDTH)
+
+
+def _paired_cells(v: dict, block: dict) -> list[str]:
+    """difference, interval, p, p (Holm), verdict of one paired score."""
+    if v.get("almost_identical"):
+        share = f"{100 * v['zero_share']:.0f} %"
+        verdict = ("identical" if v["zero_share"] == 1.0 and v["difference"] == 0 else
+                   "almost identical")
+        return [f"{v['difference']:+.2f}", f"0 in {share}", "-", "-", verdict]
+
+    def p_text(p):
+        return "-" if p is None else (f"<{1 / block['resamples']:.0g}" if p == 0
+                                      else f"{p:.3f}")
+
+    holm = "p_holm" in v
+    sig = v["significant_holm"] if holm else v["significant"]
+    return [f"{v['difference']:+.2f}",
+            f"[{v['low']:+.2f}, {v['high']:+.2f}]" if v["low"] is not None else "-",
+            p_text(v["p_value"]), p_text(v.get("p_holm")) if holm else "-",
+            "significant" if sig else "tie"]
 
 
 def format_paired(tests: Mapping[str, dict]) -> str:
     """Paired tests ``"A - B" -> paired_test(...)`` as one table per pair."""
     out: list[str] = []
+    n_tests = None
     for name, block in tests.items():
-        rows = [["score", name, f"{block['level']:.0%} interval", "p", ""]]
+        rows = [["score", name, f"{block['level']:.0%} interval", "p", "p (Holm)", ""]]
         for group, fields in block["differences"].items():
             for field, v in fields.items():
-                p = v["p_value"]
-                ps = "-" if p is None else (f"<{1 / block['resamples']:.0g}" if p == 0
-                                            else f"{p:.3f}")
-                rows.append([_score_name(group, field), f"{v['difference']:+.2f}",
-                             f"[{v['low']:+.2f}, {v['high']:+.2f}]" if v["low"] is not None
-                             else "-", ps, "significant" if v["significant"] else "tie"])
+                rows.append([score_label(group, field)] + _paired_cells(v, block))
         if out:
             out.append("")
         out.append(_method_line(block, "Paired differences"))
         out += fit_table(rows)
-    out.append("significant: the interval excludes 0 (at this level); tie: it does not")
+        out.append(unit_line(block))
+        n_tests = block.get("tests", n_tests)
+        if any(v.get("almost_identical") for f in block["differences"].values()
+               for v in f.values()):
+            out.append(_note("almost identical: the files differ in so few images that A - B is "
+                       "exactly 0 in the share of resamples given; no interval or p-value "
+                       "is meaningful then (not tested)"))
+    level = next(iter(tests.values()))["level"] if tests else 0.95
+    if n_tests:
+        out.append(_note(f"{n_tests} tests at once: p (Holm) is adjusted over all of them "
+                         f"(Holm's step-down); significant: p (Holm) < {1 - level:.2g}, "
+                         "else tie; the intervals are not adjusted"))
+    elif n_tests is None:
+        out.append("significant: the interval excludes 0 (at this level); tie: it does not")
     return "\n".join(out)
 
 
@@ -206,10 +270,21 @@ BOP_ROWS = (
 )
 
 
-def bop_rows(all_scores: Mapping[str, dict]) -> list[list[str]]:
-    rows = []
+#: The toolkit's key -> the display name.
+BOP_LABELS = {key: label for _, key, label in BOP_ROWS}
+
+
+def bop_values(all_scores: Mapping[str, dict]) -> list[tuple[str, str, str, list]]:
+    """(entry, key, label, [percent or None per file]) of the BOP figures present (the
+    toolkit stores fractions; every table shows percent)."""
+    out = []
     for entry, key, label in BOP_ROWS:
-        vals = [s.get(entry, {}).get(key) for s in all_scores.values()]
+        vals = [(s.get(entry) or {}).get(key) for s in all_scores.values()]
         if any(v is not None for v in vals):
-            rows.append([label] + [_fmt(v, 4) for v in vals])
-    return rows
+            out.append((entry, key, label, [None if v is None else 100.0 * v for v in vals]))
+    return out
+
+
+def bop_rows(all_scores: Mapping[str, dict]) -> list[list[str]]:
+    """The BOP figures as table rows, in percent like every other score."""
+    return [[label] + [_fmt(v) for v in vals] for _, _, label, vals in bop_values(all_scores)]
