@@ -4,8 +4,11 @@
 >>> scores = evaluate("results.csv", load_bundle("novel"))  # doctest: +SKIP
 >>> scores.auc("IADD"), scores.per_object("ADD-S"), scores.to_frame()  # doctest: +SKIP
 
-A thin facade over :mod:`u6d_bench.evaluation` (``evaluate(bundle, table)`` there is the
-lower-level call that returns the errors table too). Estimates given as a DataFrame or as
+This is the one public ``evaluate``: ``evaluate(results, bundle) -> Scores``. A thin
+facade over :mod:`u6d_bench.evaluation`, whose lower-level call is named differently on
+purpose: ``evaluate_table(bundle, table) -> Evaluation`` (a bundle and a ResultTable, in
+that order; the errors table and AUC curves too). Either one called with its arguments
+swapped says so. Estimates given as a DataFrame or as
 arrays are written to a temporary BOP19 file and go through the same validation as a
 file, so a bad id, a non-rotation or a NaN gets the same line-numbered error as in
 ``u6d-validate`` (the line is the row's position + 2: line 1 is the header).
@@ -108,6 +111,7 @@ def evaluate(results, bundle, *, metrics: Sequence[str] | None = None,
     from u6d_bench.evaluation.evaluate import evaluate_file
     from u6d_bench.evaluation.scores import Scores
 
+    _refuse_swapped(results, bundle)
     if not hasattr(bundle, "gt"):
         bundle = load_bundle(bundle)
     kw = dict(options, skip_invalid_rows=skip_invalid_rows)
@@ -133,6 +137,65 @@ def evaluate(results, bundle, *, metrics: Sequence[str] | None = None,
         Path(tmp).unlink(missing_ok=True)
     scores["results"]["path"] = source
     return Scores.from_json(scores)
+
+
+_RESULT_SUFFIXES = (".csv", ".gz", ".zip", ".bz2", ".xz", ".txt")
+
+
+def _looks_like_bundle(x) -> bool:
+    """A loaded Bundle, or a path that names a ``.u6d`` file."""
+    if hasattr(x, "gt") and hasattr(x, "objects"):
+        return True
+    return isinstance(x, (str, os.PathLike)) and Path(x).suffix == ".u6d"
+
+
+def _looks_like_results(x) -> bool:
+    """Estimates in memory, or a path that names a result file (``.csv``, ``.csv.gz``,
+    or a file whose first line is the BOP19 header)."""
+    from u6d_bench.records import ResultTable
+
+    if isinstance(x, (ResultTable, Mapping)) or type(x).__name__ == "DataFrame":
+        return True
+    if not isinstance(x, (str, os.PathLike)):
+        return False
+    p = Path(x)
+    if p.suffix == ".u6d":
+        return False
+    if p.suffix.lower() in _RESULT_SUFFIXES:
+        return True
+    try:
+        with open(p, "rb") as f:
+            head = f.read(64)
+    except OSError:
+        return False
+    return head.lstrip(b"\xef\xbb\xbf").startswith(b"scene_id")
+
+
+def _refuse_swapped(results, bundle) -> None:
+    """A clear error for ``evaluate(bundle, results)``: the lower-level
+    :func:`u6d_bench.evaluation.evaluate_table` takes (bundle, results), this call the
+    opposite, and without this check the result file was opened as a bundle ("not a u6d
+    bundle (File is not a zip file)")."""
+    if _looks_like_bundle(results) and not _looks_like_bundle(bundle) and (
+            _looks_like_results(bundle) or not isinstance(bundle, (str, os.PathLike))):
+        raise U6DError(
+            "u6d_bench.evaluate(results, bundle): the arguments are swapped (the first "
+            "is a bundle, the second looks like estimates)",
+            hint="call evaluate(results, bundle): the result file (or DataFrame, arrays) "
+                 "first, the split second. (u6d_bench.evaluation.evaluate_table, the "
+                 "lower-level call that returns the errors table, takes (bundle, table).)")
+    if _looks_like_results(bundle) and not _looks_like_bundle(bundle):
+        raise U6DError(
+            f"u6d_bench.evaluate(results, bundle): the second argument should be the "
+            f"split, got {_what(bundle)}",
+            hint="if the arguments are swapped, call evaluate(results, bundle); the split "
+                 "is a registered name (\"novel\"), a .u6d file or load_bundle(...).")
+
+
+def _what(x) -> str:
+    if isinstance(x, (str, os.PathLike)):
+        return f"the result file {str(x)!r}"
+    return f"estimates ({type(x).__name__})"
 
 
 def _as_csv(results) -> tuple[str, str]:

@@ -379,6 +379,22 @@ class Bundle:
             )
         return self.images.K[hit[0]]
 
+    def __repr__(self) -> str:
+        # One line (the dataclass's repr printed every array: ~300 lines for LM-O).
+        scenes = len(np.unique(self.images.scene_id))
+        parts = [f"{self.split!r}", f"source={self.source or '?'}"]
+        if self.manifest.source_split:
+            parts.append(f"source_split={self.manifest.source_split}")
+        parts += [f"{len(self.objects)} objects", f"{len(self.images)} images in {scenes} "
+                  f"scene{'s' if scenes != 1 else ''}", f"{len(self.gt)} GT instances"]
+        if self.bop is not None:
+            parts.append("BOP tables")
+        if self.sha256:
+            parts.append(f"sha256 {self.sha256[:12]}")
+        if self.path is not None:
+            parts.append(f"path={str(self.path)!r}")
+        return f"Bundle({', '.join(parts)})"
+
     def summary(self) -> dict:
         """Counts for ``u6d-bench info``."""
         per_obj = {int(i): int(n) for i, n in zip(*np.unique(self.gt.obj_id, return_counts=True))}

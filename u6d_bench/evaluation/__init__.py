@@ -1,6 +1,9 @@
 """Scoring: match estimates to GT, evaluate metrics per object, AUC, reports.
 
-``evaluate(bundle, results)`` -> :class:`Evaluation` (errors table + scores);
+``evaluate_table(bundle, results)`` -> :class:`Evaluation` (errors table + scores; the
+notebook API's ``u6d_bench.evaluate(results, bundle)`` -> :class:`Scores` is the public
+entry point, and ``evaluate`` here is the old name of ``evaluate_table``, kept for
+existing code);
 ``score_results(path, bundle)`` -> the ``scores.json`` dict; ``write_report`` writes
 scores.json, errors.csv, curves.png and per_object.png; :class:`Scores` is the
 ``scores.json`` dict typed (``Scores.from_json(ev.scores)``).
@@ -10,10 +13,11 @@ from u6d_bench.evaluation.evaluate import (
     DEFAULT_METRICS,
     Evaluation,
     InvalidResultFile,
-    evaluate,
     evaluate_file,
+    evaluate_table,
     score_results,
 )
+from u6d_bench.evaluation.evaluate import evaluate as evaluate  # the old name of evaluate_table
 from u6d_bench.evaluation.report import write_comparison, write_report
 from u6d_bench.evaluation.scores import (
     BopScores,
@@ -36,8 +40,8 @@ __all__ = [
     "ObjectSummary",
     "Provenance",
     "Scores",
-    "evaluate",
     "evaluate_file",
+    "evaluate_table",
     "score_results",
     "write_comparison",
     "write_report",

@@ -143,6 +143,33 @@ def _check_options(auc: str, max_threshold_m: float) -> None:
                        f"{max_threshold_m}")
 
 
+def _check_arguments(bundle, results) -> None:
+    """Refuse swapped or unread arguments with the call that takes them.
+
+    :func:`evaluate_table` takes (bundle, ResultTable); the notebook API's
+    ``u6d_bench.evaluate`` takes (results, bundle) and reads files and DataFrames."""
+    is_bundle = hasattr(bundle, "gt") and hasattr(bundle, "objects")
+    if isinstance(bundle, ResultTable) or (
+            not is_bundle and hasattr(results, "gt") and hasattr(results, "objects")):
+        raise U6DError(
+            "evaluate_table(bundle, results): the arguments are swapped (the bundle "
+            "comes first, then the ResultTable)",
+            hint="call evaluate_table(bundle, table), or u6d_bench.evaluate(results, "
+                 "bundle), the notebook API, which takes them in the other order.")
+    if not (hasattr(results, "t_m") and hasattr(results, "line")):  # a ResultTable's columns
+        raise U6DError(
+            f"evaluate_table(bundle, results) needs a ResultTable as results, got "
+            f"{type(results).__name__}",
+            hint="read a file with u6d_bench.results.read_results(path, bundle=bundle), "
+                 "or score a file, DataFrame or arrays with u6d_bench.evaluate(results, "
+                 "bundle) (the notebook API) or evaluate_file(path, bundle).")
+    if not is_bundle:
+        raise U6DError(
+            f"evaluate_table(bundle, results) needs a loaded Bundle, got "
+            f"{type(bundle).__name__}",
+            hint="load it with u6d_bench.load_bundle(name_or_path).")
+
+
 def _metric_keys(metrics: Sequence[str] | None) -> list[str]:
     """Registry keys of the requested metrics (default ones if none), deduplicated."""
     names = list(metrics) if metrics else list(default_metrics())
@@ -303,7 +330,13 @@ def evaluate(
     vsd: bool | None = None,
     data_root: str | Path | None = None,
 ) -> Evaluation:
-    """Score a result table against a bundle.
+    """Score a result table against a bundle (public name :func:`evaluate_table`).
+
+    The notebook API's ``u6d_bench.evaluate(results, bundle) -> Scores`` is the entry
+    point for files, DataFrames and arrays; this lower-level call takes a loaded bundle
+    and a :class:`~u6d_bench.records.ResultTable`, **in that order**, and returns the
+    whole :class:`Evaluation` (errors table, curves). Swapped arguments are refused with
+    a message that says so.
 
     Parameters
     ----------
@@ -345,8 +378,8 @@ def evaluate(
     >>> from u6d_bench.datasets.examples import toy_bundle, toy_estimates
     >>> bundle = toy_bundle()  # a 10 cm cube in 2 images
     >>> estimates = toy_estimates()  # image 0 only, 1 cm off
-    >>> from u6d_bench.evaluation import evaluate
-    >>> ev = evaluate(bundle, estimates, metrics=["ADD", "ADD-S"])
+    >>> from u6d_bench.evaluation import evaluate_table
+    >>> ev = evaluate_table(bundle, estimates, metrics=["ADD", "ADD-S"])
     >>> ev.errors["add_mm"].round(3).tolist()  # per GT instance; inf = no estimate
     [10.0, inf]
     >>> ev.scores["counts"]["missing"], round(ev.scores["metrics"]["ADD"]["auc_pooled"], 3)
@@ -356,6 +389,7 @@ def evaluate(
     from u6d_bench.evaluation.analysis import error_analysis
     from u6d_bench.evaluation.stats import add_statistics
 
+    _check_arguments(bundle, results)
     _check_options(auc, max_threshold_m)
     options = AUCOptions(auc, max_threshold_m, threshold, factor)
     keys = _metric_keys(metrics)
@@ -402,6 +436,13 @@ def evaluate(
     timings["total"] = time.perf_counter() - t_start
     return Evaluation(errors=table.errors, scores=scores, aucs=aucs, timings=timings,
                       per_gt=per_gt_extra)
+
+
+#: The lower-level call's public name: a bundle and a ResultTable in, the whole
+#: :class:`Evaluation` out. Named apart from the notebook API's ``u6d_bench.evaluate``
+#: (results, bundle) -> Scores, whose argument order is the opposite; ``evaluate`` here
+#: stays as the old name of the same function (both refuse swapped arguments, saying so).
+evaluate_table = evaluate
 
 
 #: The old name of :func:`u6d_bench.files.sha256_file` (a result file's digest in scores.json).

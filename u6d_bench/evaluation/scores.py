@@ -197,6 +197,16 @@ class MetricScore:
             note=note, other=other,
         )
 
+    def __repr__(self) -> str:
+        if self.auc_pooled is not None:
+            head = f"AUC {self.auc_pooled:.2f} % ({self.auc_kind})"
+        elif self.median_error is not None:
+            head = f"median error {self.median_error:.4g} {self.unit}"
+        else:
+            head = "no matched instance"
+        return (f"MetricScore({self.name}: {head}, {self.gt_evaluated} GT, "
+                f"{len(self.objects)} objects)")
+
     def to_json(self) -> dict:
         out = {
             "key": self.key, "unit": self.unit,
@@ -209,6 +219,16 @@ class MetricScore:
         if self.note is not None:
             out["note"] = self.note
         return {**out, **self.other}
+
+
+#: The toolkit's figure keys by the names papers use (``Scores.to_frame``, reprs).
+_BOP_SHORT = {
+    "bop19_average_recall_vsd": "AR_VSD", "bop19_average_recall_mssd": "AR_MSSD",
+    "bop19_average_recall_mspd": "AR_MSPD", "bop19_average_recall": "AR",
+    "bop24_mAP_mssd": "mAP_MSSD", "bop24_mAP_mssd_mm": "mAP_MSSD_mm",
+    "bop24_mAP_mspd": "mAP_MSPD", "bop24_mAP": "mAP", "bop25_mAP": "mAP (BOP25)",
+    "bop25_mAP_mm": "mAP_mm (BOP25)",
+}
 
 
 @dataclass(frozen=True)
@@ -263,6 +283,51 @@ class BopScores:
     def average_recall(self) -> float | None:
         """BOP19's AR (the mean of AR_VSD, AR_MSSD and AR_MSPD; None without VSD)."""
         return self.figures.get("bop19_average_recall")
+
+    # The toolkit's headline figures by their short names (fractions in [0, 1]; None
+    # where this protocol has no such figure or it was not computed, e.g. AR_VSD
+    # without depth, or ar_mssd of a BOP24 entry).
+    @property
+    def ar_vsd(self) -> float | None:
+        """BOP19's AR_VSD (``bop19_average_recall_vsd``; None without depth)."""
+        return self.figures.get("bop19_average_recall_vsd")
+
+    @property
+    def ar_mssd(self) -> float | None:
+        """BOP19's AR_MSSD (``bop19_average_recall_mssd``)."""
+        return self.figures.get("bop19_average_recall_mssd")
+
+    @property
+    def ar_mspd(self) -> float | None:
+        """BOP19's AR_MSPD (``bop19_average_recall_mspd``)."""
+        return self.figures.get("bop19_average_recall_mspd")
+
+    @property
+    def map_mssd(self) -> float | None:
+        """BOP24's mAP_MSSD (``bop24_mAP_mssd``)."""
+        return self.figures.get("bop24_mAP_mssd")
+
+    @property
+    def map_mspd(self) -> float | None:
+        """BOP24's mAP_MSPD (``bop24_mAP_mspd``)."""
+        return self.figures.get("bop24_mAP_mspd")
+
+    @property
+    def map(self) -> float | None:
+        """BOP24's mAP (``bop24_mAP``, the mean of mAP_MSSD and mAP_MSPD)."""
+        return self.figures.get("bop24_mAP")
+
+    def per_object(self) -> dict[str, dict[int, float]]:
+        """Per error (``vsd``, ``mssd``, ``mspd``, ``mssd_mm``): each object's AR (BOP19) or
+        AP (BOP24), fractions, keyed by integer ``obj_id`` (the JSON's keys are strings)."""
+        return {e: {int(o): v for o, v in d["per_object"].items()}
+                for e, d in self.per_error.items()
+                if isinstance(d, Mapping) and isinstance(d.get("per_object"), Mapping)}
+
+    def __repr__(self) -> str:
+        figs = ", ".join(f"{_BOP_SHORT.get(k, k)} {v:.4f}" for k, v in self.figures.items()
+                         if isinstance(v, (int, float)))
+        return f"BopScores({self.protocol}: {figs or 'no figures'})"
 
 
 @dataclass(frozen=True)
@@ -335,8 +400,8 @@ class Scores:
     >>> from u6d_bench.datasets.examples import toy_bundle, toy_estimates
     >>> bundle = toy_bundle()  # a 10 cm cube in 2 images
     >>> estimates = toy_estimates()  # image 0 only, 1 cm off
-    >>> from u6d_bench.evaluation import Scores, evaluate
-    >>> doc = evaluate(bundle, estimates, metrics=["ADD", "RE"]).scores  # the scores.json dict
+    >>> from u6d_bench.evaluation import Scores, evaluate_table
+    >>> doc = evaluate_table(bundle, estimates, metrics=["ADD", "RE"]).scores  # scores.json
     >>> s = Scores.from_json(doc)
     >>> s.to_json() == doc
     True
@@ -360,6 +425,25 @@ class Scores:
     key_order: tuple[str, ...] = ()
 
     _KEYS = Provenance._KEYS + ("counts", "mean_time_per_image_s", "per_object", "metrics")
+
+    def __repr__(self) -> str:
+        """A few lines: split, counts, each metric's pooled AUC, the BOP figures (the full
+        content is ``to_json()``; per object, ``to_frame()``)."""
+        c = self.counts
+        split = self.provenance.split
+        lines = [f"Scores(split {split!r}: {len(self.objects)} objects, {c.gt} GT, "
+                 f"{c.matched} matched, {c.missing} missing, {c.extra} extra"]
+        aucs = [f"{n} {m.auc_pooled:.2f}" for n, m in self.metrics.items()
+                if m.auc_pooled is not None]
+        if aucs:
+            lines.append("  AUC % (pooled): " + ", ".join(aucs))
+        others = [n for n, m in self.metrics.items() if m.auc_pooled is None]
+        if others:
+            lines.append("  without AUC: " + ", ".join(others) + " (see .metric(name))")
+        for bop in (self.bop19, self.bop24):
+            if bop is not None:
+                lines.append(f"  {bop!r}")
+        return "\n".join(lines) + ")"
 
     # -- JSON ---------------------------------------------------------------------------
 
@@ -470,10 +554,21 @@ class Scores:
 
         A pandas DataFrame indexed by ``obj_id`` with columns ``name``, ``gt``,
         ``matched``, ``missing``, ``extra``, ``symmetry``, then one ``<metric> AUC``
-        column per metric with an AUC (NaN for an object the metric excludes).
+        column per metric with an AUC (NaN for an object the metric excludes), then,
+        when the BOP protocols ran, each object's BOP19 recalls ``AR_VSD (BOP19)``,
+        ``AR_MSSD (BOP19)``, ``AR_MSPD (BOP19)`` and BOP24 APs ``AP_MSSD (BOP24)``, ...,
+        all in **percent** like the AUCs (the toolkit's fractions x 100; NaN for an object
+        the protocol has no target of). The index is the integer ``obj_id``.
         """
         import pandas as pd
 
+        bop_cols: dict[str, dict[int, float]] = {}
+        for bop, label in ((self.bop19, "AR"), (self.bop24, "AP")):
+            if bop is None:
+                continue
+            for err, per in bop.per_object().items():
+                bop_cols[f"{label}_{err.upper().replace('_MM', '_mm')} "
+                         f"({bop.protocol.upper()})"] = per
         rows = []
         for o, s in self.objects.items():
             row = {"obj_id": o, "name": s.name, "gt": s.gt, "matched": s.matched,
@@ -482,6 +577,9 @@ class Scores:
                 if m.auc_kind is not None:
                     a = m.objects.get(o)
                     row[f"{name} AUC"] = float("nan") if a is None else a.auc
+            for col, per in bop_cols.items():
+                v = per.get(o)
+                row[col] = float("nan") if v is None else 100.0 * float(v)
             rows.append(row)
         return pd.DataFrame(rows).set_index("obj_id")
 
