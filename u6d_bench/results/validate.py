@@ -320,6 +320,10 @@ def validate_file(path: str | Path, *, bundle=None) -> ValidationReport:
         problems += more
         if not fatal:
             report.table = table_of(parsed, np.flatnonzero(valid))
+            from u6d_bench.results.conventions import pose_convention_problems
+
+            # transposed rotations, inverted poses: warnings, the rows stay as written
+            problems += pose_convention_problems(report.table, bundle)
     report.fatal = fatal
     problems.sort(key=lambda q: q.line)
     report.errors = [q for q in problems if q.severity == ERROR]
