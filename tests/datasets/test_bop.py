@@ -340,7 +340,8 @@ def test_visibility_recorded_and_required(tmp_path, recwarn):
     root = tmp_path / "full"
     make_bop(root)
     b = build_bundle(open_dataset("bop", root), tmp_path / "full.u6d")
-    assert not [w for w in recwarn if "visibility" in str(w.message)]
+    # (the tree has no test_targets_bop19.json: that warning names the tmp folder)
+    assert not [w for w in recwarn if "visibility" in str(w.message).replace(str(tmp_path), "")]
     assert b.manifest["visibility"] == {
         "status": "known",
         "known_for": len(b.gt),

@@ -150,8 +150,7 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
                         click.echo(f"warning: {path}: dropped {dropped} invalid rows of "
                                    f"{report.n_rows} (--skip-invalid-rows)", err=True)
                     if report.warnings and talk:
-                        click.echo(f"{path}: {len(report.warnings)} warnings (u6d-validate "
-                                   "lists them)", err=True)
+                        _echo_warnings(report, path)
                     big = talk and len(report.table) >= LARGE_JOB_ROWS
                     hint = missing_numba_hint() if big else None
                     if hint:
@@ -203,6 +202,8 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
         if talk:
             click.echo(f"\n{label}" + ("" if label == _stem(path) else f"\n({path})"))
             click.echo(format_table(ev.scores))
+            for note in targets_notes(ev.scores):
+                click.echo(f"note: {note}", err=True)
             click.echo("wrote " + ", ".join(str(p) for p in outs[label].values()))
             if removed:
                 click.echo("removed from an earlier run (not written this time): "
@@ -239,3 +240,46 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
         click.echo(f"error: {len(invalid)} of {len(paths)} result files not scored: "
                    + ", ".join(f"{p} ({why})" for p, why in invalid.items()), err=True)
         sys.exit(1)
+
+
+#: Warnings of an accepted file printed before scoring (all of them: u6d-validate).
+SHOWN_WARNINGS = 5
+
+
+def _echo_warnings(report, path) -> None:
+    """The first few warnings of an accepted file, each with its line and fix, grouped
+    by kind so that one many-row finding does not hide the others."""
+    first: dict[str, list] = {}
+    for w in report.warnings:
+        first.setdefault(w.kind, []).append(w)
+    shown = [ws[0] for ws in first.values()][:SHOWN_WARNINGS]
+    n = len(report.warnings)
+    click.echo(f"{path}: {n} warning{'s' if n != 1 else ''} (scored as written):", err=True)
+    for w in shown:
+        more = len(first[w.kind]) - 1
+        click.echo("  " + w.format(path) + (f" (+{more} more like it)" if more else ""),
+                   err=True)
+    rest = n - sum(len(first[w.kind]) for w in shown)
+    if rest or any(len(first[w.kind]) > 1 for w in shown):
+        click.echo(f"  `u6d-validate {path}` lists every one"
+                   + (f" ({rest} of other kinds not shown)" if rest else ""), err=True)
+
+
+def targets_notes(scores: dict) -> list[str]:
+    """Notes for BOP protocols scored without the dataset's targets file: BOP scores the
+    instances of ``test_targets_bop19.json`` (``_bop24``), and without it every GT
+    instance (image) of the split is scored, so the figures are not BOP's."""
+    out = []
+    for proto, name in (("bop19", "test_targets_bop19.json"),
+                        ("bop24", "test_targets_bop24.json")):
+        entry = scores.get(proto)
+        src = entry.get("targets") if isinstance(entry, dict) else None
+        if isinstance(src, str) and src.startswith("every"):
+            n = entry.get("valid_gt", entry.get("targets_count"))
+            count = f" ({n} GT instances)" if isinstance(n, int) else ""
+            what = src.split(" (")[0]
+            out.append(f"{proto.upper()}: {name} is missing from the tree the split was "
+                       f"built from, so {what}{count} was scored instead of BOP's targets "
+                       f"and the figures are not BOP's. Put {name} (from the dataset's "
+                       "BOP base archive) in the dataset folder and rebuild the split.")
+    return out

@@ -19,6 +19,7 @@ YCB-Video model minus its bounding-box centre, in mm).
 from __future__ import annotations
 
 import re
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -26,7 +27,7 @@ import numpy as np
 
 from u6d_bench.datasets._io import png_size, read_json, require_dir
 from u6d_bench.datasets.base import Dataset, _ranges
-from u6d_bench.errors import U6DError
+from u6d_bench.errors import U6DError, U6DWarning
 from u6d_bench.records import Frame, GTInstance, ObjectModel
 from u6d_bench.symmetry.spec import SymmetrySpec
 
@@ -151,6 +152,13 @@ class BopDataset(Dataset):
         tpath = self.root / TARGETS_FILE
         if targets is None:
             targets = tpath.is_file() and full.startswith("test")
+            if not tpath.is_file() and full.startswith("test"):
+                warnings.warn(
+                    f"{tpath} is missing: split {full!r} is read with every GT instance "
+                    "of its scenes, not BOP's targets (the BOP protocols score only the "
+                    f"instances that file lists); copy {TARGETS_FILE} from the dataset's "
+                    f"BOP base archive ({self.dataset}_base.zip) into {self.root} to "
+                    "score as BOP does", U6DWarning, stacklevel=2)
         if targets:
             self._targets = self._read_targets(tpath)
             scenes = [s for s in scenes if s in {k[0] for k in self._targets}]
