@@ -66,3 +66,15 @@ def test_a_bop_test_split_without_targets_says_so(tmp_path):
         except Exception:  # an empty target list may be refused; the warning is the point
             pass
     assert not [w for w in seen if "is missing" in str(w.message)]
+
+
+def test_validate_without_a_split_names_the_skipped_checks(lmo_bundle, tmp_path):
+    from u6d_bench.cli.validate import main as validate_main
+
+    path = write_results(tmp_path / "r.csv", gt_results(lmo_bundle, 0.002))
+    res = CliRunner().invoke(validate_main, [str(path)])
+    assert res.exit_code == 0 and ": OK:" in res.output
+    assert "checks that need the split were skipped" in res.output
+    assert "transposed rotations" in res.output and "--split NAME" in res.output
+    res = CliRunner().invoke(validate_main, [str(path), "--bundle", str(lmo_bundle.path)])
+    assert res.exit_code == 0 and "were skipped" not in res.output

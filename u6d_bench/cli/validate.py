@@ -21,6 +21,15 @@ def load_split(split: str | None, bundle: str | None):
     return None
 
 
+#: What "OK" does not cover when no split is given (the checks that need the split).
+SKIPPED_WITHOUT_SPLIT = (
+    "no --split/--bundle, so the checks that need the split were skipped: image and "
+    "object ids against the split, objects not in their image, t's units against the "
+    "GT distances, centres outside the images, transposed rotations and inverted poses "
+    "against the GT (the format, rotations, duplicates, times and t_z <= 0 were "
+    "checked). Pass --split NAME or --bundle FILE for all of them.")
+
+
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @version_option("u6d-validate")
 @click.argument("results", nargs=-1, required=True, type=click.Path(dir_okay=False))
@@ -48,4 +57,6 @@ def main(results, split, bundle, show_all, as_json, quiet):
     else:
         for r in reports:
             click.echo(r.summary() if quiet else r.format(None if show_all else 20))
+        if b is None:
+            click.echo(f"note: {SKIPPED_WITHOUT_SPLIT}", err=True)
     sys.exit(0 if all(r.ok for r in reports) else 1)

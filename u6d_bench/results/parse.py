@@ -191,6 +191,34 @@ def _header(fields: list[str], line: int, problems: list[Problem]) -> tuple[str,
     return tuple(names)
 
 
+def _unquote(text: str, problems: list[Problem]) -> str:
+    """The text with standard CSV quoting (``"..."`` around whole fields) removed, and one
+    warning counting the lines it was removed from: BOP's toolkit splits lines on commas
+    and would not read them. A line whose quoted field holds a comma is left as it is
+    (the slow path then names the field)."""
+    lines = text.split("\n")
+    first, n = 0, 0
+    for i, line in enumerate(lines):
+        if '"' not in line:
+            continue
+        try:
+            fields = next(csv.reader([line], strict=True))
+        except (csv.Error, StopIteration):
+            continue
+        if any("," in f or '"' in f for f in fields):
+            continue
+        lines[i] = ",".join(fields)
+        n += 1
+        first = first or i + 1
+    if not n:
+        return text
+    problems.append(Problem(
+        first, "", "", f"{n} line(s) have quoted fields (\"...\"): read with standard CSV "
+        "quoting", "write the fields without quotes: BOP's toolkit (load_bop_results) "
+        "splits lines on commas and does not remove them", WARNING, "quoted_fields"))
+    return "\n".join(lines)
+
+
 def _line_problems(
     lineno: int, s: str, cols: tuple[str, ...], widths: list[int]
 ) -> tuple[list[Problem], list[float] | None]:
@@ -218,9 +246,15 @@ def _line_problems(
             continue
         for tok in toks:
             if _NUMBER.match(tok) is None:
-                out.append(Problem(lineno, c, shorten(tok), f"{c} is not a number",
-                                   "write plain decimal numbers (e.g. 0.5, -12.25, 1e-3).",
-                                   ERROR, "not_a_number"))
+                quoted = '"' in tok or "'" in tok
+                out.append(Problem(
+                    lineno, c, shorten(tok),
+                    f"{c} is not a number" + (" (it has a quote character)" if quoted
+                                              else ""),
+                    "write plain decimal numbers (e.g. 0.5, -12.25, 1e-3)" + (
+                        "; quotes: standard CSV quoting (\"...\" around a whole field) is "
+                        "read, other quotes are not" if quoted else "") + ".",
+                    ERROR, "not_a_number"))
                 break
             nums.append(float(tok))
     return out, (None if out else nums)
@@ -333,6 +367,8 @@ def parse_text(text: str) -> Parsed:
     problems = out.problems
     if "\r" in text:
         text = text.replace("\r\n", "\n").replace("\r", "\n")
+    if '"' in text:
+        text = _unquote(text, problems)
     # The first non-blank line (only the head of the file is scanned).
     pos, first = 0, 0
     while True:
