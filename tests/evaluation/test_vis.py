@@ -113,7 +113,9 @@ def test_cli_writes_the_gallery_and_a_missing_dataset_says_pass_data(synth):
         str(synth["csv"]), "--bundle", str(synth["bundle"].path), "-o",
         str(synth["tmp"] / "g3"), "--data", str(synth["tmp"] / "nowhere")])
     assert r.exit_code == 2
-    assert "pass --data" in r.output and "Traceback" not in r.output
+    # --data was passed: the error says what was missing instead of asking for it again
+    assert "nowhere is not a folder" in r.output and "pass --data" not in r.output
+    assert "Traceback" not in r.output
 
 
 def test_bundle_without_a_dataset_folder_names_the_fix(synth):
@@ -133,9 +135,59 @@ def test_depth_is_shaded_where_there_is_no_colour_and_neither_is_an_error(synth,
     pic = np.asarray(Image.open(tmp_path / "g" / g.panels[0].png))
     assert pic.shape[2] == 3
     shutil.rmtree(tree / "test" / "000000" / "depth")
-    with pytest.raises(U6DError, match="pass --data"):
+    with pytest.raises(U6DError, match="no colour or depth image .*000000.png") as e:
         make_gallery(synth["bundle"], synth["table"], tmp_path / "g2", data_root=tree,
                      images=["0/0"])
+    assert "pass --data" not in str(e.value) + (e.value.hint or "")
+
+
+def test_worst_chooses_among_the_images_on_disk_and_counts_the_skipped(synth, tmp_path):
+    tree = tmp_path / "tree"
+    shutil.copytree(synth["tree"], tree)
+    b, table = synth["bundle"], synth["table"]
+    full = make_gallery(b, table, tmp_path / "all", data_root=tree, worst=len(b.gt))
+    order = [(p.title.split("scene ")[1]) for p in full.panels]  # "0 image k", worst first
+    gone = int(order[0].split("image ")[1])  # the image of the worst instance
+    for sub in ("rgb", "depth"):
+        for f in (tree / "test" / "000000" / sub).glob(f"{gone:06d}.*"):
+            f.unlink()
+    g = make_gallery(b, table, tmp_path / "part", data_root=tree, worst=2)
+    assert len(g.panels) == 2 and all(f"image {gone}" not in p.title for p in g.panels)
+    assert [p.title.split(":")[0] for p in g.panels] == ["#1 worst IADD", "#2 worst IADD"]
+    kept = [k for k, o in enumerate(order) if not o.endswith(f"image {gone}")]
+    n_worse = kept[1] - 1  # instances of the gone image ranked above the 2nd one drawn
+    assert len(g.skipped) == n_worse >= 1 and g.skipped[0][:2] == (0, gone)
+    vis = __import__("u6d_bench.cli.vis", fromlist=["main"]).main
+    r = CliRunner().invoke(vis, [str(synth["csv"]), "--bundle", str(b.path), "-o",
+                                 str(tmp_path / "cli"), "--data", str(tree), "--worst", "2"])
+    assert r.exit_code == 0, r.output
+    assert f"--worst: skipped {n_worse} worse instance(s) whose image is not on disk" in r.output
+    # no image left: the error names a missing file, not "pass --data"
+    for f in (tree / "test" / "000000").glob("*/*.png"):
+        f.unlink()
+    with pytest.raises(U6DError, match=r"none of the \d+ matched instances has its image "
+                                       r"on disk \(e.g. .*\.png\)") as e:
+        make_gallery(b, table, tmp_path / "none", data_root=tree, worst=2)
+    assert "pass --data" not in (e.value.hint or "")
+
+
+def test_labels_are_placed_without_overlap():
+    anchors = [(100, 50)] * 6 + [(0, 0), (630, 470)]
+    sizes = [(120, 19)] * 8
+    spots = draw.place_labels(anchors, sizes, 640, 480)
+    boxes = [(x, y, x + w, y + h) for (x, y), (w, h) in zip(spots, sizes)]
+    for k, a in enumerate(boxes):
+        assert 0 <= a[0] and a[2] <= 640 and 0 <= a[1] and a[3] <= 480
+        for b in boxes[k + 1:]:
+            assert a[2] <= b[0] or b[2] <= a[0] or a[3] <= b[1] or b[3] <= a[1], (a, b)
+    assert spots[0] == (100, 50)  # the first keeps its anchor
+    assert all(abs(y - 50) <= 3 * 20 + 3 for x, y in spots[:6])  # the others stay near it
+    # drawn: six labels at one anchor give six separate dark boxes
+    img = np.full((480, 640, 3), 255, np.uint8)
+    out = draw.draw_labels(img, [((100, 50), f"object {k} 0.9") for k in range(6)])
+    dark_rows = (out[:, 100:110] == 0).all(axis=(1, 2))
+    runs = np.flatnonzero(np.diff(dark_rows.astype(int)) == 1)
+    assert len(runs) + int(dark_rows[0]) >= 3
 
 
 def _count(png, color):

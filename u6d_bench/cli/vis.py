@@ -73,6 +73,11 @@ def main(results, split, bundle, data_root, out_dir, images, worst, n_random, se
     finally:
         if bar is not None:
             bar.render_finish()
+    if gallery.skipped:
+        s, i, missing = gallery.skipped[0]
+        click.echo(f"--worst: skipped {len(gallery.skipped)} worse instance(s) whose image "
+                   f"is not on disk (first: scene {s} image {i}"
+                   + (f", {missing}" if missing is not None else "") + ")", err=True)
     click.echo(f"wrote {len(gallery.panels)} pictures and {gallery.index}")
 
 

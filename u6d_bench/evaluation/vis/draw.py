@@ -206,14 +206,60 @@ def draw_labels(image: np.ndarray, labels: Sequence[tuple[tuple[int, int], str]]
     dr = ImageDraw.Draw(im)
     font = _font(size)
     W, H = im.size
-    for (x, y), text in labels:
-        box = dr.textbbox((0, 0), text, font=font)
-        w, h = box[2] - box[0] + 6, box[3] - box[1] + 6
-        x = int(min(max(0, x), max(0, W - w)))
-        y = int(min(max(0, y), max(0, H - h)))
+    boxes = [dr.textbbox((0, 0), text, font=font) for _, text in labels]
+    sizes = [(b[2] - b[0] + 6, b[3] - b[1] + 6) for b in boxes]
+    spots = place_labels([xy for xy, _ in labels], sizes, W, H)
+    for (x, y), (w, h), box, (_, text) in zip(spots, sizes, boxes, labels):
         dr.rectangle([x, y, x + w, y + h], fill=(0, 0, 0))
         dr.text((x + 3 - box[0], y + 3 - box[1]), text, fill=(255, 255, 255), font=font)
     return np.asarray(im)
+
+
+def place_labels(anchors: Sequence[tuple[int, int]], sizes: Sequence[tuple[int, int]],
+                 W: int, H: int) -> list[tuple[int, int]]:
+    """Top-left corners for label boxes near their anchors that do not overlap.
+
+    Greedy, in order: each box goes to its anchor (clamped into the image) if that is
+    free, else to the nearest free spot a whole number of box heights above or below
+    (then beside) it. Where the image is too crowded for any free spot, the anchor is
+    kept (overlap is then unavoidable).
+
+    Parameters
+    ----------
+    anchors : sequence of (x, y) pixels
+    sizes : sequence of (w, h) pixels
+    W, H : int
+        Image width and height, pixels.
+
+    Returns
+    -------
+    list of (x, y)
+        One corner per label, inside the image where the box fits.
+    """
+    placed: list[tuple[int, int, int, int]] = []
+
+    def clamp(x, y, w, h):
+        return int(min(max(0, x), max(0, W - w))), int(min(max(0, y), max(0, H - h)))
+
+    def free(x, y, w, h):
+        return all(x + w <= a or a + c <= x or y + h <= b or b + d <= y
+                   for a, b, c, d in placed)
+
+    out = []
+    for (ax, ay), (w, h) in zip(anchors, sizes):
+        x0, y0 = clamp(ax, ay, w, h)
+        spot = (x0, y0)
+        if not free(x0, y0, w, h):
+            tries = [(x0, y0 + k * s * (h + 1)) for k in range(1, 2 * (H // max(h, 1)) + 2)
+                     for s in (1, -1)]
+            tries += [(x0 + s * k * (w + 1), y0) for k in range(1, 4) for s in (1, -1)]
+            for x, y in tries:
+                if 0 <= x <= W - w and 0 <= y <= H - h and free(x, y, w, h):
+                    spot = (x, y)
+                    break
+        placed.append((spot[0], spot[1], w, h))
+        out.append(spot)
+    return out
 
 
 def upscale(image: np.ndarray, min_side: int) -> np.ndarray:

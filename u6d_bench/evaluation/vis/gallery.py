@@ -66,15 +66,27 @@ class Gallery:
     index: Path
     panels: list
     columns: list
+    #: --worst: instances passed over because their image is not on disk (worse ones
+    #: first), as (scene_id, im_id, the missing file or None).
+    skipped: list = dataclasses.field(default_factory=list)
 
 
 # ---------------------------------------------------------------------- data access
-def no_images_error(bundle, detail: str = "") -> U6DError:
+def no_images_error(bundle, detail: str = "", root=None) -> U6DError:
+    """The images are not there: ``detail`` says what was missing; the hint asks for
+    ``--data ROOT`` only where no folder was given (``root`` None)."""
+    if root is None:
+        return U6DError(
+            "the images are not available" + (f" ({detail})" if detail else "")
+            + ": a bundle carries poses and cameras only, no RGB or depth",
+            path=getattr(bundle, "path", None),
+            hint="pass --data ROOT, the dataset folder the bundle was built from.",
+        )
     return U6DError(
-        "the images are not available" + (f" ({detail})" if detail else "")
-        + ": a bundle carries poses and cameras only, no RGB or depth",
+        f"cannot draw from --data {root}" + (f": {detail}" if detail else ""),
         path=getattr(bundle, "path", None),
-        hint="pass --data ROOT, the dataset folder the bundle was built from.",
+        hint="check that it is the dataset folder the bundle was built from (the same "
+             "split and camera), or choose images that are on disk (--images).",
     )
 
 
@@ -86,15 +98,22 @@ def open_images(bundle, root=None, scenes: Sequence[int] | None = None):
         raise no_images_error(bundle)
     where = root if root is not None else bundle.manifest.get("source_root")
     if not Path(where).is_dir():
-        raise no_images_error(bundle, f"{where} is not a folder")
+        raise no_images_error(bundle, f"{where} is not a folder", root)
     kw = {} if scenes is None else {"scenes": sorted({int(s) for s in scenes})}
     try:
         return dataset_for_bundle(bundle, root, **kw)
     except U6DError as e:
-        raise no_images_error(bundle, e.message) from None
+        detail = e.message + (f" ({e.path})" if e.path is not None else "")
+        raise no_images_error(bundle, detail, root) from None
 
 
-def frame_image(frame, bundle=None) -> np.ndarray:
+def image_on_disk(frame) -> bool:
+    """Whether the frame's colour or depth image file exists."""
+    return frame is not None and any(
+        p is not None and Path(p).is_file() for p in (frame.rgb_path, frame.depth_path))
+
+
+def frame_image(frame, bundle=None, root=None) -> np.ndarray:
     """The frame's RGB, else its depth shaded grey; a clear error if neither exists."""
     from u6d_bench.datasets.images import read_depth_m, read_rgb
 
@@ -104,7 +123,7 @@ def frame_image(frame, bundle=None) -> np.ndarray:
         return draw.shade_depth(read_depth_m(frame))
     missing = frame.rgb_path or frame.depth_path
     raise no_images_error(bundle, f"no colour or depth image {missing} for scene "
-                          f"{frame.scene_id} image {frame.im_id}")
+                          f"{frame.scene_id} image {frame.im_id}", root)
 
 
 class MeshCache:
@@ -179,6 +198,7 @@ class _Context:
     show_gt: bool
     symmetric: bool
     results_line: np.ndarray  # the result file's own line numbers, for the tables
+    root: object = None  # the --data folder, if one was given (for the errors)
 
 
 def _fmt_mm(v) -> str:
@@ -191,8 +211,9 @@ def _picture(ctx: _Context, scene: int, im: int, est_rows: np.ndarray, gt_rows: 
     b, res, err = ctx.bundle, ctx.results, ctx.errors
     frame = ctx.frames.get((scene, im))
     if frame is None:
-        raise no_images_error(b, f"the dataset has no image scene {scene} image {im}")
-    image = frame_image(frame, b)
+        raise no_images_error(b, f"the dataset has no image scene {scene} image {im}",
+                              ctx.root)
+    image = frame_image(frame, b, ctx.root)
     K, W, H = frame.K, image.shape[1], image.shape[0]
     est = draw.render_poses([ctx.meshes(o) for o in res.obj_id[est_rows]], res.R[est_rows],
                             res.t_m[est_rows], K, W, H)
@@ -332,21 +353,42 @@ def make_gallery(
         est = np.flatnonzero((results.scene_id == s) & (results.im_id == i))
         gts = np.flatnonzero((gsc == s) & (gim == i))
         jobs.append((s, i, est, gts, False, f"scene {s} image {i}"))
-    if worst:
-        lines = err[f"{key}_line"].to_numpy()
-        for rank, g in enumerate(worst_instances(err, f"{key}_m", worst).tolist()):
-            s, i = int(gsc[g]), int(gim[g])
-            e = np.array([lines[g] - 1])
-            jobs.append((s, i, e, np.array([g]), True,
-                         f"#{rank + 1} worst {mname}: {err['obj_name'].iloc[g]}, scene {s} "
-                         f"image {i}"))
-    if not jobs:
+    ranked = worst_instances(err, f"{key}_m", len(err)) if worst else np.zeros(0, int)
+    if not jobs and not len(ranked):
         raise U6DError("nothing to draw (no matched instance or image selected)",
                        hint="check the results cover the split, or pass --images.")
-    ds = open_images(bundle, data_root, scenes=sorted({j[0] for j in jobs}))
+    scenes = {j[0] for j in jobs} | {int(gsc[g]) for g in ranked.tolist()}
+    ds = open_images(bundle, data_root, scenes=sorted(scenes))
     frames = {(f.scene_id, f.im_id): f for f in ds.frames()}
+    skipped: list[tuple[int, int, object]] = []
+    if worst:
+        # The worst instances among those whose image is on disk (a partial copy of a
+        # dataset is common): the others are passed over and counted.
+        lines = err[f"{key}_line"].to_numpy()
+        rank = 0
+        for g in ranked.tolist():
+            s, i = int(gsc[g]), int(gim[g])
+            frame = frames.get((s, i))
+            if not image_on_disk(frame):
+                skipped.append((s, i, None if frame is None else (
+                    frame.rgb_path or frame.depth_path)))
+                continue
+            rank += 1
+            jobs.append((s, i, np.array([lines[g] - 1]), np.array([g]), True,
+                         f"#{rank} worst {mname}: {err['obj_name'].iloc[g]}, scene {s} "
+                         f"image {i}"))
+            if rank == worst:
+                break
+        if rank == 0:
+            s, i, missing = skipped[0]
+            what = (f"e.g. {missing}" if missing is not None
+                    else f"e.g. scene {s} image {i} is not in it")
+            raise no_images_error(
+                bundle, f"none of the {len(skipped)} matched instances has its image on "
+                f"disk ({what})", data_root if data_root is not None else
+                bundle.manifest.get("source_root"))
     ctx = _Context(bundle, table, err, cols, mname, MeshCache(ds.objects()), frames, show_gt,
-                   symmetric, line)
+                   symmetric, line, data_root)
     out = Path(out_dir)
     make_dir(out, hint="choose another -o.")
     panels = []
@@ -361,7 +403,7 @@ def make_gallery(
     index = out / "index.html"
     index.write_text(gallery_html(panels, columns, bundle, metric=mname, show_gt=show_gt,
                                   symmetric=symmetric), encoding="utf-8")
-    return Gallery(index=index, panels=panels, columns=columns)
+    return Gallery(index=index, panels=panels, columns=columns, skipped=skipped)
 
 
 _CSS = """body{font-family:sans-serif;margin:1em;background:#fafafa;color:#222}
