@@ -207,7 +207,7 @@ def draw_labels(image: np.ndarray, labels: Sequence[tuple[tuple[int, int], str]]
     font = _font(size)
     W, H = im.size
     boxes = [dr.textbbox((0, 0), text, font=font) for _, text in labels]
-    sizes = [(b[2] - b[0] + 6, b[3] - b[1] + 6) for b in boxes]
+    sizes = [(int(b[2] - b[0]) + 6, int(b[3] - b[1]) + 6) for b in boxes]
     spots = place_labels([xy for xy, _ in labels], sizes, W, H)
     for (x, y), (w, h), box, (_, text) in zip(spots, sizes, boxes, labels):
         dr.rectangle([x, y, x + w, y + h], fill=(0, 0, 0))
