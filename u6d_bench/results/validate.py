@@ -605,6 +605,10 @@ def validate_file(path: str | Path, *, bundle=None, bop: bool = False,
             if bop and parsed.toolkit_rows is not None:
                 report.bop_table = table_of(parsed, np.flatnonzero(parsed.toolkit_rows),
                                             project=False)
+            from u6d_bench.results.conventions import pose_convention_problems
+
+            # transposed rotations, inverted poses: warnings, the rows stay as written
+            problems += pose_convention_problems(report.table, bundle)
     report.fatal = fatal
     problems.sort(key=lambda q: q.line)
     report.errors = [q for q in problems if q.severity == ERROR]
