@@ -86,6 +86,14 @@ def _canonical_command(kind, root, opts: dict) -> str:
     "Default: on for BOP trees that have depth images.",
 )
 @click.option(
+    "--with-masks/--no-masks",
+    "with_masks",
+    default=None,
+    help="Store the 2D ground truth of u6d-eval --coco (visible masks as RLE, modal and "
+    "amodal boxes). Default: on for BOP trees that have mask_visib/ (or "
+    "scene_gt_coco.json); without it 2D scoring is unavailable.",
+)
+@click.option(
     "--register",
     "do_register",
     is_flag=True,
@@ -109,6 +117,7 @@ def build(
     models,
     no_xml_check,
     with_depth,
+    with_masks,
     do_register,
 ):
     """Build a benchmark bundle from a dataset tree.
@@ -156,6 +165,8 @@ def build(
             "--no-xml-check": no_xml_check,
             "--with-depth": with_depth is True,
             "--no-depth": with_depth is False,
+            "--with-masks": with_masks is True,
+            "--no-masks": with_masks is False,
         },
     )
     bundle = build_bundle(
@@ -169,6 +180,7 @@ def build(
         command=command,
         name=name,
         with_depth=with_depth,
+        with_masks=with_masks,
     )
     c = bundle.manifest["counts"]
     click.echo(
@@ -176,6 +188,10 @@ def build(
         f"{c['images']} images, {c['gt_instances']} GT instances, {c['objects']} objects; "
         f"sha256 {bundle.sha256[:16]}"
     )
+    coco_gt = str(bundle.manifest.get("coco_gt") or "")
+    if coco_gt.startswith("not stored"):
+        click.echo(f"note: 2D ground truth {coco_gt}; 2D scoring (u6d-eval --coco) is "
+                   "unavailable with this bundle", err=True)
     n_dis = bundle.manifest.get("annotation_disagreements")
     if n_dis:
         click.echo(

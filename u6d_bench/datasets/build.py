@@ -403,6 +403,7 @@ def build_bundle(
     command: str | None = None,
     name: str | None = None,
     with_depth: bool | None = None,
+    with_masks: bool | None = None,
 ) -> Bundle:
     """Build ``dataset``'s split into a bundle file and return it loaded.
 
@@ -432,6 +433,11 @@ def build_bundle(
         Also store what VSD needs (depth of the images with GT, their scale and K, the
         meshes; :mod:`u6d_bench.datasets.depth_store`). Default: for BOP-layout trees
         whose images have depth.
+    with_masks : bool, optional
+        Store the 2D ground truth of ``u6d-eval --coco`` (visible masks, boxes;
+        :mod:`u6d_bench.datasets.masks`). Default: where the tree has them (BOP trees with
+        ``mask_visib/`` or ``scene_gt_coco.json``); elsewhere the bundle says that 2D
+        scoring is unavailable. ``True`` makes their absence an error.
 
     Returns
     -------
@@ -498,6 +504,14 @@ def build_bundle(
             manifest["bop_tables"] = f"not stored: {e.message}"
             warnings.warn(f"the bundle will not support --bop19/--bop24: {e}", U6DWarning,
                           stacklevel=2)
+    if with_masks is not False:
+        from u6d_bench.datasets.masks import coco_gt_or_reason
+
+        coco, manifest["coco_gt"] = coco_gt_or_reason(dataset, bop, required=bool(with_masks))
+        if coco:
+            extra = {**(extra or {}), **coco}
+    else:
+        manifest["coco_gt"] = "not stored: built with --no-masks"
     path = write_bundle(out_path, objects=objects, gt=gt, images=images, manifest=manifest,
                         bop=bop, extra_members=extra)
     return load_bundle(path)

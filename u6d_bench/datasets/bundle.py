@@ -33,6 +33,9 @@ permissions, so that building the same split twice gives identical bytes:
 
 Format 1 bundles (no ``bop/`` members) still load; the BOP modes refuse them with the
 command that rebuilds them.
+``coco/...`` (BOP trees with masks; ``u6d-bench build --no-masks`` leaves it out)
+    the 2D ground truth of ``u6d-eval --coco`` (:mod:`u6d_bench.datasets.masks`): visible
+    masks as COCO counts, modal and amodal boxes, ignore flags; read lazily.
 ``vsd/...`` (optional, ``u6d-bench build --with-depth``)
     depth images and meshes for VSD (:mod:`u6d_bench.datasets.depth_store`); the depth
     images are read and checksum-verified lazily, when VSD asks for them.
@@ -402,8 +405,9 @@ def _read_member(zf: zipfile.ZipFile, name: str, path: Path) -> bytes:
         ) from None
 
 
-#: Members read (and verified) only when used: the depth images VSD needs.
-_LAZY_PREFIX = "vsd/depth/"
+#: Members read (and verified) only when used: the depth images VSD needs, the 2D ground
+#: truth ``u6d-eval --coco`` needs (:mod:`u6d_bench.datasets.masks`).
+_LAZY_PREFIX = ("vsd/depth/", "coco/")
 
 
 def _verify(zf: zipfile.ZipFile, path: Path, *, lazy: bool = False
