@@ -61,6 +61,10 @@ def get_split_params(datasets_path, dataset_name, split, split_type=None):
         "scene_camera_tpath": join(sp, "{{scene_id:06d}}", "scene_camera.json"),
         "scene_gt_tpath": join(sp, "{{scene_id:06d}}", "scene_gt.json"),
         "scene_gt_info_tpath": join(sp, "{{scene_id:06d}}", "scene_gt_info.json"),
+        "scene_gt_coco_tpath": join(sp, "{{scene_id:06d}}", "scene_gt_coco.json"),
+        "mask_tpath": join(sp, "{{scene_id:06d}}", "mask", "{{im_id:06d}}_{{gt_id:06d}}.png"),
+        "mask_visib_tpath": join(sp, "{{scene_id:06d}}", "mask_visib",
+                                 "{{im_id:06d}}_{{gt_id:06d}}.png"),
     }}
 '''
 

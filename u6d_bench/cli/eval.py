@@ -73,12 +73,20 @@ def _stem(path: Path) -> str:
               help="Bootstrap resamples for --ci.")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seed of the bootstrap resamples (--ci).")
+@click.option("--coco", "coco_task", type=click.Choice(["segm", "bbox"]),
+              help="Score BOP's COCO result JSON (2D segmentation or detection) as the "
+                   "toolkit's eval_bop22_coco.py (AP, AP50, ..., AR_large, per-object AP; "
+                   "needs pycocotools and a bundle with masks).")
+@click.option("--bbox-type", type=click.Choice(["amodal", "modal"]), default="amodal",
+              show_default=True, help="--coco bbox: GT boxes of the full (amodal) or the "
+                                      "visible (modal) mask, as the toolkit's --bbox_type.")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
 @click.option("--json", "as_json", is_flag=True, help="Print scores.json to stdout.")
 @friendly_errors
 def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kind, factor,
          bop19, data_root, no_vsd, bop24, continuous_steps, out_dir, skip_invalid_rows,
-         no_plots, label_opts, units_ok, ci, ci_resamples, seed, quiet, as_json):
+         no_plots, label_opts, units_ok, ci, ci_resamples, seed, coco_task, bbox_type, quiet,
+         as_json):
     """Score BOP19 result files (scene_id,im_id,obj_id,score,R,t,time; t in mm).
 
     Each file is validated first; a file with errors is refused (listing them) unless
@@ -96,6 +104,7 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
       u6d-eval a.csv b.csv --bundle novel.u6d --auc absolute --max-threshold 0.1
       u6d-eval results.csv.gz --split novel --bop19 --metrics ADD-S,IADD,MSSD,MSPD
       u6d-eval a.csv b.csv --split novel --ci --label ours --label baseline
+      u6d-eval masks_lmo-test.json --bundle lmo-test.u6d --coco segm
     """
     from u6d_bench.cli.validate import load_split
     from u6d_bench.errors import U6DError
@@ -118,6 +127,12 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
         metric_key(m)  # unknown names fail before any work
     b = load_split(split, bundle)
     paths = [Path(p) for p in results]
+    if coco_task:
+        from u6d_bench.cli._eval_coco import run_coco
+
+        return run_coco(paths, b, coco_task, bbox_type=bbox_type, out_dir=out_dir,
+                        skip_invalid=skip_invalid_rows, ci=ci, n_resamples=ci_resamples,
+                        seed=seed, quiet=quiet, as_json=as_json)
     if label_opts and len(label_opts) != len(paths):
         raise U6DError(f"{len(label_opts)} --label for {len(paths)} result files",
                        hint="give one --label per file, in the files' order, or none.")

@@ -235,55 +235,58 @@ def _coco_doc(path: Path) -> dict:
 
 
 def _from_coco_files(sdir: Path, s: int, i: int, cols, chunks, sizes) -> None:
-    """Append image ``i``'s annotations from a shipped scene_gt_coco(.modal).json."""
+    """Append image ``i``'s annotations from a shipped scene_gt_coco.json (the amodal
+    ones) and, where shipped, scene_gt_coco_modal.json (the modal ones, which may hold
+    instances the amodal file leaves out): each file's annotations are rows of their own
+    box kind. Without a modal file, the modal boxes are those of the visible masks."""
     cache = _from_coco_files.__dict__.setdefault("cache", {})
     path = sdir / "scene_gt_coco.json"
     if path not in cache:
         cache.clear()
-        doc = _coco_doc(path)
         modal_p = sdir / "scene_gt_coco_modal.json"
-        modal = _coco_doc(modal_p)["annotations"] if modal_p.is_file() else None
-        cache[path] = (doc, modal)
+        cache[path] = (_coco_doc(path), _coco_doc(modal_p) if modal_p.is_file() else None)
     doc, modal = cache[path]
     img = next((x for x in doc.get("images", []) if x.get("id") == i), None)
     if img is not None:
         sizes[(s, i)] = (int(img["height"]), int(img["width"]))
-    mods = [a for a in modal if a.get("image_id") == i] if modal is not None else None
-    anns = [a for a in doc["annotations"] if a.get("image_id") == i]
-    for n, a in enumerate(anns):
-        try:
-            seg = a["segmentation"]
-            h, w = (int(v) for v in seg["size"])
-            if isinstance(seg["counts"], str):
-                c, _, bad = decode_strings([seg["counts"].encode("ascii")])
-                if bad[0]:
-                    raise ValueError("malformed compressed RLE")
-            else:
-                c = np.asarray(seg["counts"], np.int64)
-            if c.sum() != h * w or (c < 0).any():
-                raise ValueError("RLE does not cover the image")
-            vis = np.zeros(h * w, bool)
-            edges = np.cumsum(c)
-            for a0, a1 in zip(edges[0::2], edges[1::2]):
-                vis[a0:a1] = True
-            vis = vis.reshape((h, w), order="F")
-            box_modal = (list(map(int, mods[n]["bbox"])) if mods is not None and n < len(mods)
-                         else bbox_of_mask(vis))
-            cols["scene_id"].append(s)
-            cols["im_id"].append(i)
-            cols["obj_id"].append(int(a["category_id"]))
-            cols["gt_id"].append(-1)
-            cols["area"].append(int(a["area"]))
-            cols["bbox_modal"].append(box_modal)
-            cols["bbox_amodal"].append([int(v) for v in a["bbox"]])
-            cols["ignore"].append(bool(a.get("ignore", False)))
-            cols["modal"].append(True)
-            cols["amodal"].append(True)
-            chunks.append(c)
-            sizes.setdefault((s, i), (h, w))
-        except (KeyError, TypeError, ValueError, UnicodeEncodeError) as e:
-            raise U6DError(f"image {i}, annotation {n}: malformed ({e})", path=path,
-                           hint="re-extract the dataset's scene_gt_coco.json.") from None
+    files = [(path, doc, "amodal" if modal is not None else "both")]
+    if modal is not None:
+        files.append((sdir / "scene_gt_coco_modal.json", modal, "modal"))
+    for where, d, kind in files:
+        anns = [a for a in d["annotations"] if a.get("image_id") == i]
+        for n, a in enumerate(anns):
+            try:
+                seg = a["segmentation"]
+                h, w = (int(v) for v in seg["size"])
+                if isinstance(seg["counts"], str):
+                    c, _, bad = decode_strings([seg["counts"].encode("ascii")])
+                    if bad[0]:
+                        raise ValueError("malformed compressed RLE")
+                else:
+                    c = np.asarray(seg["counts"], np.int64)
+                if c.sum() != h * w or (c < 0).any():
+                    raise ValueError("RLE does not cover the image")
+                edges = np.cumsum(c)
+                vis = np.zeros(h * w, bool)
+                for a0, a1 in zip(edges[0::2], edges[1::2]):
+                    vis[a0:a1] = True
+                vis = vis.reshape((h, w), order="F")
+                box = [int(v) for v in a["bbox"]]
+                cols["scene_id"].append(s)
+                cols["im_id"].append(i)
+                cols["obj_id"].append(int(a["category_id"]))
+                cols["gt_id"].append(-1)
+                cols["area"].append(int(a["area"]))
+                cols["bbox_modal"].append(box if kind == "modal" else bbox_of_mask(vis))
+                cols["bbox_amodal"].append(box if kind != "modal" else [-1, -1, -1, -1])
+                cols["ignore"].append(bool(a.get("ignore", False)))
+                cols["modal"].append(kind != "amodal")
+                cols["amodal"].append(kind != "modal")
+                chunks.append(c)
+                sizes.setdefault((s, i), (h, w))
+            except (KeyError, TypeError, ValueError, UnicodeEncodeError) as e:
+                raise U6DError(f"image {i}, annotation {n}: malformed ({e})", path=where,
+                               hint="re-extract the dataset's scene_gt_coco files.") from None
 
 
 # ---------------------------------------------------------------------- bundle members
