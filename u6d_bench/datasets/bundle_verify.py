@@ -59,8 +59,9 @@ def _read_member(zf: zipfile.ZipFile, name: str, path: Path) -> bytes:
         ) from None
 
 
-#: Members read (and verified) only when used: the depth images VSD needs.
-_LAZY_PREFIX = "vsd/depth/"
+#: Members read (and verified) only when used: the depth images VSD needs, the 2D ground
+#: truth ``u6d-eval --coco`` needs (:mod:`u6d_bench.datasets.masks`).
+_LAZY_PREFIX = ("vsd/depth/", "coco/")
 
 
 def _verify(zf: zipfile.ZipFile, path: Path, *, lazy: bool = False
