@@ -98,7 +98,7 @@ def test_m4_gzip_bomb_refused_before_the_csv_limit_is_on_disk(bounded, monkeypat
 
     def watched(self, data):  # the spool's size whenever the next chunk is inflated
         for out in feed(self, data):
-            on_disk[0] = max(on_disk[0], sum(f.stat().st_size for f in st.tmp_dir.iterdir()))
+            on_disk[0] = max(on_disk[0], sum(f.stat().st_size for f in st.tmp_dir.glob("*.csv")))
             yield out
 
     monkeypatch.setattr(scoring.Gunzip, "feed", watched)
@@ -113,7 +113,8 @@ def test_m4_gzip_bomb_refused_before_the_csv_limit_is_on_disk(bounded, monkeypat
     assert "gzip bomb" in r.json()["detail"]
     bound = st.max_gzip_ratio * len(bomb) + scoring.GZIP_SLACK_BYTES + (2 << 20)
     assert 0 < on_disk[0] <= bound < st.max_csv_bytes / 4, (on_disk[0], bound)
-    assert not list(st.tmp_dir.iterdir())  # and nothing is left there
+    assert not list(st.tmp_dir.glob("*.csv"))  # and no spool is left there (the process's
+    # lock file, storage.spool, stays)
 
 
 def test_m4_ordinary_gzip_uploads_pass(bounded, bundle, tmp_path):

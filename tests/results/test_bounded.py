@@ -43,7 +43,11 @@ def _peak(fn) -> tuple[object, int]:
         tracemalloc.stop()
 
 
-def test_h4_problems_are_capped_and_memory_does_not_grow_per_bad_line(tmp_path):
+def test_h4_problems_are_capped_and_memory_does_not_grow_per_bad_line(tmp_path, monkeypatch):
+    # both sizes span several chunks, so the difference is per line, not per chunk; a
+    # first call imports what validation imports lazily (not counted in either peak)
+    monkeypatch.setattr(parse, "CHUNK_LINES", 4096)
+    validate_file(_one_token_lines(tmp_path / "warm.csv.gz", 1000), max_problems=100)
     small, big = 20_000, 100_000
     peaks = {}
     for n in (small, big):
