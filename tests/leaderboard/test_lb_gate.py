@@ -179,6 +179,39 @@ def test_every_body_route_has_a_body_limit_with_valid_credentials(gated):
     assert not failures, "\n".join(failures)
 
 
+def test_a_route_added_later_is_walked_and_gated(gated):
+    """A route nobody listed (a future one, added after the app is built) is found by
+    the walk of ``app.routes`` and gated like the others: 401 before any byte of its
+    body without credentials, 413 at the small limit with them."""
+    from starlette.responses import JSONResponse
+
+    from u6d_bench.leaderboard import app as app_module
+    from u6d_bench.leaderboard.storage import make_engine
+
+    engine = make_engine(gated["settings"].database_url)
+    app = app_module.create_app(gated["settings"], engine=engine)
+
+    async def future(request):  # reads its whole body, as a careless new route would
+        return JSONResponse({"n": len(await request.body())})
+
+    app.router.add_route("/api/v1/zz-future/{x}", future, methods=["POST", "PUT"])
+    try:
+        routes = _body_routes(app)
+        assert {("POST", "/api/v1/zz-future/{x}"), ("PUT", "/api/v1/zz-future/{x}")} <= set(
+            routes)
+        valid = [(b"authorization", f"Bearer {gated['token']}".encode())]
+        for method in ("POST", "PUT"):
+            for what, headers in JUNK.items():
+                status, pulled = _call(app, method, "/api/v1/zz-future/1", headers,
+                                       4 << 20, announce=False)
+                assert (status, pulled) == (401, 0), (method, what, status, pulled)
+            status, pulled = _call(app, method, "/api/v1/zz-future/1", valid, 4 << 20,
+                                   announce=False)
+            assert status == 413 and pulled <= SMALL + CHUNK, (method, status, pulled)
+    finally:
+        engine.dispose()
+
+
 def test_small_bodies_still_work_through_the_gate(gated):
     """The gate lets through what it should: PATCH and DELETE with a token."""
     from fastapi.testclient import TestClient
