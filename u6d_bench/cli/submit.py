@@ -1,7 +1,13 @@
 """`u6d-submit`: send a result file to a leaderboard and wait for its scores.
 
-    u6d-submit results.csv --split novel --server https://lb.example.org --token u6d_... \\
+    export U6D_TOKEN=u6d_...        # or --token-file ~/.u6d-token (chmod 600)
+    u6d-submit results.csv --split novel --server https://lb.example.org \\
         --method "My method" [--description TEXT] [--link URL] [--private]
+
+The token is read from ``U6D_TOKEN`` or from a file (``--token-file`` or
+``U6D_TOKEN_FILE``). ``--token TOKEN`` works too, with a warning: a command line is
+visible to every user of the machine (``ps``, ``/proc/PID/cmdline``) and lands in the
+shell's history.
 
 It validates the file locally first (against the split's bundle when one is registered
 here, else the format checks only), uploads it (gzipped on the fly when it is a plain
@@ -43,6 +49,43 @@ def _gzipped(path: Path) -> bytes:
     return gzip.compress(data, compresslevel=6, mtime=0)
 
 
+def _token(ctx, token: str | None, token_file: Path | None) -> str:
+    """The API token, from ``--token``/``U6D_TOKEN`` or the token file; warns when it came
+    on the command line (where other users of the machine see it) or from a file that
+    others may read."""
+    from click.core import ParameterSource
+
+    on_line = ctx.get_parameter_source("token") == ParameterSource.COMMANDLINE
+    file_on_line = ctx.get_parameter_source("token_file") == ParameterSource.COMMANDLINE
+    if token is not None and on_line and token_file is not None and file_on_line:
+        raise click.UsageError("give the token once: --token or --token-file, not both")
+    if token is not None and not on_line and token_file is not None and file_on_line:
+        token = None  # a --token-file on the command line wins over U6D_TOKEN
+    if token is not None and on_line:
+        click.echo("warning: --token on the command line is visible to every user of this "
+                   "machine (ps, /proc/PID/cmdline) and stays in your shell history; set "
+                   "U6D_TOKEN or use --token-file PATH (chmod 600) instead", err=True)
+    if token is None and token_file is not None:
+        try:
+            text = token_file.read_text(encoding="utf-8")
+            mode = token_file.stat().st_mode
+        except (OSError, UnicodeDecodeError) as e:
+            raise U6DError(f"cannot read the token file ({getattr(e, 'strerror', None) or e})",
+                           path=token_file, hint="give a file holding the team's token "
+                           "(u6d_...) on its first line") from None
+        token = (text.strip().splitlines() or [""])[0].strip()
+        if not token:
+            raise U6DError("the token file is empty", path=token_file,
+                           hint="write the team's token (u6d_...) on its first line")
+        if mode & 0o077:
+            click.echo(f"warning: the token file {token_file} is open to other users "
+                       f"(mode {mode & 0o777:o}): chmod 600 {token_file}", err=True)
+    if not token:
+        raise click.UsageError("no token: set U6D_TOKEN, or pass --token-file PATH (a file "
+                               "holding the token), or --token (visible in ps)")
+    return token
+
+
 class _Progress(io.RawIOBase):
     """A readable file that reports how much of it was read (for the upload bar)."""
 
@@ -66,8 +109,14 @@ class _Progress(io.RawIOBase):
 @click.option("--split", required=True, help="Split name on the server, e.g. novel.")
 @click.option("--server", envvar="U6D_SERVER", required=True, metavar="URL",
               help="Leaderboard base URL (env U6D_SERVER).")
-@click.option("--token", envvar="U6D_TOKEN", required=True,
-              help="Your team's API token (env U6D_TOKEN).")
+@click.option("--token", envvar="U6D_TOKEN", default=None,
+              help="Your team's API token. Prefer the env U6D_TOKEN or --token-file: a "
+              "token on the command line shows in the process list (ps) to every user of "
+              "the machine and in the shell history (a warning says so).")
+@click.option("--token-file", envvar="U6D_TOKEN_FILE", default=None, metavar="PATH",
+              type=click.Path(dir_okay=False, path_type=Path),
+              help="Read the token from this file (its first line; env U6D_TOKEN_FILE); "
+              "keep it readable by you only (chmod 600).")
 @click.option("--method", required=True, help="Method name shown on the leaderboard.")
 @click.option("--description", default="", help="One paragraph about the method.")
 @click.option("--link", default="", help="Paper or code URL (http/https).")
@@ -81,9 +130,14 @@ class _Progress(io.RawIOBase):
               help="Seconds to wait for scoring.")
 @click.option("--poll", default=2.0, show_default=True, type=float, hidden=True)
 @friendly_errors
-def main(results, split, server, token, method, description, link, private, bundle_path,
-         no_validate, no_wait, timeout, poll):
-    """Validate RESULTS, upload it to the leaderboard, wait for the scores."""
+def main(results, split, server, token, token_file, method, description, link, private,
+         bundle_path, no_validate, no_wait, timeout, poll):
+    """Validate RESULTS, upload it to the leaderboard, wait for the scores.
+
+    The token: env U6D_TOKEN, or --token-file PATH (env U6D_TOKEN_FILE); --token on the
+    command line is visible to other users of the machine (ps).
+    """
+    token = _token(click.get_current_context(), token, token_file)
     try:
         import httpx
     except ImportError:
