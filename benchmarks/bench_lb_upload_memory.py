@@ -23,6 +23,7 @@ import gzip
 import json
 import os
 import resource
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -114,14 +115,14 @@ def child(upload: str, bundle_path: str) -> None:
                                       max_ratio=st.max_gzip_ratio,
                                       deadline=time.monotonic() + st.upload_timeout_s)
         except scoring.UploadTooLarge as e:
+            shutil.rmtree(tmp)
             print(json.dumps({"refused": str(e), "peak_mb": 0}))
             return
     v = scoring.validate_upload(up.path, bundle,
                                 deadline=time.monotonic() + st.validation_timeout_s)
     wall = time.perf_counter() - t0
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-    up.path.unlink()
-    tmp.rmdir()
+    shutil.rmtree(tmp)  # the spool and this process's owner file (storage.spool)
     print(json.dumps({"csv_bytes": up.size_bytes, "peak_mb": (peak - before) / 1e6,
                       "wall_s": wall, "ok": v.ok, "errors_kept": len(v.errors),
                       "n_errors": v.n_errors, "rows": v.n_rows,

@@ -637,10 +637,12 @@ def parse_file(path: str | Path, *, bop: bool = False, max_problems: int | None 
     text = decode(path, raw, problems)
     if text is None:
         return Parsed(problems=problems, fatal=True)
+    kept = raw if bop else b""  # only the BOP modes read the bytes again: not held
+    del raw  # while parsing (a copy of the file's size)
     parsed = parse_text(text, bop=bop, max_problems=max_problems, deadline=deadline)
     parsed.problems[:0] = problems
     if bop:
         from u6d_bench.results.toolkit_rules import toolkit_rejections
 
-        parsed.problems += toolkit_rejections(raw, text, parsed)
+        parsed.problems += toolkit_rejections(kept, text, parsed)
     return parsed

@@ -65,15 +65,26 @@ def _key_codes(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return code_a, code_b
 
 
-def _duplicates(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rows of ``x`` (n, k) float equal to an earlier row: (dup mask, index of the first)."""
-    n = len(x)
-    bits = np.ascontiguousarray(x + 0.0).view(np.uint64)  # + 0.0: -0.0 == 0.0
+def _duplicates(blocks, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Rows equal to an earlier row: (dup mask, index of the first), both over ``rows``.
+
+    ``blocks``: an (n, k) array or a list of arrays (n, k_i) side by side (ids, R, t),
+    read at ``rows`` (default all). They are hashed one column at a time, so no (m, k)
+    copy of the rows is made (a 10^7-row file: 1.2 GB saved); equal hashes are
+    confirmed exactly.
+    """
+    if isinstance(blocks, np.ndarray):
+        blocks = [blocks]
+    blocks = [b.reshape(len(b), -1) for b in blocks]
+    take = np.arange(len(blocks[0])) if rows is None else np.asarray(rows)
+    n = len(take)
     h = np.zeros(n, dtype=np.uint64)
     with np.errstate(over="ignore"):
-        for j in range(x.shape[1]):
-            h = (h ^ bits[:, j]) * np.uint64(0x100000001B3)
-            h ^= h >> np.uint64(29)
+        for b in blocks:
+            for j in range(b.shape[1]):
+                col = b[take, j].astype(np.float64) + 0.0  # + 0.0: -0.0 == 0.0
+                h = (h ^ col.view(np.uint64)) * np.uint64(0x100000001B3)
+                h ^= h >> np.uint64(29)
     order = np.argsort(h, kind="stable")
     hs = h[order]
     same = np.flatnonzero(hs[1:] == hs[:-1]) + 1  # candidates, confirmed exactly below
@@ -84,7 +95,8 @@ def _duplicates(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     run_start = np.maximum.accumulate(np.where(np.r_[True, hs[1:] != hs[:-1]], np.arange(n), 0))
     for pos in same:
         i, j = order[run_start[pos]], order[pos]
-        if np.array_equal(x[i], x[j]):
+        if all(np.array_equal(b[take[i]].astype(np.float64), b[take[j]].astype(np.float64))
+               for b in blocks):
             dup[j] = True
             first[j] = i
     return dup, first
@@ -171,7 +183,7 @@ def check_rows(parsed: Parsed, bundle=None, *, bop: bool = False
     _rows(p, ~finR, line, "R", v["R"], "R contains NaN or inf",
           "write a finite rotation for every row; drop rows without an estimate.",
           "not_finite")
-    Rz = np.where(finR[:, None, None], R, 0.0)
+    Rz = R if finR.all() else np.where(finR[:, None, None], R, 0.0)  # no copy if finite
     with np.errstate(invalid="ignore", over="ignore"):
         err, det = rotation_checks(Rz)
     refused, warned = read_rotation_rule(err, det)
@@ -209,8 +221,7 @@ def check_rows(parsed: Parsed, bundle=None, *, bop: bool = False
     keys = np.stack([ids["scene_id"], ids["im_id"], ids["obj_id"]], axis=1)
     vi = np.flatnonzero(valid)
     if len(vi):
-        pose = np.concatenate([keys[vi].astype(np.float64), R[vi].reshape(-1, 9), t[vi]], 1)
-        dup, first = _duplicates(pose)
+        dup, first = _duplicates([keys, R.reshape(n, 9), t], vi)
         if dup.any():
             dmask = np.zeros(n, dtype=bool)
             dmask[vi[dup]] = True
@@ -639,6 +650,7 @@ def validate_file(path: str | Path, *, bundle=None, bop: bool = False,
             if bop and parsed.toolkit_rows is not None:
                 report.bop_table = table_of(parsed, np.flatnonzero(parsed.toolkit_rows),
                                             project=False)
+            parsed.values.clear()  # the tables hold the rows: the file's numbers go
             from u6d_bench.results.conventions import pose_convention_problems
 
             # transposed rotations, inverted poses: warnings, the rows stay as written
