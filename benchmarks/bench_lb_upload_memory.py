@@ -5,15 +5,18 @@ Each case runs in a fresh process and does what the server does with an upload's
 ``scoring.validate_upload`` against a split's bundle (the first 100 findings of each
 severity kept, the validation deadline of the default settings). It prints the peak RSS
 above the process's RSS before the work (``ru_maxrss`` minus the RSS then), and for the
-well-formed file the bytes of RSS per CSV byte, from which the worst case within the
-default limits (a 1,000 MB CSV: 5 x the 200 MB upload limit) is extrapolated.
+well-formed files the bytes of RSS per CSV byte between two sizes (the slope), from
+which the worst case within the default limits (a 1,000 MB CSV: 5 x the 200 MB upload
+limit) is extrapolated.
 
-    python benchmarks/bench_lb_upload_memory.py [--csv-mb 100] [--bad-lines 8000000]
-                                                [--header-columns 2000000]
+    python benchmarks/bench_lb_upload_memory.py [--csv-mb 50 150] [--bad-lines 8000000]
+                                                [--header-columns 2000000] [--slow-mb 200]
 
 Cases: ``rows`` (well-formed rows, --csv-mb of CSV, gzipped), ``h4`` (a header and
 --bad-lines lines of one token each, gzipped: the issue's 15 KB file held 5.9 GB),
-``m3`` (a header of --header-columns columns).
+``m3`` (a header of --header-columns columns), ``slow`` (a plain CSV, --slow-mb of it, of
+lines ``1,1,1,1,1,1,1``: each a line-by-line check, too repetitive to be let through
+gzipped; validation stops at its deadline).
 """
 
 from __future__ import annotations
@@ -126,6 +129,7 @@ def child(upload: str, bundle_path: str) -> None:
     print(json.dumps({"csv_bytes": up.size_bytes, "peak_mb": (peak - before) / 1e6,
                       "wall_s": wall, "ok": v.ok, "errors_kept": len(v.errors),
                       "n_errors": v.n_errors, "rows": v.n_rows,
+                      "deadline": any("time limit" in e["message"] for e in v.errors),
                       "first": v.errors[0]["message"][:90] if v.errors else ""}))
 
 
@@ -139,9 +143,10 @@ def run_case(name: str, upload: Path, bundle: Path) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--csv-mb", type=float, default=100.0)
+    ap.add_argument("--csv-mb", type=float, nargs="+", default=[50.0, 150.0])
     ap.add_argument("--bad-lines", type=int, default=8_000_000)
     ap.add_argument("--header-columns", type=int, default=2_000_000)
+    ap.add_argument("--slow-mb", type=float, default=190.0)
     ap.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.child:
@@ -152,9 +157,10 @@ def main() -> None:
         d = Path(d)
         bundle = make_bundle(d / "bench.u6d")
         cases = []
-        if a.csv_mb > 0:
-            rows_csv_gz(d / "rows.csv.gz", a.csv_mb)
-            cases.append(("rows", d / "rows.csv.gz"))
+        for mb in a.csv_mb:
+            if mb > 0:
+                rows_csv_gz(d / f"rows-{mb:g}.csv.gz", mb)
+                cases.append(("rows", d / f"rows-{mb:g}.csv.gz"))
         if a.bad_lines > 0:
             (d / "h4.csv.gz").write_bytes(gzip.compress((HEADER + "1\n" * a.bad_lines)
                                                         .encode(), 9))
@@ -163,6 +169,11 @@ def main() -> None:
             wide = ",".join(f"c{i}" for i in range(a.header_columns)) + "\n"
             (d / "m3.csv.gz").write_bytes(gzip.compress(wide.encode(), 9))
             cases.append(("m3", d / "m3.csv.gz"))
+        if a.slow_mb > 0:
+            line = "1,1,1,1,1,1,1\n"
+            (d / "slow.csv").write_text(HEADER + line * int(a.slow_mb * 1e6 / len(line)))
+            cases.append(("slow", d / "slow.csv"))
+        rows_seen = []
         for name, f in cases:
             r = run_case(name, f, bundle)
             line = (f"{name:5s} upload {f.stat().st_size / 1e6:8.2f} MB  "
@@ -170,12 +181,20 @@ def main() -> None:
                     f"peak RSS +{r['peak_mb']:7.0f} MB  {r.get('wall_s', 0):6.1f} s  "
                     f"kept {r.get('errors_kept')} of {r.get('n_errors')} errors")
             print(line)
+            if r.get("deadline"):
+                print("      validation stopped at its deadline (said in the errors)")
             if r.get("first"):
                 print(f"      first: {r['first']}")
             if name == "rows" and r.get("csv_bytes"):
-                per = r["peak_mb"] * 1e6 / r["csv_bytes"]
-                print(f"      {per:.2f} bytes of RSS per CSV byte; a 1000 MB CSV (the "
-                      f"default limit): about {per * 1000:.0f} MB")
+                rows_seen.append((r["csv_bytes"] / 1e6, r["peak_mb"]))
+                print(f"      {r['peak_mb'] / rows_seen[-1][0]:.2f} bytes of RSS per CSV "
+                      "byte at this size")
+        if len(rows_seen) >= 2:
+            (c1, p1), (c2, p2) = rows_seen[0], rows_seen[-1]
+            slope = (p2 - p1) / (c2 - c1)
+            print(f"rows: {slope:.2f} bytes of RSS per CSV byte between {c1:.0f} and "
+                  f"{c2:.0f} MB; a 1000 MB CSV (the default limit): about "
+                  f"{p2 + slope * (1000 - c2):.0f} MB")
 
 
 if __name__ == "__main__":

@@ -96,6 +96,28 @@ def test_h4_validation_stops_at_its_deadline_and_says_so(tmp_path):
     assert stop and "stopped at line 2" in stop[0].message and "time limit" in stop[0].message
 
 
+def test_h4_a_stop_at_the_deadline_late_in_the_file_is_still_said(tmp_path, monkeypatch):
+    """The kept errors are the first 100 by line; the deadline's error (far down the
+    file) is kept as well, or the report would not say that the checks stopped. The
+    clock is faked: it passes the deadline after the 4th chunk."""
+    f = _one_token_lines(tmp_path / "h4.csv.gz", 2000)
+    monkeypatch.setattr(parse, "CHUNK_LINES", 300)
+    calls = [0]
+
+    def clock() -> float:
+        calls[0] += 1
+        return 0.0 if calls[0] <= 4 else 10.0
+
+    monkeypatch.setattr(parse.time, "monotonic", clock)
+    report = validate_file(f, max_problems=100, deadline=1.0)
+    assert report.fatal and len(report.errors) == 100
+    stop = report.errors[-1]
+    assert stop.kind == "deadline" and stop.line > 1000, stop
+    assert f"stopped at line {stop.line}" in stop.message
+    assert [p.line for p in report.errors[:-1]] == list(range(2, 101))
+    assert report.n_errors == stop.line - 2 + 1  # the lines checked, and the stop
+
+
 # ------------------------------------------------------------------ M3
 def _count_difflib(monkeypatch) -> list[int]:
     calls = [0]

@@ -660,9 +660,13 @@ def validate_file(path: str | Path, *, bundle=None, bop: bool = False,
     report.errors = [q for q in problems if q.severity == ERROR]
     report.warnings = [q for q in problems if q.severity == WARNING]
     if max_problems is not None:  # each kind kept its first ones: these are the first
-        for q in report.errors[max_problems:] + report.warnings[max_problems:]:
+        # a stop at the deadline is always said, wherever in the file it came
+        stop = [q for q in report.errors if q.kind == "deadline"]
+        first = [q for q in report.errors if q.kind != "deadline"]
+        keep = max(0, max_problems - len(stop))
+        for q in first[keep:] + report.warnings[max_problems:]:
             omitted[(q.severity, q.kind)] += 1
-        report.errors = report.errors[:max_problems]
+        report.errors = sorted(first[:keep] + stop, key=lambda q: q.line)
         report.warnings = report.warnings[:max_problems]
     for (severity, kind), k in sorted(omitted.items()):
         report.omitted.setdefault(severity, {})[kind] = k
