@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Self
 
 from u6d_bench.records import ResultTable
 
@@ -61,7 +63,7 @@ class Problem:
         }
 
 
-class ProblemList(list):
+class ProblemList(list["Problem"]):
     """A list of :class:`Problem` that keeps the first ``per_kind`` of each (severity,
     kind), in the order they are added, and only counts the others (``omitted``).
 
@@ -96,11 +98,12 @@ class ProblemList(list):
         self._kept[key] += 1
         super().append(p)
 
-    def extend(self, problems) -> None:
+    def extend(self, problems: Iterable[Problem]) -> None:
         for p in problems:
             self.append(p)
 
-    def __iadd__(self, problems):
+    def __iadd__(self, problems: Iterable[Problem]) -> Self:  # type: ignore[override, misc]
+        # (list's own __add__ returns a plain list: mypy asks both to agree)
         self.extend(problems)
         return self
 
