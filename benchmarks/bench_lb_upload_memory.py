@@ -4,7 +4,7 @@ Each case runs in a fresh process and does what the server does with an upload's
 ``scoring.spool_upload`` (gunzip to a temporary CSV, bounded by the gzip ratio) then
 ``scoring.validate_upload`` against a split's bundle (the first 100 findings of each
 severity kept, the validation deadline of the default settings). It prints the peak RSS
-above the process's RSS before the work (``ru_maxrss`` minus the RSS then), and for the
+above the process's RSS before the work (``VmHWM``, reset then, minus the RSS then), and for the
 well-formed files the bytes of RSS per CSV byte between two sizes (the slope), from
 which the worst case within the default limits (a 1,000 MB CSV: 5 x the 200 MB upload
 limit) is extrapolated.
@@ -25,7 +25,6 @@ import argparse
 import gzip
 import json
 import os
-import resource
 import shutil
 import subprocess
 import sys
@@ -99,6 +98,22 @@ def rss_now() -> int:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
+def peak_rss() -> int:
+    """This process's peak RSS (``VmHWM``, bytes). Not ``ru_maxrss``: Linux carries that
+    over ``execve`` from the forked parent, whose files were in memory."""
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024
+    raise RuntimeError("no VmHWM in /proc/self/status")
+
+
+def reset_peak() -> None:
+    """Start ``VmHWM`` again from the current RSS (Linux: ``clear_refs`` 5)."""
+    with open("/proc/self/clear_refs", "w") as f:
+        f.write("5")
+
+
 def child(upload: str, bundle_path: str) -> None:
     """One case in this (fresh) process: print JSON with the peak RSS above the start."""
     from u6d_bench.leaderboard import scoring
@@ -110,6 +125,7 @@ def child(upload: str, bundle_path: str) -> None:
 
     tmp = Path(tempfile.mkdtemp(prefix="u6d-bench-spool-"))
     before = rss_now()
+    reset_peak()  # what imports and loading the bundle peaked at is not counted
     t0 = time.perf_counter()
     with open(upload, "rb") as f:
         try:
@@ -124,7 +140,7 @@ def child(upload: str, bundle_path: str) -> None:
     v = scoring.validate_upload(up.path, bundle,
                                 deadline=time.monotonic() + st.validation_timeout_s)
     wall = time.perf_counter() - t0
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    peak = peak_rss()
     shutil.rmtree(tmp)  # the spool and this process's owner file (storage.spool)
     print(json.dumps({"csv_bytes": up.size_bytes, "peak_mb": (peak - before) / 1e6,
                       "wall_s": wall, "ok": v.ok, "errors_kept": len(v.errors),
