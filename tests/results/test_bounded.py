@@ -118,6 +118,30 @@ def test_h4_a_stop_at_the_deadline_late_in_the_file_is_still_said(tmp_path, monk
     assert report.n_errors == stop.line - 2 + 1  # the lines checked, and the stop
 
 
+def test_h4_quoted_lines_cost_no_python_string_per_line(tmp_path, monkeypatch):
+    """Quoted fields are unquoted a chunk at a time: before, every line of a file with a
+    quote became a Python string (60 bytes a line of ``"1"``: a 200 MB upload, 3 GB)."""
+    monkeypatch.setattr(parse, "CHUNK_LINES", 4096)
+    parse.parse_text(HEADER + '"1"\n' * 1000, max_problems=100)  # lazy imports
+    peaks = {}
+    for n in (20_000, 100_000):
+        text = HEADER + '"1"\n' * n
+        out, peaks[n] = _peak(lambda text=text: parse.parse_text(text, max_problems=100))
+        assert out.problems.omitted[("error", "field_count")] == n - 100
+        assert [p.kind for p in out.problems if p.severity == "warning"] == ["quoted_fields"]
+        assert f"{n} line(s) have quoted fields" in [
+            p.message for p in out.problems if p.kind == "quoted_fields"][0]
+    per_line = (peaks[100_000] - peaks[20_000]) / 80_000
+    assert per_line < 25, f"{per_line:.0f} bytes of peak memory per quoted line"
+
+
+def test_h4_unquoting_stops_at_the_deadline(tmp_path):
+    f = tmp_path / "q.csv"
+    f.write_text(HEADER + '"1","0","1","0.9","1 0 0 0 1 0 0 0 1","1 2 3","0.1"\n' * 50)
+    report = validate_file(f, max_problems=100, deadline=time.monotonic() - 1.0)
+    assert report.fatal and [p.kind for p in report.errors] == ["deadline"]
+
+
 # ------------------------------------------------------------------ M3
 def _count_difflib(monkeypatch) -> list[int]:
     calls = [0]
@@ -174,6 +198,21 @@ def _mixed(path: Path) -> Path:
     return path
 
 
+def _quoted(path: Path) -> Path:
+    lines = [HEADER]
+    for i in range(40):
+        row = GOOD.replace("1,0,1,0.9", f"1,{i % 4},{1 + i % 2},0.9")
+        if i % 3 == 0:  # whole fields quoted: unquoted with a warning
+            row = ",".join(f'"{x}"' for x in row.strip().split(",")) + "\n"
+        if i % 7 == 2:  # a quoted field holding a comma: left as it is (an error)
+            row = row.replace("0.1\n", '"0,1"\n')
+        if i % 11 == 5:
+            row = row.replace("0.9", "'0.9'")  # another quote: an error that says so
+        lines.append(row)
+    path.write_text("".join(lines))
+    return path
+
+
 def _snapshot(report) -> dict:
     d = report.to_dict()
     d.pop("path")
@@ -185,9 +224,11 @@ def _snapshot(report) -> dict:
 
 
 @pytest.mark.parametrize("name", sorted(
-    [p.name for p in CORPUS.iterdir() if p.name != "EXPECTED.json"] + ["<mixed>"]))
+    [p.name for p in CORPUS.iterdir() if p.name != "EXPECTED.json"] + ["<mixed>",
+                                                                         "<quoted>"]))
 def test_chunked_parsing_equals_one_chunk(name, tmp_path, monkeypatch):
-    f = _mixed(tmp_path / "mixed.csv") if name == "<mixed>" else CORPUS / name
+    f = {"<mixed>": _mixed, "<quoted>": _quoted}.get(name, lambda p: CORPUS / name)(
+        tmp_path / "made.csv")
     whole = _snapshot(validate_file(f))
     monkeypatch.setattr(parse, "CHUNK_LINES", 3)
     monkeypatch.setattr(parse, "CHUNK_CHARS", 64)

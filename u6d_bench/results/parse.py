@@ -209,32 +209,53 @@ def _header(fields: list[str], line: int, problems: list[Problem]) -> tuple[str,
     return tuple(names)
 
 
-def _unquote(text: str, problems: list[Problem]) -> str:
+def _unquote(text: str, problems: list[Problem], deadline: float | None = None
+             ) -> str | None:
     """The text with standard CSV quoting (``"..."`` around whole fields) removed, and one
     warning counting the lines it was removed from: BOP's toolkit splits lines on commas
     and would not read them. A line whose quoted field holds a comma is left as it is
-    (the slow path then names the field)."""
-    lines = text.split("\n")
+    (the slow path then names the field).
+
+    A chunk of lines at a time (:func:`_chunk_end`), and only the chunks holding a quote
+    are split into lines: a file of millions of quoted lines costs a chunk's lines, not a
+    Python string per line of the file. None past ``deadline`` (``time.monotonic()``).
+    """
+    parts: list[str] = []
     first, n = 0, 0
-    for i, line in enumerate(lines):
-        if '"' not in line:
-            continue
-        try:
-            fields = next(csv.reader([line], strict=True))
-        except (csv.Error, StopIteration):
-            continue
-        if any("," in f or '"' in f for f in fields):
-            continue
-        lines[i] = ",".join(fields)
-        n += 1
-        first = first or i + 1
+    a, line0, stop = 0, 0, len(text)  # line0: 0-based index of the chunk's first line
+    while True:
+        b = _chunk_end(text, a, stop) if a < stop else stop
+        chunk = text[a:b]
+        if '"' in chunk:
+            if deadline is not None and time.monotonic() > deadline:
+                return None
+            lines = chunk.split("\n")
+            for i, line in enumerate(lines):
+                if '"' not in line:
+                    continue
+                try:
+                    fields = next(csv.reader([line], strict=True))
+                except (csv.Error, StopIteration):
+                    continue
+                if any("," in f or '"' in f for f in fields):
+                    continue
+                lines[i] = ",".join(fields)
+                n += 1
+                first = first or line0 + i + 1
+            chunk = "\n".join(lines)
+            del lines
+        parts.append(chunk)
+        if b >= stop:
+            break
+        line0 += chunk.count("\n") + 1
+        a = b + 1
     if not n:
         return text
     problems.append(Problem(
         first, "", "", f"{n} line(s) have quoted fields (\"...\"): read with standard CSV "
         "quoting", "write the fields without quotes: BOP's toolkit (load_bop_results) "
         "splits lines on commas and does not remove them", WARNING, "quoted_fields"))
-    return "\n".join(lines)
+    return "\n".join(parts)
 
 
 def _line_problems(
@@ -402,7 +423,12 @@ def parse_text(text: str, *, bop: bool = False, max_problems: int | None = None,
     if "\r" in text:
         text = text.replace("\r\n", "\n").replace("\r", "\n")
     if '"' in text:
-        text = _unquote(text, problems)
+        unquoted = _unquote(text, problems, deadline)
+        if unquoted is None:
+            problems.append(_deadline_problem(1))
+            out.fatal = True
+            return out
+        text = unquoted
     # The first non-blank line (only the head of the file is scanned).
     pos, first = 0, 0
     while True:
@@ -465,11 +491,7 @@ def parse_text(text: str, *, bop: bool = False, max_problems: int | None = None,
         n_lines = chunk.count("\n") + 1
         got = _parse_chunk(chunk, line0, cols, widths, problems, deadline)
         if got is None:  # past the deadline
-            problems.append(Problem(
-                line0, "", "", f"validation stopped at line {line0} of the file: it ran "
-                "past its time limit (the file has too many malformed lines to check in "
-                "time)", "fix the errors listed (they repeat through the file) and check "
-                "the file again.", ERROR, "deadline"))
+            problems.append(_deadline_problem(line0))
             out.fatal = True
             return out
         line_no, vals, n, blanks = got
@@ -494,6 +516,15 @@ def parse_text(text: str, *, bop: bool = False, max_problems: int | None = None,
         out.values[c] = v if c in WIDTHS else v[:, 0].copy()
         offset += w
     return out
+
+
+def _deadline_problem(line: int) -> Problem:
+    """The fatal error of checks stopped at ``line`` by their deadline."""
+    return Problem(
+        line, "", "", f"validation stopped at line {line} of the file: it ran past its "
+        "time limit (the file has too many malformed lines to check in time)",
+        "fix the errors listed (they repeat through the file) and check the file again.",
+        ERROR, "deadline")
 
 
 def _rstripped_end(text: str, lo: int) -> int:
