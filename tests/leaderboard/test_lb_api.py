@@ -131,7 +131,7 @@ def test_invalid_file_rejected_with_lines(client, make_team, bundle, tmp_path, s
     assert str(settings.data_dir) not in r.text
     assert client.get("/api/v1/submissions", headers=h).json() == []
     assert not list((settings.blob_dir).rglob("*.csv"))
-    assert not list(settings.tmp_dir.iterdir())  # the spool file is gone too
+    assert not list(settings.tmp_dir.glob("*.csv"))  # the spool file is gone too
     # garbage, truncated gzip, unknown split, bad link
     (tmp_path / "junk.csv").write_bytes(b"\x00\xff garbage")
     assert upload(client, h, tmp_path / "junk.csv").status_code == 422
@@ -290,7 +290,7 @@ def test_size_limit(tmp_path, bundle_path, bundle, db_url):
         r = c.post("/api/v1/submissions", content=iter(chunks),
                    headers={**h, "content-type": "multipart/form-data; boundary=XyZ"})
         assert r.status_code == 413, r.text
-    assert not list(settings.tmp_dir.iterdir())
+    assert not list(settings.tmp_dir.glob("*.csv"))  # (the owner file stays)
 
 
 def test_rate_limit(tmp_path, bundle_path, db_url):
