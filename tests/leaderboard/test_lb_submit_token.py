@@ -9,6 +9,8 @@ request carried and answers 401 (no network, no leaderboard stack needed).
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import pytest
 
 pytest.importorskip("httpx")
@@ -22,13 +24,14 @@ TOKEN = "u6d_" + "a" * 43
 
 @pytest.fixture
 def server(monkeypatch):
-    """The Authorization headers the (mock) server saw."""
+    """What the (mock) server saw: ``.auth`` (Authorization headers), ``.bodies``."""
     import httpx
 
-    seen: list[str] = []
+    seen = SimpleNamespace(auth=[], bodies=[])
 
     def handler(request: httpx.Request) -> httpx.Response:
-        seen.append(request.headers.get("authorization", ""))
+        seen.auth.append(request.headers.get("authorization", ""))
+        seen.bodies.append(request.read())
         return httpx.Response(401, json={"detail": "invalid token"})
 
     real = httpx.Client
@@ -55,13 +58,13 @@ def _warned(result) -> bool:
 
 def test_token_from_the_environment_without_a_warning(tmp_path, server):
     r = _run(tmp_path, env={"U6D_TOKEN": TOKEN})
-    assert server == [f"Bearer {TOKEN}"] and not _warned(r)
+    assert server.auth == [f"Bearer {TOKEN}"] and not _warned(r)
     assert "HTTP 401" in r.output
 
 
 def test_token_on_the_command_line_warns(tmp_path, server):
     r = _run(tmp_path, "--token", TOKEN)
-    assert server == [f"Bearer {TOKEN}"]
+    assert server.auth == [f"Bearer {TOKEN}"]
     assert _warned(r) and "U6D_TOKEN" in r.output and "--token-file" in r.output
 
 
@@ -73,7 +76,7 @@ def test_token_from_a_file(tmp_path, server, how):
     args, env = (["--token-file", str(tf)], None) if how == "option" else \
         ([], {"U6D_TOKEN_FILE": str(tf)})
     r = _run(tmp_path, *args, env=env)
-    assert server == [f"Bearer {TOKEN}"], r.output
+    assert server.auth == [f"Bearer {TOKEN}"], r.output
     assert not _warned(r) and "open to other users" not in r.output
 
 
@@ -82,7 +85,7 @@ def test_token_file_open_to_others_warns_and_the_option_beats_the_env(tmp_path, 
     tf.write_text(TOKEN + "\n")
     tf.chmod(0o644)
     r = _run(tmp_path, "--token-file", str(tf), env={"U6D_TOKEN": "u6d_from_env"})
-    assert server == [f"Bearer {TOKEN}"]
+    assert server.auth == [f"Bearer {TOKEN}"]
     assert "open to other users" in r.output and "chmod 600" in r.output
 
 
@@ -97,9 +100,29 @@ def test_token_errors_are_clear(tmp_path, server):
     assert r.exit_code == 2 and "cannot read the token file" in r.output
     r = _run(tmp_path, "--token", TOKEN, "--token-file", str(empty))
     assert r.exit_code == 2 and "not both" in r.output
-    assert server == []  # nothing was sent
+    assert server.auth == []  # nothing was sent
 
 
 def test_help_says_where_the_token_should_come_from():
     text = CliRunner().invoke(submit.main, ["--help"]).output
     assert "U6D_TOKEN" in text and "--token-file" in text and "process list" in text
+
+
+def test_a_file_the_server_would_take_for_a_gzip_bomb_is_sent_plain(tmp_path, server):
+    """The server refuses a gzip inflating over 50 times plus 16 MB (issue 23, M4); a
+    result file of repeated placeholder rows compresses that well, so it goes plain."""
+    row = b"1,0,1,-1,1 0 0 0 1 0 0 0 1,0 0 0,-1\n"
+    f = tmp_path / "same.csv"
+    f.write_bytes(b"scene_id,im_id,obj_id,score,R,t,time\n" + row * (20_000_000 // len(row)))
+    r = CliRunner().invoke(submit.main, [str(f), "--split", "tiny", "--server",
+                                         "http://lb.invalid", "--method", "m", "--no-validate",
+                                         "--no-wait"], env={"U6D_TOKEN": TOKEN})
+    assert server.auth == [f"Bearer {TOKEN}"], r.output
+    body = server.bodies[0]
+    assert b'filename="same.csv"' in body and b"text/csv" in body and row * 3 in body
+    ordinary = tmp_path / "r.csv"  # an ordinary file is still gzipped
+    ordinary.write_text("scene_id,im_id,obj_id,score,R,t,time\n")
+    CliRunner().invoke(submit.main, [str(ordinary), "--split", "tiny", "--server",
+                                     "http://lb.invalid", "--method", "m", "--no-validate",
+                                     "--no-wait"], env={"U6D_TOKEN": TOKEN})
+    assert b'filename="r.csv.gz"' in server.bodies[1]

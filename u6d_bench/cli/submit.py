@@ -42,11 +42,22 @@ def _local_bundle(split: str, bundle_path: Path | None):
         return None
 
 
-def _gzipped(path: Path) -> bytes:
+#: The server refuses a gzip that inflates more than this many times plus 16 MB (its
+#: default ``max_gzip_ratio``, a gzip-bomb guard); a file this compressible is sent plain.
+SERVER_GZIP_RATIO = 50.0
+
+
+def _gzipped(path: Path) -> tuple[bytes, bool]:
+    """The body to upload and whether it is gzip: the file gzipped (or as it is if it
+    already is), or the plain CSV when it compresses so well (repeated placeholder rows)
+    that the server would take the gzip for a bomb."""
     data = path.read_bytes()
     if data[:2] == b"\x1f\x8b":
-        return data
-    return gzip.compress(data, compresslevel=6, mtime=0)
+        return data, True
+    gz = gzip.compress(data, compresslevel=6, mtime=0)
+    if len(data) > 0.8 * SERVER_GZIP_RATIO * len(gz) + (16 << 20):
+        return data, False
+    return gz, True
 
 
 def _token(ctx, token: str | None, token_file: Path | None) -> str:
@@ -159,7 +170,8 @@ def main(results, split, server, token, token_file, method, description, link, p
         click.echo(f"validated {results.name} {where}: {report.n_rows} rows, "
                    f"{len(report.warnings)} warnings", err=True)
 
-    body = _gzipped(results)
+    body, is_gz = _gzipped(results)
+    name = results.name if (results.name.endswith(".gz") or not is_gz) else results.name + ".gz"
 
     def show_upload(done, total):
         if tty:
@@ -177,9 +189,8 @@ def main(results, split, server, token, token_file, method, description, link, p
                 params={"split": split},  # lets the server check the quota before the body
                 data={"split": split, "method": method, "description": description,
                       "link": link, "public": "false" if private else "true"},
-                files={"file": (results.name + ("" if results.name.endswith(".gz") else
-                                                ".gz"), _Progress(body, show_upload),
-                                "application/gzip")},
+                files={"file": (name, _Progress(body, show_upload),
+                                "application/gzip" if is_gz else "text/csv")},
             )
             if tty:
                 click.echo("", err=True)
