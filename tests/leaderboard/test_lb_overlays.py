@@ -4,6 +4,8 @@ images, on a hidden-GT split, and for another team's private submission."""
 
 from __future__ import annotations
 
+import time
+
 import lb_stack
 import numpy as np
 import pytest
@@ -38,7 +40,7 @@ def tree_bundle(dataset_tree, dataset_bundle, tmp_path_factory):
     return {"tree": tree, "bundle_path": bundle.path, "bundle": bundle, "csvs": csvs}
 
 
-def _stack(tmp_path, tree_bundle, *, images: bool, gt_hidden: bool):
+def _stack(tmp_path, tree_bundle, *, images: bool, gt_hidden: bool, **engine_kw):
     from fastapi.testclient import TestClient
     from lb_scorer import scorer
 
@@ -52,7 +54,7 @@ def _stack(tmp_path, tree_bundle, *, images: bool, gt_hidden: bool):
     split = tree_bundle["bundle"].split
     imgs = parse_images([f"{split}={tree_bundle['tree']}"] if images else [])
     st = make_settings(tmp_path / "data", None, secret=b"s", images=imgs)
-    engine = make_engine(st.database_url)
+    engine = make_engine(st.database_url, **engine_kw)
     migrate.upgrade(engine, lock_dir=st.data_dir)
     sm = make_sessionmaker(engine)
     with sm() as s:
@@ -60,7 +62,8 @@ def _stack(tmp_path, tree_bundle, *, images: bool, gt_hidden: bool):
         sp.quota_per_day, sp.gt_hidden = 10**6, gt_hidden
         teams = [repo.create_team(s, n)[1] for n in ("ov-a", "ov-b")]
         s.commit()
-    client = TestClient(app_module.create_app(st, engine=engine))
+    client = TestClient(app_module.create_app(st, engine=engine),
+                        raise_server_exceptions=False)
     heads = [{"Authorization": f"Bearer {tok}"} for tok in teams]
     ids = []
     for public, csv in zip(("true", "false"), tree_bundle["csvs"]):
@@ -135,3 +138,91 @@ def test_serve_refuses_a_bad_images_option(tmp_path):
 
     r = CliRunner().invoke(main, ["serve", "--data", str(tmp_path / "d"), "--images", "nosplit"])
     assert r.exit_code != 0 and "SPLIT=ROOT" in r.output, r.output
+
+
+def test_concurrent_overlays_never_exhaust_the_pool(tmp_path, tree_bundle, monkeypatch):
+    """H5: 24 overlay requests at once (both submissions, every k) beside 8 page views,
+    on a pool of 2 connections that waits 1 s: renders run in the bounded executor with
+    no connection held, so no request gets a 500 (before: the render lock was waited for
+    with the request's session, and the pool ran dry); a busy executor says 503 with
+    Retry-After, and the overlays are all there afterwards."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from u6d_bench.evaluation.vis import worst as worst_mod
+
+    real = worst_mod.worst_estimate_crops
+
+    def slow(*a, **kw):  # a render as slow as a real split's
+        time.sleep(1.5)
+        return real(*a, **kw)
+
+    monkeypatch.setattr(worst_mod, "worst_estimate_crops", slow)
+    client, heads, (pub, priv), st = _stack(tmp_path, tree_bundle, images=True,
+                                            gt_hidden=False, pool_size=2, max_overflow=0,
+                                            pool_timeout=1)
+    urls = [(f"/submissions/{sid}/worst/{k}.png", heads[0]) for sid in (pub, priv)
+            for k in range(4)] * 3
+    urls += [(f"/submissions/{pub}", {}), (f"/splits/{tree_bundle['bundle'].split}", {})] * 4
+    with ThreadPoolExecutor(len(urls)) as pool:
+        res = list(pool.map(lambda u: client.get(u[0], headers=u[1]), urls))
+    codes = [r.status_code for r in res]
+    assert 500 not in codes, codes
+    for (url, _), r in zip(urls, res):
+        if "worst" in url:
+            assert r.status_code in (200, 503), (url, r.status_code, r.text)
+            if r.status_code == 503:
+                assert int(r.headers["retry-after"]) > 0
+        else:
+            assert r.status_code == 200, (url, r.status_code)
+    for sid in (pub, priv):
+        r = None
+        for _ in range(40):
+            r = client.get(f"/submissions/{sid}/worst/0.png", headers=heads[0])
+            if r.status_code != 503:
+                break
+            time.sleep(0.5)
+        assert r.status_code == 200 and r.headers["content-type"] == "image/png"
+
+
+def test_deleting_a_submission_deletes_its_overlays(tmp_path, tree_bundle):
+    """L4: the cached PNGs of a deleted submission go with it (they outlived it), by the
+    API and by the page's form."""
+    import re
+
+    from u6d_bench.leaderboard import overlays
+
+    client, heads, (pub, priv), st = _stack(tmp_path, tree_bundle, images=True,
+                                            gt_hidden=False)
+    cache = st.data_dir / "overlays"
+    for sid in (pub, priv):
+        assert client.get(f"/submissions/{sid}/worst/0.png", headers=heads[0]).status_code \
+            == 200
+        assert overlays.files_of(cache, sid)
+    assert client.delete(f"/api/v1/submissions/{pub}", headers=heads[0]).status_code == 204
+    assert overlays.files_of(cache, pub) == [] and overlays.files_of(cache, priv)
+    # the web form: log in, then delete
+    page = client.get("/login")
+    csrf = re.search(r'name="csrf" value="([^"]+)"', page.text).group(1)
+    token = heads[0]["Authorization"].split()[1]
+    client.post("/login", data={"token": token, "csrf": csrf}, follow_redirects=False)
+    csrf = re.search(r'name="csrf" value="([^"]+)"', client.get("/me").text).group(1)
+    r = client.post(f"/submissions/{priv}/delete", data={"csrf": csrf},
+                    follow_redirects=False)
+    assert r.status_code == 303
+    assert overlays.files_of(cache, priv) == []
+
+
+def test_a_render_that_ends_after_the_delete_removes_its_files(tmp_path, tree_bundle):
+    """The render asks whether its submission still exists after writing: a delete that
+    committed meanwhile leaves no files behind."""
+    from u6d_bench.leaderboard import overlays
+
+    client, heads, (pub, _), st = _stack(tmp_path, tree_bundle, images=True,
+                                         gt_hidden=False)
+    sub = client.get(f"/api/v1/submissions/{pub}", headers=heads[0]).json()
+    renderer = overlays.OverlayRenderer(st, exists=lambda sub_id: False)
+    job = overlays.OverlayJob(pub, sub["sha256"], tree_bundle["bundle"].sha256,
+                              float(sub["scored_at"]), st.images_root(tree_bundle["bundle"].split))
+    with pytest.raises(overlays.Unavailable, match="deleted"):
+        renderer.get(job, 0)
+    assert overlays.files_of(st.data_dir / "overlays", pub) == []
