@@ -32,7 +32,6 @@ from u6d_bench.leaderboard.overlays import OverlayRenderer
 from u6d_bench.leaderboard.storage import BlobStore, make_engine, make_sessionmaker, spool
 from u6d_bench.leaderboard.web import deps
 from u6d_bench.leaderboard.web.middleware import (
-    BodyLimitMiddleware,
     FaultMiddleware,
     GateMiddleware,
     SecurityHeadersMiddleware,
@@ -77,11 +76,13 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
     st.overlays = OverlayRenderer(settings, exists=lambda sub_id: _exists(st.sessionmaker,
                                                                           sub_id))
 
-    app.add_middleware(GateMiddleware, gate=lambda *a: deps.gate(st, *a),
-                       anon_gate=lambda *a: deps.anon_gate(st, *a))
+    # the one gate in front of every route: body size, then credentials, then rate and
+    # quota, before a byte of the body is read (deps.POLICIES says what each route needs)
+    app.add_middleware(GateMiddleware, router=app.router, policy_of=deps.policy_of,
+                       max_body=lambda policy: deps.max_body(st, policy),
+                       check=lambda *a: deps.gate(st, *a),
+                       needs_io=lambda *a: deps.needs_io(st, *a))
     app.add_middleware(SecurityHeadersMiddleware)
-    # the multipart overhead is small; allow 1 MB on top of the file limit for form fields
-    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_upload_bytes + (1 << 20))
     # the outermost: a fault anywhere inside (gate included) answers 503/507, never 500
     app.add_middleware(FaultMiddleware)
     app.mount("/static", StaticFiles(directory=str(HERE / "static")), name="static")
