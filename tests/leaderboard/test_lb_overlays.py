@@ -141,47 +141,65 @@ def test_serve_refuses_a_bad_images_option(tmp_path):
 
 
 def test_concurrent_overlays_never_exhaust_the_pool(tmp_path, tree_bundle, monkeypatch):
-    """H5: 24 overlay requests at once (both submissions, every k) beside 8 page views,
-    on a pool of 2 connections that waits 1 s: renders run in the bounded executor with
-    no connection held, so no request gets a 500 (before: the render lock was waited for
-    with the request's session, and the pool ran dry); a busy executor says 503 with
-    Retry-After, and the overlays are all there afterwards."""
+    """H5: 45 overlay requests at once (both submissions, every k), on SQLite's default
+    pool (5 + 10 connections, 10 s checkout): while the render is held back, every one
+    of the 45 waits for it with no database connection checked out, the site's pages
+    answer 200 meanwhile, and once the render is let go all 45 get their PNG, none a
+    500. At 59e6042 each request waited for the render lock with its session's
+    connection, so 15 held the pool and the rest (pages included) timed out into 500."""
+    import threading
     from concurrent.futures import ThreadPoolExecutor
 
     from u6d_bench.evaluation.vis import worst as worst_mod
+    from u6d_bench.leaderboard import overlays
 
-    real = worst_mod.worst_estimate_crops
+    gate, arrived, renders, lock = threading.Event(), [0], [0], threading.Lock()
+    real_render, real_submit = worst_mod.worst_estimate_crops, overlays.OverlayRenderer.submit
 
-    def slow(*a, **kw):  # a render as slow as a real split's
-        time.sleep(1.5)
-        return real(*a, **kw)
+    def held(*a, **kw):  # the render waits until the test lets it go (no timing)
+        assert gate.wait(300), "the test never let the render go"
+        renders[0] += 1
+        return real_render(*a, **kw)
 
-    monkeypatch.setattr(worst_mod, "worst_estimate_crops", slow)
+    def counted(self, job):  # a request that reached the executor (it waits from here)
+        with lock:
+            arrived[0] += 1
+        return real_submit(self, job)
+
+    monkeypatch.setattr(worst_mod, "worst_estimate_crops", held)
+    monkeypatch.setattr(overlays.OverlayRenderer, "submit", counted)
     client, heads, (pub, priv), st = _stack(tmp_path, tree_bundle, images=True,
-                                            gt_hidden=False, pool_size=2, max_overflow=0,
-                                            pool_timeout=1)
-    urls = [(f"/submissions/{sid}/worst/{k}.png", heads[0]) for sid in (pub, priv)
-            for k in range(4)] * 3
-    urls += [(f"/submissions/{pub}", {}), (f"/splits/{tree_bundle['bundle'].split}", {})] * 4
-    with ThreadPoolExecutor(len(urls)) as pool:
-        res = list(pool.map(lambda u: client.get(u[0], headers=u[1]), urls))
-    codes = [r.status_code for r in res]
-    assert 500 not in codes, codes
-    for (url, _), r in zip(urls, res):
-        if "worst" in url:
-            assert r.status_code in (200, 503), (url, r.status_code, r.text)
-            if r.status_code == 503:
-                assert int(r.headers["retry-after"]) > 0
-        else:
-            assert r.status_code == 200, (url, r.status_code)
-    for sid in (pub, priv):
-        r = None
-        for _ in range(40):
-            r = client.get(f"/submissions/{sid}/worst/0.png", headers=heads[0])
-            if r.status_code != 503:
+                                            gt_hidden=False)
+    app_state = client.app.state
+    app_state.overlays.wait_s = 600.0  # long enough that no request is told to come back
+    pool = app_state.engine.pool
+    urls = [f"/submissions/{sid}/worst/{k}.png" for sid in (pub, priv) for k in range(4)]
+    urls = (urls * 6)[:45]
+    with ThreadPoolExecutor(len(urls)) as ex:
+        futs = [ex.submit(client.get, u, headers=heads[0]) for u in urls]
+        for _ in range(1200):  # until all 45 wait for the render (a deadlock guard only)
+            if arrived[0] >= len(urls) or any(f.done() for f in futs):
                 break
-            time.sleep(0.5)
-        assert r.status_code == 200 and r.headers["content-type"] == "image/png"
+            time.sleep(0.05)
+        try:
+            assert arrived[0] == len(urls), (arrived[0], [f.result().status_code
+                                                          for f in futs if f.done()])
+            assert pool.checkedout() == 0, pool.status()  # 45 waiting, no connection held
+            for u in (f"/submissions/{pub}", f"/splits/{tree_bundle['bundle'].split}",
+                      "/", f"/api/v1/submissions/{pub}") * 2:
+                r = client.get(u, headers=heads[0])
+                assert r.status_code == 200, (u, r.status_code, r.text[:300])
+        finally:
+            gate.set()
+        res = [f.result() for f in futs]
+    codes = [r.status_code for r in res]
+    assert codes == [200] * len(urls), codes
+    assert all(r.headers["content-type"] == "image/png" for r in res)
+    assert pool.checkedout() == 0, pool.status()
+    assert renders[0] == 2  # one render per submission, shared by its 22-23 requests
+    for sid in (pub, priv):
+        assert len([f for f in overlays.files_of(st.data_dir / "overlays", sid)
+                    if f.suffix == ".png"]) == 4
 
 
 def test_deleting_a_submission_deletes_its_overlays(tmp_path, tree_bundle):
