@@ -84,6 +84,59 @@ def test_no_connection_held_during_slow_work(stack, settings, make_team, run_wor
     assert not held, f"connections checked out during slow work: {held}"
 
 
+def test_concurrent_uploads_on_a_small_pool_answer_202_or_503(stack, settings, make_team,
+                                                              bundle, tmp_path):
+    """M1 at a small size: 24 uploads at once from 4 teams on a pool of 2 connections
+    whose checkout waits 0.5 s. Every answer is 202 or 503 with Retry-After (at 59e6042
+    the upload held its connection through spooling and validation, and a pool timeout
+    answered 500); a client that comes back gets its 202; each acknowledged upload is
+    stored once, with its own bytes. (The full measurement, 200 uploads with real
+    processes: benchmarks/bench_lb_load.py.)"""
+    import hashlib
+    from concurrent.futures import ThreadPoolExecutor
+
+    from fastapi.testclient import TestClient
+
+    from u6d_bench.leaderboard.storage import make_engine
+    from u6d_bench.leaderboard.storage.models import Submission
+    from u6d_bench.leaderboard.web import app as web_app
+
+    _, _, sm = stack
+    small = make_engine(settings.database_url, pool_size=2, max_overflow=0, pool_timeout=0.5)
+    app = web_app.create_app(_unlimited(settings), engine=small, migrate_db=False)
+    heads = [make_team(f"load-{t}")[0] for t in range(4)]
+    files = [lb_helpers.results_csv(bundle, tmp_path / f"u{i}.csv", noise_mm=0.5 + 0.1 * i,
+                                    seed=i) for i in range(24)]
+    answers: list[list[int]] = [[] for _ in files]
+
+    def send(i):
+        for _ in range(200):  # comes back at once (the test does not wait Retry-After)
+            r = _upload(client, heads[i % 4], files[i], method=f"m{i}")
+            answers[i].append(r.status_code)
+            if r.status_code != 503:
+                return r
+            assert r.headers.get("retry-after", "").isdigit(), r.headers
+        return r
+
+    try:
+        with TestClient(app, raise_server_exceptions=False) as client, \
+                ThreadPoolExecutor(len(files)) as ex:
+            final = list(ex.map(send, range(len(files))))
+    finally:
+        small.dispose()
+    codes = {c for a in answers for c in a}
+    assert codes <= {202, 503}, answers
+    assert [r.status_code for r in final] == [202] * len(files), answers
+    ids = [r.json()["id"] for r in final]
+    assert len(set(ids)) == len(files)
+    with sm() as s:
+        stored = {x.id: x for x in s.query(Submission).filter(Submission.id.in_(ids))}
+    assert len(stored) == len(files)
+    for i, sid in enumerate(ids):
+        assert stored[sid].sha256 == hashlib.sha256(files[i].read_bytes()).hexdigest()
+        assert stored[sid].status == "queued"
+
+
 # --------------------------------------------------------------------- L7
 def flat_routes(routes):
     """Every route of a route table, included routers opened (FastAPI >= 0.16x keeps
