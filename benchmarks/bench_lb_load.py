@@ -4,7 +4,7 @@ two `worker` processes, on SQLite or on PostgreSQL (a throwaway cluster on loopb
 Every upload is a different file (the tiny test bundle's GT, moved by a per-upload
 noise), spread over teams so that no token's rate limit is the bottleneck. All N
 clients send at once (a barrier), and a client told 503/507 comes back after the
-``Retry-After`` it was given, as ``u6d-submit`` does. Then the queue is drained and
+``Retry-After`` it was given (at most ``--max-tries`` times). Then the queue is drained and
 the database and the worker logs are read.
 
 Reported:
