@@ -49,6 +49,7 @@ def test_no_connection_held_during_slow_work(stack, settings, make_team, run_wor
     from fastapi.testclient import TestClient
 
     from u6d_bench.leaderboard import charts, scoring
+    from u6d_bench.leaderboard.storage.models import Split
 
     app, engine, _ = stack
     seen: dict[str, list[int]] = {}
@@ -68,6 +69,9 @@ def test_no_connection_held_during_slow_work(stack, settings, make_team, run_wor
     monkeypatch.setattr(jinja2.Template, "render",
                         probe("template", jinja2.Template.render))
     h, _ = make_team("slow-work")
+    with stack[2]() as s:  # a public-GT split: its curves and analysis are drawn
+        s.query(Split).filter(Split.name == "tiny").one().gt_hidden = False
+        s.commit()
     with TestClient(app) as client:
         r = _upload(client, h, lb_helpers.results_csv(bundle, tmp_path / "a.csv", noise_mm=2))
         assert r.status_code == 202, r.text
