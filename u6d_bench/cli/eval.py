@@ -61,6 +61,15 @@ def _stem(path: Path) -> str:
               help="Drop invalid rows (and say how many) instead of refusing the file.")
 @click.option("--no-plots", is_flag=True,
               help="Skip the plots (and remove those of an earlier run in the folder).")
+@click.option("--table", "table_format", type=click.Choice(["latex", "markdown", "csv"]),
+              default=None,
+              help="Also write the headline table (table.EXT; several files: "
+                   "comparison_table.EXT) and the per-object table (per_object_table.EXT) "
+                   "in --out: percent, intervals in the cells with --ci.")
+@click.option("--figure-format", type=click.Choice(["png", "pdf", "svg"]), default="png",
+              show_default=True, help="File format of the figures.")
+@click.option("--dpi", type=click.IntRange(min=30, max=1200), default=150, show_default=True,
+              help="Resolution of PNG figures (and of raster parts of PDF/SVG).")
 @click.option("--label", "label_opts", multiple=True, metavar="NAME",
               help="Name of each file in tables and plots, once per file in order "
                    "(default: a short unique name, the method of a BOP file name).")
@@ -84,7 +93,7 @@ def _stem(path: Path) -> str:
 @friendly_errors
 def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kind, factor,
          bop19, data_root, no_vsd, bop24, continuous_steps, out_dir, skip_invalid_rows,
-         no_plots, label_opts, units_ok, ci, ci_unit, ci_resamples, seed, quiet, as_json):
+         no_plots, table_format, figure_format, dpi, label_opts, units_ok, ci, ci_unit, ci_resamples, seed, quiet, as_json):
     """Score BOP19 result files (scene_id,im_id,obj_id,score,R,t,time; t in mm).
 
     Each file is validated first; a file with errors is refused (listing them) unless
@@ -114,6 +123,7 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
     from u6d_bench.evaluation.compare import short_labels
     from u6d_bench.evaluation.evaluate import metric_key
     from u6d_bench.evaluation.report import format_comparison, format_table
+    from u6d_bench.evaluation.tables import format_per_object
     from u6d_bench.results.units import KIND as UNITS_KIND
 
     if not split and not bundle:
@@ -204,11 +214,14 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
         else:
             out = Path(out_dir) / label if len(paths) > 1 else Path(out_dir)
         removed: list[Path] = []
-        outs[label] = write_report(ev, out, plots=not no_plots, removed=removed)
+        outs[label] = write_report(ev, out, plots=not no_plots, removed=removed,
+                                   figure_format=figure_format, dpi=dpi, table=table_format,
+                                   label=label)
         evaluations[label] = ev
         if talk:
             click.echo(f"\n{label}" + ("" if label == _stem(path) else f"\n({path})"))
             click.echo(format_table(ev.scores))
+            click.echo("\n" + format_per_object(ev.scores))
             click.echo("wrote " + ", ".join(str(p) for p in outs[label].values()))
             if removed:
                 click.echo("removed from an earlier run (not written this time): "
@@ -224,7 +237,8 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
                 replicas[lab], replicas[first], resampling) for lab in rest})
         removed = []
         comp = write_comparison(evaluations, comp_dir, plots=not no_plots, paired=paired,
-                                removed=removed)
+                                removed=removed, figure_format=figure_format, dpi=dpi,
+                                table=table_format)
         if talk:
             click.echo("\n" + format_comparison({k: v.scores for k, v in evaluations.items()}))
             if paired:

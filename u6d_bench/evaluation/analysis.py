@@ -222,41 +222,71 @@ def error_analysis(errors, bundle, results, scores: dict) -> dict:
     }
 
 
-def plot_accuracy_vs_visibility(scores: dict, path):
-    """accuracy_vs_visibility.png: AUC and recall per visibility bin (left) and per
-    distance bin (right), with the instance count per bin as grey bars."""
-    from pathlib import Path
+def plot_accuracy_vs_visibility(scores: dict, path, dpi: int | None = None,
+                                title: str = ""):
+    """accuracy_vs_visibility.png (or .pdf, .svg): :func:`accuracy_vs_visibility_figure`."""
+    from u6d_bench.evaluation.figures import DEFAULT_DPI, save_figure
 
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(10, 3.8))
-    FigureCanvasAgg(fig)
-    draw_accuracy_vs_visibility(fig, scores["analysis"])
-    fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    return Path(path)
+    return save_figure(accuracy_vs_visibility_figure(scores, title), path, dpi or DEFAULT_DPI)
 
 
-def draw_accuracy_vs_visibility(fig, an: dict) -> None:
-    """Draw the two panels of an ``analysis`` dict onto a matplotlib Figure."""
+def accuracy_vs_visibility_figure(scores: dict, title: str = ""):
+    """AUC and recall per visibility bin (left) and per distance bin (right), with the
+    instance count per bin as grey bars; the legend right of the panels, coinciding
+    curves marked, the method and split in the title."""
+    from u6d_bench.evaluation.figures import figure_title, panel_grid
+
+    an = scores["analysis"]
+    names = list(an["visibility"]["bins"][0]["auc"]) if an["visibility"]["bins"] else []
+    fig, axes = panel_grid(2, 0.0, cols=2, panel_w=3.6, right_in=0.55)
+    draw_accuracy_vs_visibility(fig, an, axes=axes, legend="outside")
+    figure_title(fig, title, scores["bundle"]["split"], "accuracy vs visibility and distance")
+    return fig
+
+
+def draw_accuracy_vs_visibility(fig, an: dict, axes=None, legend: str = "inside") -> None:
+    """Draw the two panels of an ``analysis`` dict onto a matplotlib Figure (``axes``: two
+    given axes, else two subplots). ``legend="outside"``: one legend right of the second
+    panel and its count axis (beyond the figure's edge: save with bbox_inches="tight"),
+    else inside the first panel (the leaderboard's chart)."""
+    from u6d_bench.evaluation.figures import LEGEND_PT, coincide_label, coinciding
+
     panels = (("visibility", "visible fraction"), ("distance", "distance to camera (m)"))
+    names = list(an["visibility"]["bins"][0]["auc"]) if an["visibility"]["bins"] else []
+
+    def series(part):
+        bins = an[part]["bins"]
+        ys = [[np.nan if b["auc"][n] is None else b["auc"][n] for b in bins] for n in names]
+        return ys + [[np.nan if b["recall_adds_0.1d"] is None else b["recall_adds_0.1d"]
+                      for b in bins]]
+
+    # curves that coincide in both panels (IADD = ACPD without symmetric objects): dashed
+    # on top, and said in the label
+    both = [a + b for a, b in zip(series("visibility"), series("distance"))]
+    same = coinciding(both)
+    short = [f"AUC {n}" for n in names] + ["recall ADD(-S)<0.1d"]
+    labels = [coincide_label(t, short[same[j]]) if j in same else t
+              for j, t in enumerate(short)]
     for k, (part, xlabel) in enumerate(panels):
-        ax = fig.add_subplot(1, 2, k + 1)
+        ax = fig.add_subplot(1, 2, k + 1) if axes is None else axes[k]
         bins = an[part]["bins"]
         x = np.arange(len(bins))
         counts = [b["gt"] for b in bins]
         ax2 = ax.twinx()
         ax2.bar(x, counts, color="0.85", width=0.7, zorder=0)
+        ax2.set_ylim(0, max(1.0, 1.05 * max(counts, default=0)))
+        if not any(counts):
+            ax.text(0.5, 0.5, f"no {part} known", transform=ax.transAxes, ha="center",
+                    va="center", color="0.4")
         ax2.set_ylabel("GT instances", color="0.45")
         ax.set_zorder(ax2.get_zorder() + 1)
         ax.patch.set_visible(False)
-        names = list(bins[0]["auc"]) if bins else []
-        for name in names:
-            y = [np.nan if b["auc"][name] is None else b["auc"][name] for b in bins]
-            ax.plot(x, y, marker="o", label=f"AUC {name}")
-        y = [np.nan if b["recall_adds_0.1d"] is None else b["recall_adds_0.1d"] for b in bins]
-        ax.plot(x, y, marker="s", ls="--", color="k", label="recall ADD(-S)<0.1d")
+        for j, y in enumerate(series(part)):
+            recall = j == len(names)
+            ax.plot(x, y, marker="s" if recall else "o", label=labels[j],
+                    color="k" if recall else None,
+                    ls=(0, (4, 3)) if j in same else ("--" if recall else "-"),
+                    zorder=2.1 if j in same else 2)
         ax.set_xticks(x, [f"{b['range'][0]:g}-{b['range'][1]:g}" for b in bins],
                       fontsize="small")
         ax.set_xlabel(xlabel)
@@ -266,5 +296,11 @@ def draw_accuracy_vs_visibility(fig, an: dict) -> None:
         if part == "visibility" and an["visibility"]["unknown"]:
             ax.set_title(f"{an['visibility']['unknown']} instances without visibility",
                          fontsize="small")
-        if k == 0:
+        if k == 0 and legend != "outside":
             ax.legend(fontsize="x-small", loc="lower right")
+        elif k == 1 and legend == "outside":
+            # right of the panel and of its count axis' ticks and label (0.65 in)
+            width_in = ax.get_position().width * fig.get_figwidth()
+            ax.legend(*axes[0].get_legend_handles_labels(), loc="upper left",
+                      bbox_to_anchor=(1.0 + 0.65 / width_in, 1.0), borderaxespad=0.0,
+                      fontsize=LEGEND_PT)

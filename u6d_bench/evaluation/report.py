@@ -59,96 +59,216 @@ def errors_csv(evaluation) -> str:
     return df[cols].to_csv(index=False, float_format="%.6g", na_rep="nan")
 
 
+#: Figures write_report may write (stem), in any of FIGURE_FORMATS, and tables (stem).
+REPORT_FIGURES = ("curves", "per_object", "recall", "accuracy_vs_visibility", "bop19")
+REPORT_TABLES = ("table", "per_object_table")
+COMPARISON_FIGURES = ("comparison_curves", "comparison_recall", "comparison_bop19")
+COMPARISON_TABLES = ("comparison_table",)
+
+
+def _outputs(figures, tables) -> tuple[str, ...]:
+    from u6d_bench.evaluation.figures import FIGURE_FORMATS
+    from u6d_bench.evaluation.tables import TABLE_FORMATS
+
+    return (tuple(f"{f}.{x}" for f in figures for x in FIGURE_FORMATS)
+            + tuple(f"{t}.{x}" for t in tables for x in TABLE_FORMATS.values()))
+
+
 #: Every file write_report may write: a rerun removes those it does not write this time.
-REPORT_FILES = ("scores.json", "errors.csv", "curves.png", "per_object.png", "recall.png",
-                "accuracy_vs_visibility.png", "bop19.png")
+REPORT_FILES = ("scores.json", "errors.csv") + _outputs(REPORT_FIGURES, REPORT_TABLES)
 
 
-def write_report(evaluation: Evaluation, out_dir, plots: bool = True,
-                 removed: list | None = None) -> dict[str, Path]:
-    """Write scores.json, errors.csv and (``plots``) curves.png, per_object.png, recall.png and
-    accuracy_vs_visibility.png.
-
-    Report files of an earlier run that this run does not write (plots after
-    ``plots=False``) are deleted, so a folder never mixes two runs; their paths are
-    appended to ``removed`` when given.
-
-    Returns
-    -------
-    dict name -> Path
-    """
-    out = _out_dir(out_dir)
-    paths = {"scores": out / "scores.json", "errors": out / "errors.csv"}
-    atomic_write(paths["scores"], scores_json(evaluation.scores).encode())
-    atomic_write(paths["errors"], errors_csv(evaluation).encode())
-    if plots and evaluation.aucs:
-        from u6d_bench.evaluation.figures import plot_recall
-
-        paths["curves"] = plot_curves({"": evaluation}, out / "curves.png")
-        paths["per_object"] = plot_per_object(evaluation, out / "per_object.png")
-        if any(e["unit"] == "m" for e in evaluation.scores["metrics"].values()):
-            paths["recall"] = plot_recall({"": evaluation}, out / "recall.png")
-    if plots and "analysis" in evaluation.scores:
-        from u6d_bench.evaluation.analysis import plot_accuracy_vs_visibility
-
-        paths["accuracy_vs_visibility"] = plot_accuracy_vs_visibility(
-            evaluation.scores, out / "accuracy_vs_visibility.png")
-    if plots and (evaluation.scores.get("bop19") or {}).get("per_error"):
-        paths["bop19_recalls"] = plot_bop19_recalls({"": evaluation.scores}, out / "bop19.png")
-    written = {p.name for p in paths.values()}
-    for name in REPORT_FILES:
+def _remove_stale(out: Path, names, written: set, removed: list | None) -> None:
+    for name in names:
         stale = out / name
         if name not in written and stale.is_file():
             stale.unlink()
             if removed is not None:
                 removed.append(stale)
+
+
+def default_label(scores: dict) -> str:
+    """The method's name from the scored file's name (:func:`compare.short_labels`)."""
+    from u6d_bench.evaluation.compare import short_labels
+
+    path = (scores.get("results") or {}).get("path")
+    return short_labels([path])[0] if path else ""
+
+
+def write_report(evaluation: Evaluation, out_dir, plots: bool = True,
+                 removed: list | None = None, *, figure_format: str = "png",
+                 dpi: int | None = None, table: str | None = None,
+                 label: str | None = None) -> dict[str, Path]:
+    """Write scores.json, errors.csv and (``plots``) curves, per_object, recall,
+    accuracy_vs_visibility and bop19 figures; with ``table`` (latex, markdown, csv) the
+    headline and per-object tables (table.tex, per_object_table.tex, ...).
+
+    ``figure_format`` png, pdf or svg; ``dpi`` (default
+    :data:`~u6d_bench.evaluation.figures.DEFAULT_DPI`) for PNGs (and images inside PDFs);
+    ``label`` names the method in figure titles and tables (default: from the file name).
+    Report files of an earlier run that this run does not write (plots after
+    ``plots=False``, another format) are deleted, so a folder never mixes two runs; their
+    paths are appended to ``removed`` when given.
+
+    Returns
+    -------
+    dict name -> Path
+    """
+    from u6d_bench.evaluation.figures import DEFAULT_DPI, save_figure
+
+    dpi = DEFAULT_DPI if dpi is None else int(dpi)
+    ext = _figure_ext(figure_format)
+    out = _out_dir(out_dir)
+    scores = evaluation.scores
+    label = default_label(scores) if label is None else label
+    paths = {"scores": out / "scores.json", "errors": out / "errors.csv"}
+    atomic_write(paths["scores"], scores_json(scores).encode())
+    atomic_write(paths["errors"], errors_csv(evaluation).encode())
+    if table is not None:
+        paths.update(write_tables({label: scores}, out, table))
+    if plots and evaluation.aucs:
+        from u6d_bench.evaluation.figures import plot_recall
+
+        paths["curves"] = save_figure(curves_figure({"": evaluation}, label),
+                                      out / f"curves.{ext}", dpi)
+        paths["per_object"] = save_figure(per_object_figure(evaluation, label),
+                                          out / f"per_object.{ext}", dpi)
+        if any(e["unit"] == "m" for e in scores["metrics"].values()):
+            paths["recall"] = plot_recall({"": evaluation}, out / f"recall.{ext}", dpi,
+                                          title=label)
+    if plots and "analysis" in scores:
+        from u6d_bench.evaluation.analysis import accuracy_vs_visibility_figure
+
+        paths["accuracy_vs_visibility"] = save_figure(
+            accuracy_vs_visibility_figure(scores, label),
+            out / f"accuracy_vs_visibility.{ext}", dpi)
+    if plots and (scores.get("bop19") or {}).get("per_error"):
+        paths["bop19_recalls"] = save_figure(bop19_figure({"": scores}, label),
+                                             out / f"bop19.{ext}", dpi)
+    _remove_stale(out, REPORT_FILES, {p.name for p in paths.values()}, removed)
     return paths
 
 
-def _figure(n_panels: int, width: float = 4.2, height: float = 3.6):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+def _figure_ext(figure_format: str) -> str:
+    from u6d_bench.errors import U6DError
+    from u6d_bench.evaluation.figures import FIGURE_FORMATS
 
-    cols = 2 if n_panels == 4 else min(n_panels, 3)
-    rows = max(1, math.ceil(n_panels / cols))
-    fig = Figure(figsize=(width * cols, height * rows))
-    FigureCanvasAgg(fig)
-    axes = [fig.add_subplot(rows, cols, i + 1) for i in range(n_panels)]
-    return fig, axes
+    ext = str(figure_format).lower()
+    if ext not in FIGURE_FORMATS:
+        raise U6DError(f"unknown figure format {figure_format!r}",
+                       hint=f"use one of {', '.join(FIGURE_FORMATS)}.")
+    return ext
 
 
-def plot_curves(evaluations: Mapping[str, Evaluation], path) -> Path:
-    """Accuracy vs threshold per metric; several evaluations overlaid (label -> Evaluation)."""
+def write_tables(all_scores: Mapping[str, dict], out: Path, fmt: str,
+                 per_object: bool = True, stem: str = "table") -> dict[str, Path]:
+    """``<stem>.<ext>`` (the headline table; several files: side by side) and, per file,
+    per_object_table.<ext> in ``out`` (one file) in ``fmt`` (latex, markdown, csv)."""
+    from u6d_bench.errors import U6DError
+    from u6d_bench.evaluation.tables import TABLE_FORMATS, headline_table, per_object_table
+
+    if fmt not in TABLE_FORMATS:
+        raise U6DError(f"unknown table format {fmt!r}",
+                       hint=f"use one of {', '.join(TABLE_FORMATS)}.")
+    ext = TABLE_FORMATS[fmt]
+    paths = {stem: Path(out) / f"{stem}.{ext}"}
+    atomic_write(paths[stem], headline_table(all_scores, fmt).encode())
+    if per_object and len(all_scores) == 1:
+        (label, scores), = all_scores.items()
+        paths["per_object_table"] = Path(out) / f"per_object_table.{ext}"
+        atomic_write(paths["per_object_table"], per_object_table(scores, label, fmt).encode())
+    return paths
+
+
+def _threshold_label(kind: str, options: dict) -> str:
+    """The x axis of an accuracy curve, naming the threshold."""
+    if kind == "relative":
+        what = str(options.get("auc_threshold", "box_diagonal")).replace("_", " ")
+        return f"error / ({options.get('auc_factor', 0.5):g} × {what})"
+    return "error threshold (m), VOCap"
+
+
+def _split_of(evaluations) -> str:
+    first = next(iter(evaluations.values()), None)
+    if first is None:
+        return ""
+    sc = first if isinstance(first, dict) else first.scores
+    return sc["bundle"]["split"]
+
+
+def plot_curves(evaluations: Mapping[str, Evaluation], path, dpi: int | None = None,
+                title: str = "") -> Path:
+    """:func:`curves_figure` saved (format from the suffix)."""
+    from u6d_bench.evaluation.figures import DEFAULT_DPI, save_figure
+
+    return save_figure(curves_figure(evaluations, title), path, dpi or DEFAULT_DPI)
+
+
+def curves_figure(evaluations: Mapping[str, Evaluation], title: str = ""):
+    """Accuracy vs threshold per metric; several evaluations overlaid (label -> Evaluation).
+    Curves that coincide are marked; ``title``: the method(s) (the split is added)."""
+    from u6d_bench.evaluation.figures import (
+        coincide_label,
+        coinciding,
+        figure_title,
+        legend_outside,
+        legend_width,
+        panel_grid,
+    )
+
     metrics = list(dict.fromkeys(m for ev in evaluations.values() for m in ev.aucs))
-    fig, axes = _figure(max(1, len(metrics)))
-    for ax, m in zip(axes, metrics):
+    panels = []
+    for m in metrics:
+        curves = []
         for label, ev in evaluations.items():
             res = ev.aucs.get(m)
-            if res is None:
-                continue
-            name = f"{label}: " if label else ""
-            ax.step(res.curve_x, res.curve_y, where="post",
-                    label=f"{name}AUC {res.pooled:.2f}")
-        kind = next(iter(evaluations.values())).aucs[m].kind if metrics else "relative"
-        ax.set_xlabel("error / threshold" if kind == "relative" else "threshold (m)")
-        ax.set_ylabel("accuracy (%)")
+            if res is not None:
+                name = f"{label}: " if label else ""
+                curves.append((label or m, res, f"{name}AUC {res.pooled:.2f}"))
+        same = coinciding([np.c_[r.curve_x, r.curve_y] for _, r, _ in curves])
+        labels = [coincide_label(t, curves[same[k]][0]) if k in same else t
+                  for k, (_, _, t) in enumerate(curves)]
+        panels.append((m, curves, labels, same))
+    legend_in = legend_width([t for _, _, labels, _ in panels for t in labels])
+    fig, axes = panel_grid(max(1, len(metrics)), legend_in)
+    first = next(iter(evaluations.values()), None)
+    for ax, (m, curves, labels, same) in zip(axes, panels):
+        for k, (_, res, _) in enumerate(curves):
+            ax.step(res.curve_x, res.curve_y, where="post", label=labels[k],
+                    linestyle=(0, (4, 3)) if k in same else "-",
+                    zorder=2.1 if k in same else 2)
+        ref = curves[0][1]
+        ax.set_xlabel(_threshold_label(ref.kind, first.scores["options"] if first else {}))
+        ax.set_ylabel("accuracy (% of GT)")
         ax.set_ylim(0, 100)
-        ax.set_xlim(0, next(iter(evaluations.values())).aucs[m].max_threshold)
-        ax.set_title(m)
+        ax.set_xlim(0, ref.max_threshold)
+        ax.set_title(f"{m} accuracy", fontsize="medium")
         ax.grid(alpha=0.3)
-        from u6d_bench.evaluation.figures import legend_outside
-
         legend_outside(ax)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90, bbox_inches="tight")
-    return Path(path)
+    figure_title(fig, title, _split_of(evaluations), "accuracy vs threshold")
+    return fig
 
 
-def plot_per_object(evaluation: Evaluation, path) -> Path:
+def plot_per_object(evaluation: Evaluation, path, dpi: int | None = None,
+                    title: str = "") -> Path:
+    """:func:`per_object_figure` saved (format from the suffix)."""
+    from u6d_bench.evaluation.figures import DEFAULT_DPI, save_figure
+
+    return save_figure(per_object_figure(evaluation, title), path, dpi or DEFAULT_DPI)
+
+
+#: Height (percent) of the hatched "n/a" marker of an excluded object: low, so that it
+#: never reads as a score.
+NA_HEIGHT = 4.0
+
+
+def per_object_figure(evaluation: Evaluation, title: str = ""):
     """AUC per object (bars grouped by object, one colour per metric), sized for the number
     of objects (several rows of panels for many); an object excluded from a metric is a
-    hatched grey "n/a" bar, unlike a zero AUC."""
+    short hatched grey "n/a" marker at the base (not a bar: it has no score), unlike a zero
+    AUC (no bar)."""
     from u6d_bench.evaluation.figures import (
+        figure_title,
         legend_outside,
         new_figure,
         per_object_layout,
@@ -160,9 +280,12 @@ def plot_per_object(evaluation: Evaluation, path) -> Path:
     names = {int(k): v.get("name", "") for k, v in evaluation.scores["per_object"].items()}
     width, height, n_rows = per_object_layout(len(objs), len(metrics))
     fig = new_figure(width, height)
+    fig.subplots_adjust(left=0.9 / width, right=1 - 0.2 / width, top=1 - 0.7 / height,
+                        bottom=1.3 / height, hspace=1.4 / HEIGHT_PER_ROW)
     per_row = max(1, math.ceil(len(objs) / n_rows))
     w = 0.8 / max(1, len(metrics))
     colours = [f"C{i}" for i in range(len(metrics))]
+    na_metric = next((j for j, mm in enumerate(metrics) if np.isnan(vals[mm]).any()), None)
     for r in range(n_rows):
         ax = fig.add_subplot(n_rows, 1, r + 1)
         idx = np.arange(r * per_row, min(len(objs), (r + 1) * per_row))
@@ -174,13 +297,12 @@ def plot_per_object(evaluation: Evaluation, path) -> Path:
                    label=m if r == 0 else None)
             na = np.isnan(v)
             if na.any():
-                ax.bar(pos[na], 100, width=w, color="none", edgecolor="0.6", hatch="//",
-                       label="n/a (excluded)" if r == 0 and i == min(
-                           j for j, mm in enumerate(metrics) if np.isnan(vals[mm]).any())
-                       else None)
+                ax.bar(pos[na], NA_HEIGHT, width=w, color="none", edgecolor="0.5",
+                       hatch="////", gid="n/a",
+                       label="n/a (object excluded)" if r == 0 and i == na_metric else None)
                 for p in pos[na]:
-                    ax.text(p, 50, "n/a", rotation=90, ha="center", va="center",
-                            fontsize="small", color="0.4")
+                    ax.text(p, NA_HEIGHT + 1.0, "n/a", rotation=90, ha="center",
+                            va="bottom", fontsize="x-small", color="0.35")
         ax.set_xticks(x, [f"{objs[i]} {names.get(objs[i], '')}".strip() for i in idx],
                       rotation=45, ha="right")
         ax.set_xlim(-0.6, max(per_row, 1) - 0.4)
@@ -189,9 +311,12 @@ def plot_per_object(evaluation: Evaluation, path) -> Path:
         ax.grid(axis="y", alpha=0.3)
         if r == 0:
             legend_outside(ax)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90, bbox_inches="tight")
-    return Path(path)
+    figure_title(fig, title, evaluation.scores["bundle"]["split"], "AUC per object")
+    return fig
+
+
+#: per_object_figure: inches per row of panels (figures.HEIGHT).
+HEIGHT_PER_ROW = 4.5
 
 
 def _fmt(v, nd=2) -> str:
@@ -280,42 +405,71 @@ from u6d_bench.evaluation.compare import format_comparison  # noqa: E402,F401 (r
 
 
 def write_comparison(evaluations: Mapping[str, Evaluation], out_dir, plots: bool = True,
-                     paired: Mapping[str, dict] | None = None, removed: list | None = None):
-    """comparison.json (label -> scores; with ``paired``, ``"paired_tests"`` too) and
-    overlaid curves (comparison_curves.png, comparison_recall.png); plots of an earlier
-    run that this one does not write are deleted (and appended to ``removed``)."""
+                     paired: Mapping[str, dict] | None = None, removed: list | None = None,
+                     *, figure_format: str = "png", dpi: int | None = None,
+                     table: str | None = None):
+    """comparison.json (label -> scores; with ``paired``, ``"paired_tests"`` too), overlaid
+    curves (comparison_curves, comparison_recall, comparison_bop19 in ``figure_format``)
+    and with ``table`` comparison_table.<ext>; outputs of an earlier run that this one
+    does not write are deleted (and appended to ``removed``)."""
+    from u6d_bench.evaluation.figures import DEFAULT_DPI, save_figure
+
+    dpi = DEFAULT_DPI if dpi is None else int(dpi)
+    ext = _figure_ext(figure_format)
     out = _out_dir(out_dir)
     paths = {"comparison": out / "comparison.json"}
     doc = {label: ev.scores for label, ev in evaluations.items()}
     if paired:
         doc["paired_tests"] = dict(paired)
     atomic_write(paths["comparison"], scores_json(doc).encode())
+    scores = {label: ev.scores for label, ev in evaluations.items()}
+    if table is not None:
+        paths.update(write_tables(scores, out, table, per_object=False,
+                                  stem="comparison_table"))
+    title = ", ".join(evaluations)
     if plots and any(ev.aucs for ev in evaluations.values()):
         from u6d_bench.evaluation.figures import plot_recall
 
-        paths["curves"] = plot_curves(evaluations, out / "comparison_curves.png")
-        paths["recall"] = plot_recall(evaluations, out / "comparison_recall.png")
+        paths["curves"] = save_figure(curves_figure(evaluations, title),
+                                      out / f"comparison_curves.{ext}", dpi)
+        paths["recall"] = plot_recall(evaluations, out / f"comparison_recall.{ext}", dpi,
+                                      title=title)
     if plots and any((ev.scores.get("bop19") or {}).get("per_error")
                      for ev in evaluations.values()):
-        paths["bop19_recalls"] = plot_bop19_recalls(doc, out / "comparison_bop19.png")
-    written = {p.name for p in paths.values()}
-    for name in ("comparison_curves.png", "comparison_recall.png", "comparison_bop19.png"):
-        if name not in written and (out / name).is_file():
-            (out / name).unlink()
-            if removed is not None:
-                removed.append(out / name)
+        paths["bop19_recalls"] = save_figure(bop19_figure(scores, title),
+                                             out / f"comparison_bop19.{ext}", dpi)
+    _remove_stale(out, _outputs(COMPARISON_FIGURES, COMPARISON_TABLES),
+                  {p.name for p in paths.values()}, removed)
     return paths
 
 
-def plot_bop19_recalls(all_scores: Mapping[str, dict], path) -> Path:
+def plot_bop19_recalls(all_scores: Mapping[str, dict], path, dpi: int | None = None,
+                       title: str = "") -> Path:
+    """:func:`bop19_figure` saved (format from the suffix)."""
+    from u6d_bench.evaluation.figures import DEFAULT_DPI, save_figure
+
+    return save_figure(bop19_figure(all_scores, title), path, dpi or DEFAULT_DPI)
+
+
+def bop19_figure(all_scores: Mapping[str, dict], title: str = ""):
     """BOP19 recall against threshold for each error (VSD: the mean over the ten taus,
     with their range shaded); several score sets overlaid (label -> scores.json)."""
+    from u6d_bench.evaluation.figures import (
+        figure_title,
+        legend_outside,
+        legend_width,
+        mark_coinciding,
+        panel_grid,
+    )
+
     errors = [e for e in ("vsd", "mssd", "mspd")
               if any(e in ((sc.get("bop19") or {}).get("per_error") or {})
                      for sc in all_scores.values())]
-    fig, axes = _figure(max(1, len(errors)))
-    units = {"vsd": "theta (VSD error)", "mssd": "threshold (x diameter)",
-             "mspd": "threshold (px x 640 / width)"}
+    longest = [f"{lab}: AR 100.0 = {lab} (coincide)" for lab in all_scores]
+    fig, axes = panel_grid(max(1, len(errors)), legend_width(longest))
+    units = {"vsd": "VSD threshold θ (fraction of the diameter)",
+             "mssd": "MSSD threshold (fraction of the diameter)",
+             "mspd": "MSPD threshold (px × 640 / image width)"}
     for ax, e in zip(axes, errors):
         for label, sc in all_scores.items():
             per = ((sc.get("bop19") or {}).get("per_error") or {}).get(e)
@@ -325,16 +479,17 @@ def plot_bop19_recalls(all_scores: Mapping[str, dict], path) -> Path:
             rec = 100.0 * np.asarray(per["recalls"], dtype=float).reshape(-1, len(th))
             name = f"{label}: " if label else ""
             line = ax.plot(th, rec.mean(axis=0), marker="o", ms=3,
-                           label=f"{name}AR {100 * per['average_recall']:.1f}")[0]
+                           label=f"{name}AR {100 * per['average_recall']:.2f}")[0]
             if len(rec) > 1:
                 ax.fill_between(th, rec.min(axis=0), rec.max(axis=0), alpha=0.15,
                                 color=line.get_color())
+        mark_coinciding(ax)
         ax.set_xlabel(units[e])
-        ax.set_ylabel("recall (%)")
+        ax.set_ylabel("recall (% of targets)")
         ax.set_ylim(0, 100)
-        ax.set_title(f"BOP19 {e.upper()}")
+        ax.set_title(f"BOP19 {e.upper()}" + (" (mean over the 10 τ)" if e == "vsd" else ""),
+                     fontsize="medium")
         ax.grid(alpha=0.3)
-        ax.legend(loc="lower right", fontsize="small")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    return Path(path)
+        legend_outside(ax)
+    figure_title(fig, title, _split_of(all_scores), "BOP19 recall vs threshold")
+    return fig
