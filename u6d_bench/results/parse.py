@@ -55,6 +55,9 @@ class Parsed:
     fatal: bool = False
     #: ``max |R^T R - I|`` per row, filled by the checks (reused when building the table).
     rotation_error: np.ndarray | None = None
+    #: The rows the BOP modes score (what the toolkit reads), filled by the checks in
+    #: the BOP modes (None otherwise).
+    toolkit_rows: np.ndarray | None = None
 
     def __post_init__(self):
         if not self.values:
@@ -191,6 +194,34 @@ def _header(fields: list[str], line: int, problems: list[Problem]) -> tuple[str,
     return tuple(names)
 
 
+def _unquote(text: str, problems: list[Problem]) -> str:
+    """The text with standard CSV quoting (``"..."`` around whole fields) removed, and one
+    warning counting the lines it was removed from: BOP's toolkit splits lines on commas
+    and would not read them. A line whose quoted field holds a comma is left as it is
+    (the slow path then names the field)."""
+    lines = text.split("\n")
+    first, n = 0, 0
+    for i, line in enumerate(lines):
+        if '"' not in line:
+            continue
+        try:
+            fields = next(csv.reader([line], strict=True))
+        except (csv.Error, StopIteration):
+            continue
+        if any("," in f or '"' in f for f in fields):
+            continue
+        lines[i] = ",".join(fields)
+        n += 1
+        first = first or i + 1
+    if not n:
+        return text
+    problems.append(Problem(
+        first, "", "", f"{n} line(s) have quoted fields (\"...\"): read with standard CSV "
+        "quoting", "write the fields without quotes: BOP's toolkit (load_bop_results) "
+        "splits lines on commas and does not remove them", WARNING, "quoted_fields"))
+    return "\n".join(lines)
+
+
 def _line_problems(
     lineno: int, s: str, cols: tuple[str, ...], widths: list[int]
 ) -> tuple[list[Problem], list[float] | None]:
@@ -218,9 +249,15 @@ def _line_problems(
             continue
         for tok in toks:
             if _NUMBER.match(tok) is None:
-                out.append(Problem(lineno, c, shorten(tok), f"{c} is not a number",
-                                   "write plain decimal numbers (e.g. 0.5, -12.25, 1e-3).",
-                                   ERROR, "not_a_number"))
+                quoted = '"' in tok or "'" in tok
+                out.append(Problem(
+                    lineno, c, shorten(tok),
+                    f"{c} is not a number" + (" (it has a quote character)" if quoted
+                                              else ""),
+                    "write plain decimal numbers (e.g. 0.5, -12.25, 1e-3)" + (
+                        "; quotes: standard CSV quoting (\"...\" around a whole field) is "
+                        "read, other quotes are not" if quoted else "") + ".",
+                    ERROR, "not_a_number"))
                 break
             nums.append(float(tok))
     return out, (None if out else nums)
@@ -320,8 +357,16 @@ def _empty(out: Parsed, line: int, header: bool) -> Parsed:
     return out
 
 
-def parse_text(text: str) -> Parsed:
+def parse_text(text: str, *, bop: bool = False) -> Parsed:
     """Parse the decoded text of a result file.
+
+    Parameters
+    ----------
+    text : str
+    bop : bool
+        The BOP modes' reading: a header line that contains BOP's header among other
+        names is skipped and the rows read by position, as the toolkit's
+        ``inout.load_bop_results`` does (a warning), instead of a header error.
 
     Returns
     -------
@@ -333,6 +378,8 @@ def parse_text(text: str) -> Parsed:
     problems = out.problems
     if "\r" in text:
         text = text.replace("\r\n", "\n").replace("\r", "\n")
+    if '"' in text:
+        text = _unquote(text, problems)
     # The first non-blank line (only the head of the file is scanned).
     pos, first = 0, 0
     while True:
@@ -344,6 +391,14 @@ def parse_text(text: str) -> Parsed:
             return _empty(out, 1, header=False)
         pos, first = nl + 1, first + 1
     fields = text[pos:end].strip().split(",")
+    if bop and HEADER in text[pos:end] and [f.strip() for f in fields] != list(COLUMNS):
+        # The toolkit skips a first line that contains its header and reads every row's
+        # 7 fields by position: so do the BOP modes.
+        problems.append(Problem(
+            first + 1, "", shorten(text[pos:end].strip()), "the header has more than BOP's "
+            "column names; read as BOP's 7 columns by position, as the toolkit does",
+            f"write the header as {HEADER}.", WARNING, "header_extra"))
+        fields = list(COLUMNS)
     if len(fields) == len(COLUMNS) and _NUMBER.match(fields[0].strip()):
         problems.append(Problem(
             first + 1, "", "", "no header line: columns assumed in BOP's order",
@@ -437,13 +492,23 @@ def read_bytes(path: str | Path) -> bytes:
         raise U6DError(f"cannot read the result file ({e.strerror})", path=path) from None
 
 
-def parse_file(path: str | Path) -> Parsed:
-    """:func:`decode` + :func:`parse_text` for a file on disk."""
+def parse_file(path: str | Path, *, bop: bool = False) -> Parsed:
+    """:func:`decode` + :func:`parse_text` for a file on disk.
+
+    ``bop``: the BOP modes' reading (:func:`parse_text`), and a warning for every reason
+    the toolkit's own scripts would reject the file
+    (:func:`u6d_bench.results.toolkit_rules.toolkit_rejections`).
+    """
     path = Path(path)
     problems: list[Problem] = []
-    text = decode(path, read_bytes(path), problems)
+    raw = read_bytes(path)
+    text = decode(path, raw, problems)
     if text is None:
         return Parsed(problems=problems, fatal=True)
-    parsed = parse_text(text)
+    parsed = parse_text(text, bop=bop)
     parsed.problems[:0] = problems
+    if bop:
+        from u6d_bench.results.toolkit_rules import toolkit_rejections
+
+        parsed.problems += toolkit_rejections(raw, text, parsed)
     return parsed
