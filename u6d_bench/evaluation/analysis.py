@@ -237,7 +237,6 @@ def accuracy_vs_visibility_figure(scores: dict, title: str = ""):
     from u6d_bench.evaluation.figures import figure_title, panel_grid
 
     an = scores["analysis"]
-    names = list(an["visibility"]["bins"][0]["auc"]) if an["visibility"]["bins"] else []
     fig, axes = panel_grid(2, 0.0, cols=2, panel_w=3.6, right_in=0.55)
     draw_accuracy_vs_visibility(fig, an, axes=axes, legend="outside")
     figure_title(fig, title, scores["bundle"]["split"], "accuracy vs visibility and distance")
@@ -249,7 +248,13 @@ def draw_accuracy_vs_visibility(fig, an: dict, axes=None, legend: str = "inside"
     given axes, else two subplots). ``legend="outside"``: one legend right of the second
     panel and its count axis (beyond the figure's edge: save with bbox_inches="tight"),
     else inside the first panel (the leaderboard's chart)."""
-    from u6d_bench.evaluation.figures import LEGEND_PT, coincide_label, coinciding
+    from u6d_bench.evaluation.figures import (
+        COINCIDE_DASH,
+        LEGEND_PT,
+        VISUAL_ATOL,
+        coincide_label,
+        coinciding,
+    )
 
     panels = (("visibility", "visible fraction"), ("distance", "distance to camera (m)"))
     names = list(an["visibility"]["bins"][0]["auc"]) if an["visibility"]["bins"] else []
@@ -260,12 +265,12 @@ def draw_accuracy_vs_visibility(fig, an: dict, axes=None, legend: str = "inside"
         return ys + [[np.nan if b["recall_adds_0.1d"] is None else b["recall_adds_0.1d"]
                       for b in bins]]
 
-    # curves that coincide in both panels (IADD = ACPD without symmetric objects): dashed
+    # curves that coincide in both panels (IADD = ADD without symmetric objects): dashed
     # on top, and said in the label
     both = [a + b for a, b in zip(series("visibility"), series("distance"))]
-    same = coinciding(both)
+    same = coinciding(both, VISUAL_ATOL)
     short = [f"AUC {n}" for n in names] + ["recall ADD(-S)<0.1d"]
-    labels = [coincide_label(t, short[same[j]]) if j in same else t
+    labels = [coincide_label(t, short[same[j][0]], same[j][1]) if j in same else t
               for j, t in enumerate(short)]
     for k, (part, xlabel) in enumerate(panels):
         ax = fig.add_subplot(1, 2, k + 1) if axes is None else axes[k]
@@ -285,7 +290,7 @@ def draw_accuracy_vs_visibility(fig, an: dict, axes=None, legend: str = "inside"
             recall = j == len(names)
             ax.plot(x, y, marker="s" if recall else "o", label=labels[j],
                     color="k" if recall else None,
-                    ls=(0, (4, 3)) if j in same else ("--" if recall else "-"),
+                    ls=COINCIDE_DASH if j in same else ("--" if recall else "-"),
                     zorder=2.1 if j in same else 2)
         ax.set_xticks(x, [f"{b['range'][0]:g}-{b['range'][1]:g}" for b in bins],
                       fontsize="small")

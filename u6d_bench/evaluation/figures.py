@@ -4,7 +4,7 @@ titles naming the method and split, saving in PNG, PDF or SVG at a chosen dpi, a
 recall-versus-threshold plot (``recall.png``).
 
 Layout is computed, not searched: panels and legend columns get fixed sizes in inches
-(a legend's width estimated from its longest label), so no ``tight_layout`` pass is
+(a legend's width measured from its longest label's glyphs), so no ``tight_layout`` pass is
 drawn per figure; ``bbox_inches="tight"`` at save trims the margins."""
 
 from __future__ import annotations
@@ -46,10 +46,19 @@ def new_figure(width: float, height: float):
 
 
 def legend_width(labels, fontsize: float = LEGEND_PT) -> float:
-    """Inches a legend of ``labels`` needs (handle, padding, the longest label at ~0.6 em
-    per character: generous for DejaVu Sans)."""
-    longest = max((len(str(t)) for t in labels), default=0)
-    return 0.0 if not longest else 0.7 + 0.52 * fontsize / 72.0 * longest
+    """Inches a legend of ``labels`` needs: the longest label's width, measured from the
+    font's glyph advances (no drawing), plus 4 em for the handle, its gap and the frame's
+    padding (matplotlib's defaults: 2 + 0.8 + 2 x (0.4 + 0.5) em, rounded up)."""
+    texts = [str(t) for t in labels if str(t)]
+    if not texts:
+        return 0.0
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.textpath import TextToPath
+
+    measure, font = TextToPath(), FontProperties(size=fontsize)
+    widest = max(measure.get_text_width_height_descent(t, font, ismath=False)[0]
+                 for t in texts)
+    return (widest + 4.0 * fontsize) / 72.0 + 0.05
 
 
 def panel_grid(n_panels: int, legend_in: float = 0.0, cols: int | None = None,
@@ -85,48 +94,76 @@ def legend_outside(ax, **kw) -> None:
         ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, **kw)
 
 
-def mark_coinciding(ax, names: list[str] | None = None) -> list[tuple[str, str]]:
-    """Find curves of ``ax`` that coincide (same points) and say so in their labels.
+#: Curves closer than this everywhere (percentage points of a 0-100 axis) are drawn as
+#: one line: matplotlib's 1.5 pt line on a 2.9 in (209 pt) panel is 0.72 points of the
+#: axis wide, so the later curve would hide under the earlier one (ADD and IADD on
+#: objects without symmetry; one GT instance of 341 is 0.29 points).
+VISUAL_ATOL = 0.5
 
-    A curve drawn exactly over an earlier one (IADD equal to ACPD on a split without
-    symmetric objects) would be invisible: it is redrawn dashed on top, and its label
-    gets ``= NAME`` (the earlier curve's name). ``names`` are the curves' short names in
-    plotting order (default: the labels up to the first " (" or ":").
+
+def mark_coinciding(ax, names: list[str] | None = None,
+                    atol: float = VISUAL_ATOL) -> dict[int, tuple[int, float]]:
+    """Find curves of ``ax`` that coincide (:func:`coinciding`) and say so in their labels.
+
+    A curve drawn over an earlier one would be invisible: it is redrawn dashed on top,
+    and its label gets ``= NAME`` (identical) or ``≈ NAME`` (within ``atol``). ``names``
+    are the curves' short names in plotting order (default: the labels up to the first
+    " (" or ":").
 
     Returns
     -------
-    list of (hidden name, the name of the curve it coincides with)
+    {index of the hidden curve: (index of the curve it coincides with, largest gap)}
     """
     lines = [ln for ln in ax.get_lines() if not str(ln.get_label()).startswith("_")]
     if names is None:
         names = [str(ln.get_label()).split(" (")[0].split(":")[0] for ln in lines]
-    pairs = coinciding([ln.get_xydata() for ln in lines])
-    for j, i in pairs.items():
-        lines[j].set_linestyle((0, (4, 3)))
+    pairs = coinciding([ln.get_xydata() for ln in lines], atol)
+    for j, (i, gap) in pairs.items():
+        lines[j].set_linestyle(COINCIDE_DASH)
         lines[j].set_zorder(lines[i].get_zorder() + 0.1)
-        lines[j].set_label(coincide_label(str(lines[j].get_label()), names[i]))
-    return [(names[j], names[i]) for j, i in pairs.items()]
+        lines[j].set_label(coincide_label(str(lines[j].get_label()), names[i], gap))
+    return pairs
 
 
-def coinciding(curves) -> dict[int, int]:
-    """{j: i}: curve j has the same points as the earlier curve i (NaNs equal; a curve
-    with no finite point is drawn nowhere and coincides with nothing)."""
+#: Line style of a curve drawn on top of one it coincides with (the lower shows between).
+COINCIDE_DASH = (0, (4, 3))
+
+
+def coinciding(curves, atol: float = 0.0) -> dict[int, tuple[int, float]]:
+    """{j: (i, gap)}: curve j lies within ``atol`` of the earlier curve i at every point
+    (``gap``: the largest difference; 0 for identical curves). Curves are arrays of the
+    same shape (y values on a common x, or (x, y) rows); NaNs match NaNs only, and a
+    curve with no finite point is drawn nowhere and coincides with nothing."""
     data = [np.asarray(c, dtype=np.float64) for c in curves]
-    out = {}
-    for j in range(len(data)):
-        if not np.isfinite(data[j]).all(axis=-1).any() if data[j].ndim > 1 else \
-                not np.isfinite(data[j]).any():
+    out: dict[int, tuple[int, float]] = {}
+    for j, d in enumerate(data):
+        if not np.isfinite(d).any():
             continue
         for i in range(j):
-            if data[i].shape == data[j].shape and np.allclose(
-                    data[i], data[j], rtol=0, atol=1e-9, equal_nan=True):
-                out[j] = i
+            if data[i].shape != d.shape:
+                continue
+            nan_i, nan_j = np.isnan(data[i]), np.isnan(d)
+            if (nan_i != nan_j).any():
+                continue
+            gap = float(np.max(np.abs(data[i] - d), where=~nan_j, initial=0.0))
+            if gap <= atol:
+                out[j] = (i, gap)
                 break
     return out
 
 
-def coincide_label(label: str, other: str) -> str:
-    return f"{label} = {other} (coincide)"
+def coincide_label(label: str, other: str, gap: float = 0.0) -> str:
+    """``label = other (coincide)``, or ``≈ other (coincide within GAP)`` when not exact."""
+    if gap == 0.0:
+        return f"{label} = {other} (coincide)"
+    return f"{label} ≈ {other} (coincide within {gap:.2g})"
+
+
+def step_on_grid(x, y, grid) -> np.ndarray:
+    """A step curve drawn ``where="post"`` (y[k] from x[k] on) sampled at ``grid``;
+    before the first x its first y. For comparing step curves with different x."""
+    k = np.searchsorted(np.asarray(x, dtype=np.float64), grid, side="right") - 1
+    return np.asarray(y, dtype=np.float64)[np.clip(k, 0, None)]
 
 
 def figure_title(fig, method: str, split: str, what: str = "") -> None:
@@ -220,12 +257,12 @@ def recall_figure(evaluations: Mapping[str, Evaluation], title: str = ""):
             curves.append((y, f"{tag}{name} ({'-' if r is None else f'{r:.1f}'} at 0.1 d)",
                            "--" if name == ADD_OR_ADD_S else "-"))
             names.append(f"{tag}{name}")
-    same = coinciding([y for y, _, _ in curves])
-    labels = [coincide_label(lab, names[same[k]]) if k in same else lab
+    same = coinciding([y for y, _, _ in curves], VISUAL_ATOL)
+    labels = [coincide_label(lab, names[same[k][0]], same[k][1]) if k in same else lab
               for k, (_, lab, _) in enumerate(curves)]
     fig, (ax,) = panel_grid(1, legend_width(labels), panel_w=5.0, panel_h=3.4)
     for k, (y, lab, ls) in enumerate(curves):
-        ax.plot(x, y, label=labels[k], linestyle=(0, (4, 3)) if k in same else ls,
+        ax.plot(x, y, label=labels[k], linestyle=COINCIDE_DASH if k in same else ls,
                 zorder=2.1 if k in same else 2)
     ax.axvline(0.1, color="grey", linewidth=0.8, linestyle=":")
     ax.set_xlabel("error threshold / object diameter")

@@ -208,12 +208,15 @@ def curves_figure(evaluations: Mapping[str, Evaluation], title: str = ""):
     """Accuracy vs threshold per metric; several evaluations overlaid (label -> Evaluation).
     Curves that coincide are marked; ``title``: the method(s) (the split is added)."""
     from u6d_bench.evaluation.figures import (
+        COINCIDE_DASH,
+        VISUAL_ATOL,
         coincide_label,
         coinciding,
         figure_title,
         legend_outside,
         legend_width,
         panel_grid,
+        step_on_grid,
     )
 
     metrics = list(dict.fromkeys(m for ev in evaluations.values() for m in ev.aucs))
@@ -225,8 +228,11 @@ def curves_figure(evaluations: Mapping[str, Evaluation], title: str = ""):
             if res is not None:
                 name = f"{label}: " if label else ""
                 curves.append((label or m, res, f"{name}AUC {res.pooled:.2f}"))
-        same = coinciding([np.c_[r.curve_x, r.curve_y] for _, r, _ in curves])
-        labels = [coincide_label(t, curves[same[k]][0]) if k in same else t
+        # step curves of different files have different x: compare them on one grid
+        grid = np.linspace(0.0, curves[0][1].max_threshold if curves else 1.0, 1001)
+        same = coinciding([step_on_grid(r.curve_x, r.curve_y, grid) for _, r, _ in curves],
+                          VISUAL_ATOL)
+        labels = [coincide_label(t, curves[same[k][0]][0], same[k][1]) if k in same else t
                   for k, (_, _, t) in enumerate(curves)]
         panels.append((m, curves, labels, same))
     legend_in = legend_width([t for _, _, labels, _ in panels for t in labels])
@@ -235,7 +241,7 @@ def curves_figure(evaluations: Mapping[str, Evaluation], title: str = ""):
     for ax, (m, curves, labels, same) in zip(axes, panels):
         for k, (_, res, _) in enumerate(curves):
             ax.step(res.curve_x, res.curve_y, where="post", label=labels[k],
-                    linestyle=(0, (4, 3)) if k in same else "-",
+                    linestyle=COINCIDE_DASH if k in same else "-",
                     zorder=2.1 if k in same else 2)
         ref = curves[0][1]
         ax.set_xlabel(_threshold_label(ref.kind, first.scores["options"] if first else {}))
@@ -455,22 +461,22 @@ def bop19_figure(all_scores: Mapping[str, dict], title: str = ""):
     """BOP19 recall against threshold for each error (VSD: the mean over the ten taus,
     with their range shaded); several score sets overlaid (label -> scores.json)."""
     from u6d_bench.evaluation.figures import (
+        COINCIDE_DASH,
+        VISUAL_ATOL,
+        coincide_label,
+        coinciding,
         figure_title,
         legend_outside,
         legend_width,
-        mark_coinciding,
         panel_grid,
     )
 
     errors = [e for e in ("vsd", "mssd", "mspd")
               if any(e in ((sc.get("bop19") or {}).get("per_error") or {})
                      for sc in all_scores.values())]
-    longest = [f"{lab}: AR 100.0 = {lab} (coincide)" for lab in all_scores]
-    fig, axes = panel_grid(max(1, len(errors)), legend_width(longest))
-    units = {"vsd": "VSD threshold θ (fraction of the diameter)",
-             "mssd": "MSSD threshold (fraction of the diameter)",
-             "mspd": "MSPD threshold (px × 640 / image width)"}
-    for ax, e in zip(axes, errors):
+    panels = []  # per error: [(name, thresholds, recalls per tau x threshold, label)]
+    for e in errors:
+        curves = []
         for label, sc in all_scores.items():
             per = ((sc.get("bop19") or {}).get("per_error") or {}).get(e)
             if not per:
@@ -478,12 +484,26 @@ def bop19_figure(all_scores: Mapping[str, dict], title: str = ""):
             th = np.asarray(per["thresholds"], dtype=float)
             rec = 100.0 * np.asarray(per["recalls"], dtype=float).reshape(-1, len(th))
             name = f"{label}: " if label else ""
-            line = ax.plot(th, rec.mean(axis=0), marker="o", ms=3,
-                           label=f"{name}AR {100 * per['average_recall']:.2f}")[0]
+            curves.append((label or e.upper(), th, rec,
+                           f"{name}AR {100 * per['average_recall']:.2f}"))
+        same = coinciding([np.r_[th, rec.mean(axis=0)] for _, th, rec, _ in curves],
+                          VISUAL_ATOL)
+        labels = [coincide_label(t, curves[same[k][0]][0], same[k][1]) if k in same else t
+                  for k, (_, _, _, t) in enumerate(curves)]
+        panels.append((e, curves, labels, same))
+    fig, axes = panel_grid(max(1, len(errors)),
+                           legend_width([t for *_, labels, _ in panels for t in labels]))
+    units = {"vsd": "VSD threshold θ (fraction of the diameter)",
+             "mssd": "MSSD threshold (fraction of the diameter)",
+             "mspd": "MSPD threshold (px × 640 / image width)"}
+    for ax, (e, curves, labels, same) in zip(axes, panels):
+        for k, (_, th, rec, _) in enumerate(curves):
+            line = ax.plot(th, rec.mean(axis=0), marker="o", ms=3, label=labels[k],
+                           linestyle=COINCIDE_DASH if k in same else "-",
+                           zorder=2.1 if k in same else 2)[0]
             if len(rec) > 1:
                 ax.fill_between(th, rec.min(axis=0), rec.max(axis=0), alpha=0.15,
                                 color=line.get_color())
-        mark_coinciding(ax)
         ax.set_xlabel(units[e])
         ax.set_ylabel("recall (% of targets)")
         ax.set_ylim(0, 100)
