@@ -10,7 +10,15 @@ import pytest
 from tests.evaluation.lmo import gt_results
 from u6d_bench.evaluation import evaluate
 from u6d_bench.evaluation.analysis import accuracy_vs_visibility_figure
-from u6d_bench.evaluation.figures import FIGURE_FORMATS, coinciding, recall_figure
+from u6d_bench.evaluation.figures import (
+    FIGURE_FORMATS,
+    VISUAL_ATOL,
+    coinciding,
+    legend_outside,
+    legend_width,
+    new_figure,
+    recall_figure,
+)
 from u6d_bench.evaluation.report import (
     NA_HEIGHT,
     bop19_figure,
@@ -30,8 +38,9 @@ def _noisy(bundle, sigma_m, seed=0):
 
 @pytest.fixture(scope="module")
 def evaluations(lmo_bundle):
-    """Two methods on LM-O; the glue made a cylinder so ACPD excludes it (an n/a bar), and
-    IADD equals ACPD on the ape (asymmetric): coinciding curves."""
+    """Two methods on LM-O; the glue made a cylinder so ACPD excludes it (an n/a bar).
+    The noise is in translation only, so IADD equals ADD (exactly for "ours", within one
+    GT instance for "theirs"): coinciding curves."""
     objs = dict(lmo_bundle.objects)
     objs[11] = dataclasses.replace(objs[11], spec=SymmetrySpec.continuous([0, 0, 1.0]))
     b = dataclasses.replace(lmo_bundle, objects=objs)
@@ -55,10 +64,20 @@ def _check_legends_clear_of_data(fig):
     boxes = _data_boxes(fig, renderer)
     legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
     assert legends, "a figure with several curves has a legend"
+    # every curve's vertices and every bar's corners, in display coordinates
+    points = np.concatenate([np.zeros((0, 2))]
+                            + [ln.get_transform().transform(ln.get_xydata())
+                               for ax in fig.axes for ln in ax.get_lines()]
+                            + [p.get_window_extent(renderer).get_points()
+                               for ax in fig.axes for p in ax.patches])
+    points = points[np.isfinite(points).all(axis=1)]
     for leg in legends:
         lb = leg.get_window_extent(renderer)
-        for box in boxes:
+        for box in boxes:  # not over any panel, so over no curve, bar or marker
             assert not lb.overlaps(box), (lb, box)
+        inside = ((points[:, 0] >= lb.x0) & (points[:, 0] <= lb.x1)
+                  & (points[:, 1] >= lb.y0) & (points[:, 1] <= lb.y1))
+        assert not inside.any(), points[inside][:3]
 
 
 def _check_title(fig, method, split="lmo-test"):
@@ -76,26 +95,53 @@ def test_curves_legend_outside_coinciding_marked_and_threshold_named(evaluations
 
 
 def test_recall_marks_coinciding_curves_and_draws_them_dashed(evaluations):
-    one = {"": evaluations["ours"]}
-    fig = recall_figure(one, "ours")
+    fig = recall_figure(evaluations, "ours, theirs")
     _check_legends_clear_of_data(fig)
-    _check_title(fig, "ours")
-    lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines()}
-    # glue (C_inf) has no ACPD: ADD, IADD differ? IADD = ADD for the asymmetric ape, and
-    # on the glue IADD's symmetry makes it differ; whichever coincide are marked
-    marked = [lab for lab in lines if "(coincide)" in lab]
-    ys = [ln.get_ydata() for ln in lines.values()]
-    assert len(marked) == len(coinciding(ys))
+    _check_title(fig, "ours, theirs")
+    lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines()
+             if not ln.get_label().startswith("_")}
+    marked = sorted(lab for lab in lines if "(coincide" in lab)
+    assert [lab.split(" (")[0] for lab in marked] == ["ours: IADD", "theirs: IADD"]
+    assert "= ours: ADD (coincide)" in marked[0]  # identical
+    assert "≈ theirs: ADD (coincide within 0.29)" in marked[1]  # one GT of 341 apart
     for lab in marked:
         assert lines[lab].get_linestyle() != "-"
+        assert lines[lab].get_zorder() > 2  # drawn on top of the curve it hides
+    ys = [ln.get_ydata() for ln in lines.values()]
+    assert len(coinciding(ys, VISUAL_ATOL)) == 2
     assert fig.axes[0].get_xlabel() == "error threshold / object diameter"
 
 
-def test_coinciding_is_exact_and_ignores_empty_curves():
+def test_a_file_compared_with_itself_is_marked_in_every_panel(evaluations):
+    fig = curves_figure({"a": evaluations["ours"], "b": evaluations["ours"]}, "a, b")
+    _check_legends_clear_of_data(fig)
+    for ax in fig.axes:
+        texts = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert texts[1].endswith("= a (coincide)"), texts
+
+
+def test_coinciding_is_exact_or_within_the_tolerance_and_ignores_empty_curves():
     a = np.array([0.0, 1.0, 2.0])
-    assert coinciding([a, a + 0.5, a.copy()]) == {2: 0}
+    assert coinciding([a, a + 0.5, a.copy()]) == {2: (0, 0.0)}
+    assert coinciding([a, a + 0.3], atol=0.5) == {1: (0, pytest.approx(0.3))}
+    assert coinciding([a, a + 0.6], atol=0.5) == {}
     empty = np.full(3, np.nan)
     assert coinciding([empty, empty.copy()]) == {}  # nothing drawn: nothing hidden
+    gap = a.copy()
+    gap[1] = np.nan
+    assert coinciding([a, gap]) == {}  # a point drawn in one curve only
+
+
+@pytest.mark.parametrize("labels", [["AUC 84.60"], ["ours: IADD (57.5 at 0.1 d) = ours: ADD"],
+                                    ["WWWWWWWWWW", "n/a (object excluded)"], ["θ × τ ≈ 1"]])
+def test_legend_width_is_never_short_of_the_drawn_legend(labels):
+    fig = new_figure(8, 4)
+    ax = fig.add_axes((0.1, 0.1, 0.3, 0.8))
+    for t in labels:
+        ax.plot([0, 1], [0, 1], label=t)
+    legend_outside(ax)
+    drawn = ax.get_legend().get_window_extent(_draw(fig)).width / fig.dpi
+    assert drawn <= legend_width(labels) <= drawn + 0.3
 
 
 def test_na_bars_are_low_and_legend_outside(evaluations):
@@ -114,8 +160,9 @@ def test_visibility_and_bop19_figures(evaluations):
     fig = accuracy_vs_visibility_figure(evaluations["ours"].scores, "ours")
     _check_legends_clear_of_data(fig)
     _check_title(fig, "ours")
-    labels = fig.axes[1].get_legend().get_texts()
-    assert any("coincide" in t.get_text() for t in labels)  # IADD = ACPD per bin? or not
+    labels = [t.get_text() for t in fig.axes[1].get_legend().get_texts()]
+    assert labels[1].startswith("AUC IADD ≈ AUC ADD (coincide within"), labels
+    assert fig.axes[0].get_xlabel() == "visible fraction"
     scores = {k: ev.scores for k, ev in evaluations.items()}
     fig = bop19_figure(scores, "ours, theirs")
     _check_legends_clear_of_data(fig)

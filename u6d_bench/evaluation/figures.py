@@ -183,8 +183,13 @@ def save_figure(fig, path, dpi: int = DEFAULT_DPI) -> Path:
 
         raise U6DError(f"cannot write a figure as {fmt!r} ({path})",
                        hint=f"use one of {', '.join(FIGURE_FORMATS)}.")
+    import matplotlib
+
     meta = {"png": None, "pdf": {"CreationDate": None}, "svg": {"Date": None}}[fmt]
-    fig.savefig(path, dpi=dpi, bbox_inches="tight", metadata=meta)
+    # SVG element ids are random unless salted: a fixed salt makes them a function of
+    # the content
+    with matplotlib.rc_context({"svg.hashsalt": "u6d-bench"}):
+        fig.savefig(path, dpi=dpi, bbox_inches="tight", metadata=meta)
     return path
 
 
