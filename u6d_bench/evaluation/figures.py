@@ -266,7 +266,7 @@ def recall_figure(evaluations: Mapping[str, Evaluation], title: str = ""):
     labels = [coincide_label(lab, names[same[k][0]], same[k][1]) if k in same else lab
               for k, (_, lab, _) in enumerate(curves)]
     fig, (ax,) = panel_grid(1, legend_width(labels), panel_w=5.0, panel_h=3.4)
-    for k, (y, lab, ls) in enumerate(curves):
+    for k, (y, _, ls) in enumerate(curves):
         ax.plot(x, y, label=labels[k], linestyle=COINCIDE_DASH if k in same else ls,
                 zorder=2.1 if k in same else 2)
     ax.axvline(0.1, color="grey", linewidth=0.8, linestyle=":")

@@ -88,7 +88,8 @@ def per_object_rows(scores: dict) -> tuple[list[str], list[tuple[str, list]]]:
     """(column names, [(object "id name", [Cell or str per column])]): GT count, each
     metric's AUC and recall at 0.1 d, ADD(-S) and each BOP19 error's AR, per object."""
     metrics = scores["metrics"]
-    cols: list[tuple[str, object]] = [("GT", None)]
+    # (column name, (what, which) or None for the GT count)
+    cols: list[tuple[str, tuple[str, str] | None]] = [("GT", None)]
     for m, e in metrics.items():
         if e.get("auc_kind") is not None:
             cols.append((score_label(m, "auc_pooled"), ("auc", m)))
@@ -96,7 +97,7 @@ def per_object_rows(scores: dict) -> tuple[list[str], list[tuple[str, list]]]:
         if any("recall_0.1d" in v for v in (e.get("per_object") or {}).values()):
             cols.append((score_label(m, "recall_0.1d"), ("recall_0.1d", m)))
     if (scores.get("add_or_add_s") or {}).get("per_object"):
-        cols.append((score_label("ADD(-S)", "recall_0.1d"), ("adds", None)))
+        cols.append((score_label("ADD(-S)", "recall_0.1d"), ("adds", "")))
     per_error = (scores.get("bop19") or {}).get("per_error") or {}
     for err in ("vsd", "mssd", "mspd"):
         if (per_error.get(err) or {}).get("per_object"):
@@ -108,7 +109,7 @@ def per_object_rows(scores: dict) -> tuple[list[str], list[tuple[str, list]]]:
             if what is None:
                 cells.append(str(info.get("gt", "")))
                 continue
-            kind, name = what  # type: ignore[misc]
+            kind, name = what
             if kind == "adds":
                 v = scores["add_or_add_s"]["per_object"].get(o)
             elif kind == "bop19":
