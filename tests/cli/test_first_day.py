@@ -34,8 +34,9 @@ def test_eval_says_the_targets_file_is_missing(lmo_bundle, tmp_path):
                                          "--no-plots", "--out", str(tmp_path / "out")])
     assert res.exit_code == 0, res.output
     n = len(lmo_bundle.gt)
+    words = " ".join(res.output.split())  # the note is wrapped to the terminal's 100
     assert (f"note: BOP19: test_targets_bop19.json is missing from the tree the split was "
-            f"built from, so every GT instance ({n} GT instances) was scored") in res.output
+            f"built from, so every GT instance ({n} GT instances) was scored") in words
     # without --bop19 there is nothing to say
     res = CliRunner().invoke(eval_main, [str(path), "--bundle", str(lmo_bundle.path),
                                          "--metrics", "ADD", "--no-plots", "--out",

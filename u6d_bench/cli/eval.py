@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import textwrap
 from contextlib import ExitStack
 from pathlib import Path
 
@@ -241,8 +242,9 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
             click.echo(f"\n{label}" + ("" if label == _stem(path) else f"\n({path})"))
             click.echo(format_table(ev.scores))
             click.echo("\n" + format_per_object(ev.scores))
-            for note in targets_notes(ev.scores):
-                click.echo(f"note: {note}", err=True)
+            for note in targets_notes(ev.scores):  # wrapped: the terminal is 100 wide
+                click.echo(textwrap.fill(f"note: {note}", 100, subsequent_indent="  "),
+                           err=True)
             click.echo("wrote " + ", ".join(str(p) for p in outs[label].values()))
             if removed:
                 click.echo("removed from an earlier run (not written this time): "
