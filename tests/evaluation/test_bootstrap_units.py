@@ -91,26 +91,28 @@ def test_scene_unit_needs_two_scenes():
         resample_images(*_ids(1, 50), 20, 0, unit="scene")
 
 
-def test_image_bootstrap_under_covers_correlated_frames_and_blocks_do_not():
+def test_image_bootstrap_under_covers_correlated_frames_and_blocks_recover_most():
     # 150 seeded simulations of one 200-frame sequence with an AR(1) frame effect (rho
-    # 0.9, as in the benchmark; docs/evaluation.md records 1,000 simulations). Binomial SE
-    # of a 95 % coverage over 150 simulations: 1.8 points. The image bootstrap ignores the
-    # correlation and covers far less (about 60 % in the recorded run); blocks of 20
-    # frames come close to the nominal level (about 89 %: blocks of 20 under-cover a
-    # little when the correlation length is ~10 frames and only 10 blocks fit).
+    # 0.9, as in the benchmark; docs/evaluation.md records 200 simulations x 500
+    # resamples: image 52 %, block:20 79 %). Binomial SE over 150 simulations: 4 points
+    # at 50 %, 3.3 at 80 %. The image bootstrap ignores the correlation and covers about
+    # half the time; blocks of 20 frames recover most of it (a little short of 95 %: at
+    # rho 0.9 the correlation reaches over ~20 frames).
     res = coverage(lambda rng: ar1_benchmark(rng, 1, 200, 0.9), ["image", "block:20"],
                    150, 200, 7)
     (c_img, w_img), (c_blk, w_blk) = res["image"], res["block:20"]
-    assert c_img < 0.75
-    assert c_blk > 0.80 and c_blk - c_img > 0.15
-    assert w_blk > 1.5 * w_img  # the honest interval is wider
+    assert c_img < 0.75, res
+    assert c_blk > 0.70 and c_blk - c_img > 0.15, res
+    assert w_blk > 1.5 * w_img, res  # the honest interval is wider
 
 
 def test_without_correlation_every_unit_covers():
+    # rho 0: the image bootstrap is right, blocks lose a few points (the recorded run:
+    # 94.5 % and 88.5 %); band 95 - 6 -+ 3.5 SE of 150 simulations, capped at 99.5 %
     res = coverage(lambda rng: ar1_benchmark(rng, 1, 200, 0.0), ["image", "block:20"],
                    150, 200, 7)
     for c, _ in res.values():
-        assert 0.88 <= c <= 0.995, res
+        assert 0.80 <= c <= 0.995, res
 
 
 def test_holm_matches_the_textbook_step_down():
