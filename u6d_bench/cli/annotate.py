@@ -43,10 +43,11 @@ _EXT = {"yaml": ".yaml", "bop": ".json", "authors": ".json"}
 )
 @click.option(
     "--tol-rel",
-    type=float,
-    default=0.01,
+    default="auto",
     show_default=True,
-    help="Residual tolerance as a fraction of the diameter (p98 of point-to-surface distances).",
+    help="Residual tolerance as a fraction of the diameter (p98 of point-to-surface "
+    "distances), or auto: 0.025 for a mesh that looks scanned (dense, no exactly coplanar "
+    "faces), 0.01 for a CAD model; the summary says which and why.",
 )
 @click.option(
     "--max-order",
@@ -103,6 +104,12 @@ def main(
     """
     from u6d_bench.symmetry.annotate import Options
 
+    if tol_rel != "auto":
+        try:
+            tol_rel = float(tol_rel)
+        except ValueError:
+            raise U6DError(f"--tol-rel must be auto or a number, got {tol_rel!r}",
+                           hint="e.g. --tol-rel 0.025 (2.5 % of the diameter).") from None
     options = Options(
         tol_rel=tol_rel, max_order=max_order, texture=texture, seed=seed, time_budget=time_budget
     )
@@ -120,7 +127,7 @@ def _single(path, output, fmt, options, unit, as_json, plot):
     from u6d_bench.symmetry.annotate import report as rp
 
     a = annotate_file(path, options, unit)
-    text = _spec_text(a, options, fmt, obj_id=None, name=path.stem)
+    text = _spec_text(a, options, fmt, obj_id=None, name=object_name(path))
     to_stdout = output is not None and str(output) == "-"
     if output is not None and not to_stdout:
         rp.write(output, text)
@@ -144,6 +151,28 @@ def _single(path, output, fmt, options, unit, as_json, plot):
             "partial (raise --time-budget)",
             err=True,
         )
+
+
+#: File stems that name a kind of file, not the object (YCB's textured.obj, GraspNet's
+#: nontextured.ply, Google Scanned Objects' model.obj, ...): the folder names the object.
+GENERIC_STEMS = frozenset({
+    "textured", "nontextured", "textured_simple", "model", "models", "mesh", "meshes",
+    "google_16k", "google_64k", "google_512k", "poisson", "tsdf", "object", "obj", "scan",
+    "untitled", "model_normalized", "visual", "collision",
+})
+
+
+def object_name(path: Path) -> str:
+    """The spec's object name in single-file mode: the file stem, or the folder's name
+    where the stem is a generic one (``textured`` for every YCB mesh); a folder named
+    like the layout (``google_16k``) is passed over for its parent."""
+    stem = path.stem
+    if stem.lower() not in GENERIC_STEMS:
+        return stem
+    for parent in path.resolve().parents:
+        if parent.name and parent.name.lower() not in GENERIC_STEMS:
+            return parent.name
+    return stem
 
 
 def _spec_text(a, options, fmt, obj_id, name):

@@ -37,9 +37,15 @@ COLOUR_TOL = 0.25
 
 @dataclass(frozen=True)
 class Options:
-    """Annotation settings (see ``u6d-annotate-symmetry --help``)."""
+    """Annotation settings (see ``u6d-annotate-symmetry --help``).
 
-    tol_rel: float = 0.01
+    ``tol_rel`` is a fraction of the diameter, or ``"auto"`` (the command line's
+    default): 2.5 % for a mesh that looks scanned, 1 % otherwise
+    (:func:`~u6d_bench.symmetry.annotate.scan.auto_tolerance`; the annotation's
+    ``tol_rel`` and ``tol_note`` say which was used and why).
+    """
+
+    tol_rel: float | str = 0.01
     max_order: int = 12
     texture: str = "auto"  # auto | on | off
     seed: int = 0
@@ -50,8 +56,10 @@ class Options:
     max_faces: int = MAX_FACES
 
     def __post_init__(self):
-        if not 0 < self.tol_rel < 0.5:
-            raise U6DError(f"tol-rel must be in (0, 0.5), got {self.tol_rel}")
+        if self.tol_rel != "auto" and not (
+                isinstance(self.tol_rel, (int, float)) and 0 < self.tol_rel < 0.5):
+            raise U6DError(f"tol-rel must be auto or a number in (0, 0.5), got "
+                           f"{self.tol_rel!r}")
         if not 2 <= self.max_order <= 60:
             raise U6DError(f"max-order must be in 2..60, got {self.max_order}")
         if self.texture not in ("auto", "on", "off"):
@@ -101,6 +109,9 @@ class Annotation:
     path: Path | None = None
     samples: np.ndarray | None = None
     bounds_m: np.ndarray | None = None
+    #: The tolerance used (fraction of the diameter) and how it was chosen.
+    tol_rel: float = 0.01
+    tol_note: str = ""
 
     @property
     def spec(self) -> SymmetrySpec:
@@ -191,7 +202,13 @@ def annotate_mesh(mesh, options: Options | None = None, *, path=None, units="m",
     if diam <= 0:
         raise U6DError("mesh has zero extent", path=path)
     c0 = ref.points.mean(axis=0)
-    tol = o.tol_rel * diam
+    if o.tol_rel == "auto":
+        from u6d_bench.symmetry.annotate.scan import auto_tolerance
+
+        tol_rel, tol_note = auto_tolerance(V, Fs)
+    else:
+        tol_rel, tol_note = float(o.tol_rel), "given"
+    tol = tol_rel * diam
     # Unrefined axes are a few degrees off: screen loosely, but not 3x a large tolerance.
     screen = min(3.0 * tol, tol + 0.02 * diam)
     budget = Budget(o.time_budget, start=t0)  # the budget covers sampling too
@@ -227,6 +244,8 @@ def annotate_mesh(mesh, options: Options | None = None, *, path=None, units="m",
         path=None if path is None else Path(path),
         samples=probes.points,
         bounds_m=np.stack([V[used_v].min(axis=0), V[used_v].max(axis=0)]),
+        tol_rel=tol_rel,
+        tol_note=tol_note,
     )
 
 
@@ -296,6 +315,46 @@ def annotate_file(path, options: Options | None = None, units: str | None = None
     if odd:  # a 3.6 mm part read as 3.6 m: say so (annotating it is still possible)
         note += f"; WARNING: {odd}"
     out = annotate_mesh(mesh, options, path=path, units=units, units_note=note)
+    missing = missing_texture(path)
+    if missing and out.appearance is None and (options or Options()).texture != "off":
+        # trimesh stands a constant 2x2 image in for a texture file it cannot find
+        from dataclasses import replace
+
+        out = replace(out, colour_note=missing)
     if odd:  # after the mesh's own errors, which come first
         warnings.warn(U6DWarning(f"{path}: {odd}"), stacklevel=2)
     return out
+
+
+def missing_texture(path) -> str | None:
+    """What an OBJ's material references that is not on disk: its ``mtllib`` file or a
+    texture image (``map_Kd``) of it; None when all are there or it is not an OBJ."""
+    path = Path(path)
+    if path.suffix.lower() != ".obj":
+        return None
+    libs = []
+    try:
+        with open(path, encoding="utf-8", errors="replace") as f:
+            for line in f:
+                if line.startswith("mtllib"):
+                    libs += line.split(None, 1)[1:]
+    except OSError:
+        return None
+    for lib in (x.strip() for x in libs):
+        mtl = path.parent / lib
+        if not mtl.is_file():
+            return (f"texture file MISSING: {mtl.name} (the material library {path.name} "
+                    f"names) is not in {path.parent}; copy it and its images to check "
+                    "appearance")
+        try:
+            text = mtl.read_text(encoding="utf-8", errors="replace")
+        except OSError:
+            continue
+        for line in text.splitlines():
+            parts = line.split()
+            if parts and parts[0].lower() in ("map_kd", "map_ka") and len(parts) > 1:
+                image = mtl.parent / parts[-1]
+                if not image.is_file():
+                    return (f"texture file MISSING: {parts[-1]} ({parts[0]} in {mtl.name}) "
+                            f"is not in {mtl.parent}; copy it to check appearance")
+    return None

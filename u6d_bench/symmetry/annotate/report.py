@@ -41,11 +41,20 @@ def describe(c: Classification, diameter_m: float) -> list[str]:
         label = "flip" if kind == "flip" else name
         first = group[0]
         worst = max(a.residual_m for a in group) / diameter_m
-        count = f"{len(group)} x " if len(group) > 1 else ""
-        lines.append(
-            f"  {count}{label} axis {_fmt_vec(first.direction)} through "
-            f"{_fmt_vec(first.point, 1000, 2)} mm, residual {100 * worst:.2f}% of diameter"
-        )
+        if len(group) == 1:
+            lines.append(
+                f"  {label} axis {_fmt_vec(first.direction)} through "
+                f"{_fmt_vec(first.point, 1000, 2)} mm, residual {100 * worst:.2f}% of diameter"
+            )
+            continue
+        # every axis of the kind (a D2's three C2 axes), each with its own residual
+        lines.append(f"  {len(group)} x {label} axes, worst residual {100 * worst:.2f}% of "
+                     "diameter:")
+        for a in group:
+            lines.append(
+                f"    {_fmt_vec(a.direction)} through {_fmt_vec(a.point, 1000, 2)} mm, "
+                f"residual {100 * a.residual_m / diameter_m:.2f}%"
+            )
     for m in c.near_misses:
         name = "C-inf" if m.order == math.inf else f"C{m.order}"
         lines.append(
@@ -66,13 +75,14 @@ def summary(a: Annotation, options: Options) -> str:
     """
     name = a.path.name if a.path else "mesh"
     geo = describe(a.geometric, a.diameter_m)
+    margin = margin_text(a)
     if a.appearance is None:
-        out = [f"{name}: {geo[0]}: written (shape only)"]
+        out = [f"{name}: {geo[0]}: written (shape only); {margin}"]
         out.append(f"  appearance: not checked ({a.colour_note})")
         out += geo[1:]
     else:
         app = describe(a.appearance, a.diameter_m)
-        out = [f"{name}: {app[0]}: written (appearance, {a.colour_note})"]
+        out = [f"{name}: {app[0]}: written (appearance, {a.colour_note}); {margin}"]
         if a.appearance.spec.group_name != a.geometric.spec.group_name:
             out.append(
                 f"  shape alone: {geo[0]}; the colours rule out the rest "
@@ -85,13 +95,34 @@ def summary(a: Annotation, options: Options) -> str:
             out.append("  shape alone: the same group")
             out += app[1:]
     out.append(f"  units: {a.units_note}")
+    how = "" if a.tol_note in ("", "given") else f"; {a.tol_note}"
     out.append(
-        f"  diameter {a.diameter_m * 1000:.2f} mm, tolerance {options.tol_rel * 100:g}% "
-        f"({options.tol_rel * a.diameter_m * 1000:.3f} mm), {a.n_faces} faces, "
+        f"  diameter {a.diameter_m * 1000:.2f} mm, tolerance {a.tol_rel * 100:g}% "
+        f"({a.tol_rel * a.diameter_m * 1000:.3f} mm{how}), {a.n_faces} faces, "
         f"time {a.time_s:.2f} s"
     )
     out += [f"  note: {n}" for n in a.notes]
     return "\n".join(out)
+
+
+def margin_text(a: Annotation) -> str:
+    """How close the call was: the written group's residual against the tolerance, and
+    the near miss closest to passing (an axis that would have added symmetry)."""
+    c = a.appearance or a.geometric
+    tol = 100 * a.tol_rel
+    if c.spec.case == SymmetryCase.NONE:
+        text = f"tolerance {tol:g}%"
+    else:
+        r = 100 * c.residual_m / a.diameter_m
+        text = f"residual {r:.2f}% of diameter vs tolerance {tol:g}% (margin {tol - r:.2f})"
+    if c.near_misses:
+        m = min(c.near_misses, key=lambda m: m.residual_m)
+        name = "C-inf" if m.order == math.inf else f"C{m.order}"
+        r = 100 * m.residual_m / a.diameter_m
+        text += f"; closest miss: {name} axis at {r:.2f}% ({r - tol:+.2f} over)"
+    else:
+        text += "; no near miss"
+    return text
 
 
 def classification_dict(c: Classification, diameter_m: float) -> dict:
@@ -132,7 +163,8 @@ def to_dict(a: Annotation, options: Options) -> dict:
         "units": a.units,
         "units_note": a.units_note,
         "diameter_m": round(a.diameter_m, 7),
-        "tol_rel": options.tol_rel,
+        "tol_rel": a.tol_rel,
+        "tol_note": a.tol_note,
         "n_faces": a.n_faces,
         "time_s": round(a.time_s, 3),
         "complete": a.complete,
@@ -155,7 +187,7 @@ def provenance(a: Annotation, options: Options) -> dict:
         "tool": f"u6d-annotate-symmetry {__version__}",
         "source": a.path.name if a.path else None,
         "units_assumed": a.units,
-        "tol_rel": options.tol_rel,
+        "tol_rel": a.tol_rel,
         "max_order": options.max_order,
         "seed": options.seed,
         "geometric": a.geometric.spec.group_name,
