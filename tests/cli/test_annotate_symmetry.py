@@ -179,8 +179,11 @@ def test_lmo_file_summary():
     r = run(DATA / "lmo_obj_000011_glue_decimated.ply", "--tol-rel", "0.04", *FAST)
     assert r.exit_code == 0, r.output
     first, second = r.output.splitlines()[:2]
-    assert first.endswith("written (appearance, vertex colours)") and ": C2 (case 2" in first
+    assert ": C2 (case 2" in first
+    assert "written (appearance, vertex colours); residual 2." in first
+    assert "vs tolerance 4% (margin 1." in first  # the margin is in the headline
     assert second == "  shape alone: the same group"
+    assert "  tolerance 4% of the diameter" in r.output and "--tol-rel given" in r.output
 
 
 def _write(path, text):

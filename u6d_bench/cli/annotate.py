@@ -125,6 +125,7 @@ def main(
 def _single(path, output, fmt, options, unit, as_json, plot):
     from u6d_bench.symmetry.annotate import annotate_file
     from u6d_bench.symmetry.annotate import report as rp
+    from u6d_bench.symmetry.annotate.batch import object_name
 
     a = annotate_file(path, options, unit)
     text = _spec_text(a, options, fmt, obj_id=None, name=object_name(path))
@@ -151,28 +152,6 @@ def _single(path, output, fmt, options, unit, as_json, plot):
             "partial (raise --time-budget)",
             err=True,
         )
-
-
-#: File stems that name a kind of file, not the object (YCB's textured.obj, GraspNet's
-#: nontextured.ply, Google Scanned Objects' model.obj, ...): the folder names the object.
-GENERIC_STEMS = frozenset({
-    "textured", "nontextured", "textured_simple", "model", "models", "mesh", "meshes",
-    "google_16k", "google_64k", "google_512k", "poisson", "tsdf", "object", "obj", "scan",
-    "untitled", "model_normalized", "visual", "collision",
-})
-
-
-def object_name(path: Path) -> str:
-    """The spec's object name in single-file mode: the file stem, or the folder's name
-    where the stem is a generic one (``textured`` for every YCB mesh); a folder named
-    like the layout (``google_16k``) is passed over for its parent."""
-    stem = path.stem
-    if stem.lower() not in GENERIC_STEMS:
-        return stem
-    for parent in path.resolve().parents:
-        if parent.name and parent.name.lower() not in GENERIC_STEMS:
-            return parent.name
-    return stem
 
 
 def _spec_text(a, options, fmt, obj_id, name):
@@ -244,9 +223,11 @@ def _batch(folder, output, fmt, options, unit, names, as_json, plot):
             shape = a.geometric.spec.group_name
             other = "" if a.appearance is None else f" (shape alone {shape})"
             flag = "" if a.complete else "  (partial)"
+            kind = ("" if not a.tol_note.startswith("auto")
+                    else " [auto: scan]" if "scanned" in a.tol_note else " [auto: CAD]")
             click.echo(
                 f"{it.obj_id:>4} {it.name:<28} writes {a.spec.group_name:<6}{other:<20} "
-                f"{a.time_s:6.2f} s  {a.units}{flag}"
+                f"{a.time_s:6.2f} s  {a.units}  {rp.margin_text(a)}{kind}{flag}"
             )
     rp.write(output / "models_info.json", json.dumps(info_out, indent=2) + "\n")
     if as_json:

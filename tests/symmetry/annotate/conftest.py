@@ -12,7 +12,9 @@ from u6d_bench.symmetry.annotate import Options, annotate_mesh  # noqa: E402
 
 DATA = Path(__file__).parents[2] / "data" / "symmetry"
 #: Fewer samples than the CLI default keep the suite fast; classification is unchanged.
-FAST = Options(n_reference=15_000, n_probes=1_200)
+#: The must-classify shapes carry 0.5 % RMS noise, so ``auto`` would take them for scans
+#: (2.5 %); they are checked at the CAD tolerance of 1 %, the stricter test.
+FAST = Options(tol_rel=0.01, n_reference=15_000, n_probes=1_200)
 
 _cache: dict = {}
 

@@ -9,7 +9,7 @@ from shapes import SHAPES
 from u6d_bench.geometry.transforms import random_rotations
 from u6d_bench.symmetry.annotate import Options, annotate_mesh
 
-OPTS = Options(n_reference=12_000, n_probes=1_000)
+OPTS = Options(tol_rel=0.01, n_reference=12_000, n_probes=1_000)  # the CAD tolerance
 BASE = {name: SHAPES[name][0]() for name in ("box321", "hex_prism", "cone", "mug_mid")}
 _ref: dict = {}
 

@@ -39,13 +39,13 @@ COLOUR_TOL = 0.25
 class Options:
     """Annotation settings (see ``u6d-annotate-symmetry --help``).
 
-    ``tol_rel`` is a fraction of the diameter, or ``"auto"`` (the command line's
-    default): 2.5 % for a mesh that looks scanned, 1 % otherwise
+    ``tol_rel`` is a fraction of the diameter, or ``"auto"`` (the default, here and on
+    the command line): 2.5 % for a mesh that looks scanned, 1 % otherwise
     (:func:`~u6d_bench.symmetry.annotate.scan.auto_tolerance`; the annotation's
     ``tol_rel`` and ``tol_note`` say which was used and why).
     """
 
-    tol_rel: float | str = 0.01
+    tol_rel: float | str = "auto"
     max_order: int = 12
     texture: str = "auto"  # auto | on | off
     seed: int = 0
@@ -314,8 +314,15 @@ def annotate_file(path, options: Options | None = None, units: str | None = None
                             given="given" in note)
     if odd:  # a 3.6 mm part read as 3.6 m: say so (annotating it is still possible)
         note += f"; WARNING: {odd}"
-    out = annotate_mesh(mesh, options, path=path, units=units, units_note=note)
     missing = missing_texture(path)
+    try:
+        out = annotate_mesh(mesh, options, path=path, units=units, units_note=note)
+    except U6DError as e:
+        if missing and (options or Options()).texture == "on":  # not "texture is constant"
+            raise U6DError(f"--texture on, but the {missing}", path=path,
+                           hint="copy the texture files beside the mesh, or use "
+                           "--texture auto or off.") from e
+        raise
     if missing and out.appearance is None and (options or Options()).texture != "off":
         # trimesh stands a constant 2x2 image in for a texture file it cannot find
         from dataclasses import replace
@@ -343,9 +350,9 @@ def missing_texture(path) -> str | None:
     for lib in (x.strip() for x in libs):
         mtl = path.parent / lib
         if not mtl.is_file():
-            return (f"texture file MISSING: {mtl.name} (the material library {path.name} "
-                    f"names) is not in {path.parent}; copy it and its images to check "
-                    "appearance")
+            return (f"texture file is MISSING: {mtl.name} (the material library that "
+                    f"{path.name} names) is not in {path.parent}; copy it and its images "
+                    "there to check appearance")
         try:
             text = mtl.read_text(encoding="utf-8", errors="replace")
         except OSError:
@@ -355,6 +362,7 @@ def missing_texture(path) -> str | None:
             if parts and parts[0].lower() in ("map_kd", "map_ka") and len(parts) > 1:
                 image = mtl.parent / parts[-1]
                 if not image.is_file():
-                    return (f"texture file MISSING: {parts[-1]} ({parts[0]} in {mtl.name}) "
-                            f"is not in {mtl.parent}; copy it to check appearance")
+                    return (f"texture file is MISSING: {parts[-1]} ({parts[0]} in "
+                            f"{mtl.name}) is not in {mtl.parent}; copy it there to check "
+                            "appearance")
     return None

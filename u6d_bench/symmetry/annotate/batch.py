@@ -35,6 +35,29 @@ _BOP = re.compile(r"^obj_(\d+)$")
 _QUIET = {"models_info.json"}
 
 
+#: File stems that name a kind of file, not the object (YCB's textured.obj, GraspNet's
+#: nontextured.ply, Google Scanned Objects' model.obj, ...): the folder names the object.
+GENERIC_STEMS = frozenset({
+    "textured", "nontextured", "textured_simple", "model", "models", "mesh", "meshes",
+    "google_16k", "google_64k", "google_512k", "poisson", "tsdf", "object", "obj", "scan",
+    "untitled", "model_normalized", "visual", "collision",
+})
+
+
+def object_name(path: Path) -> str:
+    """The spec's object name in single-file mode: the file stem, or the folder's name
+    where the stem is a generic one (``textured`` for every YCB mesh); a folder named
+    like the layout (``google_16k``) is passed over for its parent."""
+    stem = path.stem
+    if stem.lower() not in GENERIC_STEMS:
+        return stem
+    for parent in path.resolve().parents:
+        if parent.name and parent.name.lower() not in GENERIC_STEMS:
+            return parent.name
+    return stem
+
+
+
 @dataclass(frozen=True)
 class Item:
     """One object of a batch: id, name, mesh path."""

@@ -73,7 +73,7 @@ def summary(a: Annotation, options: Options) -> str:
     checked, else the shape's); the next line is the other one, so the two are never
     confused.
     """
-    name = a.path.name if a.path else "mesh"
+    name = display_name(a.path)
     geo = describe(a.geometric, a.diameter_m)
     margin = margin_text(a)
     if a.appearance is None:
@@ -95,31 +95,50 @@ def summary(a: Annotation, options: Options) -> str:
             out.append("  shape alone: the same group")
             out += app[1:]
     out.append(f"  units: {a.units_note}")
-    how = "" if a.tol_note in ("", "given") else f"; {a.tol_note}"
+    how = "--tol-rel given" if a.tol_note in ("", "given") else a.tol_note
     out.append(
-        f"  diameter {a.diameter_m * 1000:.2f} mm, tolerance {a.tol_rel * 100:g}% "
-        f"({a.tol_rel * a.diameter_m * 1000:.3f} mm{how}), {a.n_faces} faces, "
-        f"time {a.time_s:.2f} s"
+        f"  tolerance {a.tol_rel * 100:g}% of the diameter "
+        f"({a.tol_rel * a.diameter_m * 1000:.3f} mm): {how}"
+    )
+    out.append(
+        f"  diameter {a.diameter_m * 1000:.2f} mm, {a.n_faces} faces, time {a.time_s:.2f} s"
     )
     out += [f"  note: {n}" for n in a.notes]
     return "\n".join(out)
 
 
+def display_name(path: Path | None) -> str:
+    """The file name, with its folder where the stem is generic
+    (``005_tomato_soup_can/textured.obj``, not ``textured.obj``)."""
+    from u6d_bench.symmetry.annotate.batch import object_name
+
+    if path is None:
+        return "mesh"
+    name = object_name(Path(path))
+    return path.name if name == path.stem else f"{name}/{path.name}"
+
+
 def margin_text(a: Annotation) -> str:
-    """How close the call was: the written group's residual against the tolerance, and
-    the near miss closest to passing (an axis that would have added symmetry)."""
+    """How close the call was, for the headline: the written group's residual against
+    the tolerance (both in % of the diameter), and the near miss closest to passing (an
+    axis that would have added symmetry at a slightly larger tolerance).
+
+    Examples: ``residual 2.27% vs tolerance 2.5% (margin 0.23); no near miss``,
+    ``no symmetry within 1%; closest miss: C2 axis at 1.80% (0.80 over)``.
+    """
     c = a.appearance or a.geometric
     tol = 100 * a.tol_rel
     if c.spec.case == SymmetryCase.NONE:
-        text = f"tolerance {tol:g}%"
+        text = f"no symmetry within {tol:g}%"
     else:
         r = 100 * c.residual_m / a.diameter_m
-        text = f"residual {r:.2f}% of diameter vs tolerance {tol:g}% (margin {tol - r:.2f})"
+        text = f"residual {r:.2f}% vs tolerance {tol:g}% (margin {tol - r:.2f})"
     if c.near_misses:
         m = min(c.near_misses, key=lambda m: m.residual_m)
         name = "C-inf" if m.order == math.inf else f"C{m.order}"
         r = 100 * m.residual_m / a.diameter_m
-        text += f"; closest miss: {name} axis at {r:.2f}% ({r - tol:+.2f} over)"
+        over = f"{r - tol:.2f} over" if r >= tol else "under it, but not in a verified group"
+        text += f"; closest miss: {name} axis at {r:.2f}% ({over})"
     else:
         text += "; no near miss"
     return text

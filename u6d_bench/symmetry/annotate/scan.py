@@ -92,17 +92,18 @@ def auto_tolerance(vertices: np.ndarray, faces: np.ndarray) -> tuple[float, str]
     tol_rel : float
         :data:`SCAN_TOL_REL` for a scan, else :data:`CAD_TOL_REL`.
     note : str
-        The evidence, e.g. ``auto: a scan (8,177 vertices, 0.8 % of adjacent faces
-        coplanar) -> 2.5 %``.
+        The evidence, e.g. ``auto, the mesh looks scanned (8,177 vertices, 0.8% of
+        adjacent face pairs coplanar); ... so 2.5% ...``.
     """
     k = mesh_kind(vertices, faces)
-    evidence = (f"{k.vertices:,} vertices and {100 * k.coplanar:.1f} % of adjacent faces "
+    evidence = (f"{k.vertices:,} vertices, {100 * k.coplanar:.1f}% of adjacent face pairs "
                 "coplanar")
     if k.scan:
         return SCAN_TOL_REL, (
-            f"auto: looks scanned, {evidence}; a scan's symmetries hold only to a few % of "
-            f"its diameter, so {100 * SCAN_TOL_REL:g} % (--tol-rel 0.01 for the CAD 1 %)")
+            f"auto, the mesh looks scanned ({evidence}); a scan's symmetries hold only to a "
+            f"few % of its diameter, so {100 * SCAN_TOL_REL:g}% (--tol-rel 0.01 for the CAD "
+            "1%)")
     why = ("its flat parts are exactly flat" if k.coplanar >= MAX_SCAN_COPLANAR
            else f"fewer than {MIN_SCAN_VERTICES:,} vertices")
-    return CAD_TOL_REL, (f"auto: looks modelled, not scanned ({evidence}: {why}), so "
-                         f"{100 * CAD_TOL_REL:g} %")
+    return CAD_TOL_REL, (f"auto, the mesh looks modelled, not scanned ({evidence}: {why}), "
+                         f"so {100 * CAD_TOL_REL:g}%")
