@@ -51,6 +51,39 @@ def write_png(path: Path, array: np.ndarray) -> None:
 
 
 # ---------------------------------------------------------------------- GraspNet
+#: GraspNet's nominal intrinsics (graspnetAPI's get_camera_intrinsic); the tree's camK.npy
+#: files differ from them, and from scene to scene, so a loader that ignored the files (or
+#: read one scene's for all) would fail the tests.
+GRASPNET_NOMINAL_K = {
+    "realsense": RS_K,
+    "kinect": np.array([[631.55, 0, 638.43], [0, 631.21, 366.50], [0, 0, 1.0]]),
+}
+
+
+def graspnet_camK(camera: str, scene: int) -> np.ndarray:
+    """The test tree's camK.npy of one scene: the nominal K scaled and shifted a little."""
+    K = GRASPNET_NOMINAL_K[camera].copy()
+    k = scene % 7 + 1
+    K[0, 0] *= 1 - 0.013 * k
+    K[1, 1] *= 1 - 0.011 * k
+    K[0, 2] += 2.5 * k
+    K[1, 2] -= 1.5 * k
+    return K
+
+
+def _rigid(R: np.ndarray, t) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, t
+    return T
+
+
+def _turn(axis, angle: float) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    axis = np.asarray(axis, np.float64)
+    return Rotation.from_rotvec(angle * axis / np.linalg.norm(axis)).as_matrix()
+
+
 def make_graspnet(
     root: Path,
     scenes=(160, 161),
@@ -61,7 +94,17 @@ def make_graspnet(
     xml: bool = True,
     images: bool = False,
 ) -> dict:
-    """A GraspNet-1Billion tree; returns {(camera, scene, frame): [(obj_id, R, t)]}."""
+    """A GraspNet-1Billion tree; returns {(camera, scene, frame): [(obj_id, R, t)]}.
+
+    Non-trivial where a loader could go wrong unnoticed: ``camK.npy`` is not the nominal
+    K and differs by scene (:func:`graspnet_camK`; ``meta/*.mat`` holds the same K as
+    ``intrinsic_matrix``); each scene is one static layout seen by a moving camera, as
+    graspnetAPI describes it: ``camera_poses.npy[f]`` (frame f's camera in frame 0's,
+    not identities) and ``cam0_wrt_table.npy`` (not the identity) put the camera-frame
+    GT of every frame at the same table-frame pose; ``object_id_list.txt`` lists the
+    objects in a scene-dependent order and each frame's ``cls_indexes`` in another, so
+    ids mapped by position would fail. The truth is in ``cls_indexes`` order.
+    """
     rng = np.random.default_rng(seed)
     meshes = list(YCB_MESHES.values())
     for k, oid in enumerate(objects):
@@ -70,42 +113,52 @@ def make_graspnet(
         mesh = trimesh.load(meshes[k % len(meshes)], force="mesh", process=False)
         (folder / "nontextured.ply").write_bytes(_ply_bytes(mesh))  # metres
     truth = {}
-    for s in scenes:
+    for s_index, s in enumerate(scenes):
         sdir = root / "scenes" / f"scene_{s:04d}"
         sdir.mkdir(parents=True, exist_ok=True)
-        (sdir / "object_id_list.txt").write_text("".join(f"{o}\n" for o in objects))
+        listed = list(objects)[::-1] if s_index % 2 == 0 else list(objects)
+        (sdir / "object_id_list.txt").write_text("".join(f"{o}\n" for o in listed))
         for cam in cameras:
             cdir = sdir / cam
             (cdir / "meta").mkdir(parents=True, exist_ok=True)
             (cdir / "annotations").mkdir(parents=True, exist_ok=True)
-            K = (
-                RS_K
-                if cam == "realsense"
-                else np.array([[631.55, 0, 638.43], [0, 631.21, 366.50], [0, 0, 1.0]])
-            )
+            K = graspnet_camK(cam, s)
             np.save(cdir / "camK.npy", K)
-            np.save(cdir / "camera_poses.npy", np.tile(np.eye(4), (256, 1, 1)))
-            np.save(cdir / "cam0_wrt_table.npy", np.eye(4))
+            # the layout, seen from frame 0's camera: objects 0.4-1.2 m in front of it
+            R0, t0 = random_poses(rng, len(objects))
+            cam0_obj = [_rigid(R0[i], t0[i]) for i in range(len(objects))]
+            # the camera circles the layout: frame f is turned by up to ~14 degrees about
+            # a vertical axis through a point 0.8 m ahead of camera 0
+            pivot = np.array([0.0, 0.0, 0.8])
+            cam_poses = np.tile(np.eye(4), (256, 1, 1))
+            for f in range(1, 256):
+                turn = _turn([0.1, 1.0, 0.05 * (f % 3)], 0.05 * ((f - 1) % 5 + 1))
+                cam_poses[f] = _rigid(turn, pivot - turn @ pivot)
+            np.save(cdir / "camera_poses.npy", cam_poses)
+            align = _rigid(_turn([1.0, 0.2, 0.0], 2.2), [0.05, -0.3, 0.62])
+            np.save(cdir / "cam0_wrt_table.npy", align)
             for f in range(n_frames):
-                R, t = random_poses(rng, len(objects))
+                order = np.roll(np.arange(len(objects)), f + 1)  # [1, 0], [0, 1], ...
+                cam_obj = [np.linalg.inv(cam_poses[f]) @ cam0_obj[i] for i in order]
+                R = np.stack([T[:3, :3] for T in cam_obj])
+                t = np.stack([T[:3, 3] for T in cam_obj])
+                ids = [objects[i] for i in order]
                 poses = np.concatenate([R, t[:, :, None]], axis=2).transpose(1, 2, 0)
                 scipy.io.savemat(
                     cdir / "meta" / f"{f:04d}.mat",
                     {
                         "poses": poses.astype(np.float32),
-                        "cls_indexes": np.array([[o + 1 for o in objects]], dtype=np.uint8),
+                        "cls_indexes": np.array([[o + 1 for o in ids]], dtype=np.uint8),
                         "intrinsic_matrix": K,
                         "factor_depth": np.array([[1000]], dtype=np.uint16),
                     },
                 )
                 R32 = poses.astype(np.float32).astype(np.float64)
-                truth[(cam, s, f)] = [
-                    (o, R32[:, :3, i], R32[:, 3, i]) for i, o in enumerate(objects)
-                ]
+                truth[(cam, s, f)] = [(o, R32[:, :3, i], R32[:, 3, i]) for i, o in enumerate(ids)]
                 if xml:
                     write_graspnet_xml(
                         cdir / "annotations" / f"{f:04d}.xml",
-                        [(o, R[i], t[i]) for i, o in enumerate(objects)],
+                        [(o, R[i], t[i]) for i, o in enumerate(ids)],
                     )
                 if images and f == 0:
                     write_png(cdir / "rgb" / f"{f:04d}.png", np.full((720, 1280, 3), 90, np.uint8))

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import scipy.io
 
-from tests.datasets._dataset_trees import write_graspnet_xml
+from tests.datasets._dataset_trees import GRASPNET_NOMINAL_K, graspnet_camK, write_graspnet_xml
 from u6d_bench.datasets.base import dataset_for_bundle, open_dataset
 from u6d_bench.datasets.build import build_bundle
 from u6d_bench.datasets.graspnet import GraspNetDataset
@@ -36,7 +36,10 @@ def test_frames_and_gt_match_the_files(dataset_tree, monkeypatch):
     assert [(f.scene_id, f.im_id) for f in frames] == [(s, i) for s in (160, 161) for i in range(3)]
     f = frames[4]
     assert f.width == 1280 and f.height == 720 and f.depth_scale_mm == 1.0
-    assert np.allclose(f.K, [[927.17, 0, 651.32], [0, 927.37, 349.62], [0, 0, 1]])
+    # each scene's own camK.npy, not the nominal K (nor the first scene's)
+    assert np.allclose(f.K, graspnet_camK("realsense", 161))
+    assert np.allclose(frames[0].K, graspnet_camK("realsense", 160))
+    assert np.abs(f.K - GRASPNET_NOMINAL_K["realsense"]).max() > 5
     assert f.rgb_path.as_posix().endswith("scenes/scene_0161/realsense/rgb/0001.png")
     assert f.mask_path.as_posix().endswith("realsense/label/0001.png")
     for fr in frames:
@@ -46,10 +49,40 @@ def test_frames_and_gt_match_the_files(dataset_tree, monkeypatch):
         for g, (_, R, t) in zip(got, want):
             assert np.allclose(g.R, R, atol=1e-6) and np.allclose(g.t_m, t)
             assert np.isnan(g.visib_fract)
+    # the tree lists objects in other orders than the frames' cls_indexes: ids are not
+    # mapped by position
+    orders = {tuple(w[0] for w in truth[("realsense", s, i)]) for s in (160, 161) for i in range(3)}
+    assert orders == {(0, 1), (1, 0)}
+    assert ds.scene_object_ids(160) == [1, 0] and ds.scene_object_ids(161) == [0, 1]
     objs = ds.objects()
     assert sorted(objs) == [0, 1] and objs[0].units == "m"
     assert objs[1].mesh_path.as_posix().endswith("models/001/nontextured.ply")
     assert ds.disagreements == []
+
+
+def test_gt_is_in_each_frames_camera_frame(dataset_tree):
+    """graspnetAPI: align @ camera_poses[f] @ (object in frame f's camera) is the object in
+    the table frame, the same for every frame of a static scene. The tree's camera poses
+    are not identities, so a loader returning table-frame poses (or frame 0's camera for
+    every frame) fails here."""
+    root, _ = dataset_tree
+    ds = GraspNetDataset(root, scenes=[160])
+    cam = root / "scenes/scene_0160/realsense"
+    cam_poses, align = np.load(cam / "camera_poses.npy"), np.load(cam / "cam0_wrt_table.npy")
+    assert not np.allclose(cam_poses[1], np.eye(4)) and not np.allclose(align, np.eye(4))
+    table: dict[int, list[np.ndarray]] = {}
+    cam_frame: dict[int, list[np.ndarray]] = {}
+    for f in ds.frames():
+        for g in ds.gt(f):
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = g.R, g.t_m
+            table.setdefault(g.obj_id, []).append(align @ cam_poses[f.im_id] @ T)
+            cam_frame.setdefault(g.obj_id, []).append(T)
+    for oid, Ts in table.items():
+        assert all(np.allclose(T, Ts[0], atol=1e-5) for T in Ts)  # one static layout
+        assert not np.allclose(cam_frame[oid][1], cam_frame[oid][0], atol=1e-3)  # camera moved
+        assert cam_frame[oid][0][2, 3] > 0.3  # in front of the camera, unlike the table pose
+        assert not np.allclose(Ts[0], cam_frame[oid][0], atol=1e-3)
 
 
 def test_kinect_and_split_aliases(dataset_tree):
@@ -57,7 +90,38 @@ def test_kinect_and_split_aliases(dataset_tree):
     ds = GraspNetDataset(root, split="test_novel", camera="kinect", scenes=[160])
     assert ds.split == "novel" and ds.name == "novel-kinect"
     f = next(ds.frames())
-    assert f.K[0, 0] == pytest.approx(631.55) and f.camera == "kinect"
+    assert np.allclose(f.K, graspnet_camK("kinect", 160)) and f.camera == "kinect"
+
+
+def test_all_split_is_scenes_0_to_189(dataset_tree):
+    root, _ = dataset_tree
+    ds = GraspNetDataset(root, split="all", scenes=[160, 161])
+    assert ds.split == "all" and [f.scene_id for f in ds.frames()][::3] == [160, 161]
+    with pytest.raises(U6DError, match=r"188 scene folder\(s\) of split 'all' are missing: "
+                       r"scene_\{0-159, 162-189\}"):
+        GraspNetDataset(root, split="all")
+
+
+def test_meta_intrinsics_differing_from_camK_are_warned_about(dataset_copy):
+    root, _ = dataset_copy
+    meta = root / "scenes/scene_0161/realsense/meta"
+    for name in ("0001.mat", "0002.mat"):
+        d = scipy.io.loadmat(meta / name)
+        d["intrinsic_matrix"] = GRASPNET_NOMINAL_K["realsense"]  # camK.npy is another K
+        scipy.io.savemat(meta / name, {k: v for k, v in d.items() if not k.startswith("__")})
+    ds = GraspNetDataset(root, scenes=[160, 161])
+    with pytest.warns(U6DWarning) as record:
+        for f in ds.frames():
+            ds.gt(f)
+    msgs = [str(w.message) for w in record if "intrinsic_matrix" in str(w.message)]
+    assert len(msgs) == 1  # once per scene
+    assert "scene_0161/realsense/meta/0001.mat: intrinsic_matrix (fx 927.17" in msgs[0]
+    K = graspnet_camK("realsense", 161)
+    assert f"camK.npy (fx {K[0, 0]:.2f} fy {K[1, 1]:.2f}" in msgs[0]
+    assert "using camK.npy" in msgs[0]
+    assert ds.intrinsics_disagreements == {161: [1, 2]}
+    f = [f for f in ds.frames() if f.scene_id == 161][1]
+    assert np.allclose(f.K, graspnet_camK("realsense", 161))  # camK.npy is used
 
 
 @pytest.mark.parametrize(
@@ -110,6 +174,7 @@ def test_xml_disagreement_is_reported(dataset_copy, tmp_path):
     root, truth = dataset_copy
     inst = truth[("realsense", 160, 1)]
     moved = [(o, R, t + (np.array([0.01, 0, 0]) if o == 1 else 0)) for o, R, t in inst]
+    (want,) = [t for o, _, t in inst if o == 1]
     write_graspnet_xml(root / "scenes/scene_0160/realsense/annotations/0001.xml", moved)
     ds = GraspNetDataset(root, scenes=[160])
     with pytest.warns(U6DWarning, match=r"0001\.xml \(object 1\).*10\.0 mm.*using the \.mat"):
@@ -117,21 +182,23 @@ def test_xml_disagreement_is_reported(dataset_copy, tmp_path):
     assert b.manifest["annotation_disagreements"] == 1
     # the .mat pose is the one used
     k = np.flatnonzero((b.gt.im_id == 1) & (b.gt.obj_id == 1) & (b.gt.scene_id == 160))[0]
-    assert np.allclose(b.gt.t_m[k], inst[1][2])
+    assert np.allclose(b.gt.t_m[k], want)
     # and without the cross-check nothing is reported
     with warnings.catch_warnings():
         warnings.simplefilter("error", U6DWarning)
         ds = GraspNetDataset(root, scenes=[160], check_annotations=False)
-        build_bundle(ds, tmp_path / "y.u6d", assume_asymmetric=True, n_points=100)
+        # with_masks=False: only the XML check is under test here
+        build_bundle(ds, tmp_path / "y.u6d", assume_asymmetric=True, n_points=100,
+                     with_masks=False)
 
 
 def test_xml_object_set_disagreement(dataset_copy, tmp_path):
     root, truth = dataset_copy
-    write_graspnet_xml(
-        root / "scenes/scene_0160/realsense/annotations/0002.xml", truth[("realsense", 160, 2)][:1]
-    )
+    first = truth[("realsense", 160, 2)][:1]
+    write_graspnet_xml(root / "scenes/scene_0160/realsense/annotations/0002.xml", first)
     ds = GraspNetDataset(root, scenes=[160])
-    with pytest.warns(U6DWarning, match=r"objects differ: meta \.mat has \[0, 1\], XML has \[0\]"):
+    match = rf"objects differ: meta \.mat has \[0, 1\], XML has \[{first[0][0]}\]"
+    with pytest.warns(U6DWarning, match=match):
         for f in ds.frames():
             ds.gt(f)
 

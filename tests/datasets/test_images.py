@@ -27,7 +27,10 @@ def test_graspnet_images(dataset_copy):
     assert read_label(f0).max() == 1
     m = read_mask(f0, obj_id=0)  # GraspNet label = obj_id + 1
     assert m.sum() == 100 * 200 and not read_mask(f0, obj_id=1).any()
-    assert ds.mask(f0, 0).sum() == 100 * 200 and not ds.mask(f0, 1).any()
+    # ds.mask takes the instance's index in gt(frame): the tree lists object 1 first
+    k0, k1 = ([g.obj_id for g in ds.gt(f0)].index(o) for o in (0, 1))
+    assert (k0, k1) == (1, 0)
+    assert ds.mask(f0, k0).sum() == 100 * 200 and not ds.mask(f0, k1).any()
     with pytest.raises(U6DError, match=r"rgb/0001\.png: colour image not found"):
         read_rgb(f1)
     (f1.rgb_path).write_bytes(b"\x89PNG\r\n\x1a\nbroken")

@@ -73,7 +73,18 @@ def read_mat(path: Path, names: tuple[str, ...], required: tuple[str, ...] = ())
 def read_pose_meta(
     path: Path, *, factor_depth: float, dataset: str, depth_unit: str, redo: str
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Poses and class indexes of a PoseCNN-style ``meta.mat`` (GraspNet, YCB-Video).
+    """Poses and class indexes of a PoseCNN-style ``meta.mat`` (GraspNet, YCB-Video);
+    :func:`read_pose_meta_k` also returns its ``intrinsic_matrix``."""
+    poses, cls, _ = read_pose_meta_k(
+        path, factor_depth=factor_depth, dataset=dataset, depth_unit=depth_unit, redo=redo
+    )
+    return poses, cls
+
+
+def read_pose_meta_k(
+    path: Path, *, factor_depth: float, dataset: str, depth_unit: str, redo: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Poses, class indexes and intrinsics of a PoseCNN-style ``meta.mat``.
 
     Parameters
     ----------
@@ -90,8 +101,11 @@ def read_pose_meta(
         Object -> camera, metres, as stored.
     cls : (N,) array
         The stored 1-based class indexes, in the same order.
+    K : (3, 3) float64 or None
+        ``intrinsic_matrix`` (pixels), None where the file has none or not 3x3.
     """
-    d = read_mat(path, ("poses", "cls_indexes", "factor_depth"), ("poses", "cls_indexes"))
+    d = read_mat(path, ("poses", "cls_indexes", "factor_depth", "intrinsic_matrix"),
+                 ("poses", "cls_indexes"))
     poses = np.asarray(d["poses"], dtype=np.float64)
     cls = np.asarray(d["cls_indexes"]).reshape(-1)
     if poses.ndim == 2 and poses.shape == (3, 4):
@@ -111,7 +125,11 @@ def read_pose_meta(
                 path=path,
                 hint=f"this does not look like a {dataset} meta file.",
             )
-    return poses, cls
+    K = None
+    if "intrinsic_matrix" in d:
+        k = np.asarray(d["intrinsic_matrix"], dtype=np.float64)
+        K = k if k.shape == (3, 3) and np.isfinite(k).all() else None
+    return poses, cls, K
 
 
 def read_npy(path: Path, shape: tuple[int, ...] | None = None, what: str = "array") -> np.ndarray:

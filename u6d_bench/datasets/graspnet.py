@@ -11,6 +11,11 @@ Layout (as distributed)::
 
 Ids (the benchmark's decision): scene_id = scene number, im_id = frame number 0-255,
 obj_id = GraspNet's 0-based object id (``cls_indexes - 1``). One split per camera.
+
+Intrinsics: ``camK.npy``, as graspnetAPI reads it for point clouds. Each frame's
+``meta/XXXX.mat`` holds an ``intrinsic_matrix`` too; where it differs from ``camK.npy`` by
+more than :data:`K_TOL_PX` the loader warns (once per scene, with both matrices' focal
+lengths and centres and the number of frames) and still uses ``camK.npy``.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from u6d_bench.datasets._io import read_lines, read_npy, read_pose_meta, require_dir
+from u6d_bench.datasets._io import read_lines, read_npy, read_pose_meta_k, require_dir
 from u6d_bench.datasets.base import Dataset, _ranges
 from u6d_bench.errors import U6DError, U6DWarning
 from u6d_bench.geometry.transforms import quaternion_to_matrix
@@ -36,6 +41,7 @@ SPLITS: dict[str, range] = {
     "similar": range(130, 160),
     "novel": range(160, 190),
     "test": range(100, 190),
+    "all": range(0, 190),  # graspnetAPI's GraspNet(split="all")
 }
 ALIASES = {"test_seen": "seen", "test_similar": "similar", "test_novel": "novel"}
 #: camera -> (fx, fy, cx, cy), 1280x720: used only where a scene lacks camK.npy
@@ -49,6 +55,8 @@ DEPTH_SCALE_MM = 1.0  # depth png in mm (factor_depth 1000)
 XML_TOL_M = 2e-3
 XML_TOL_DEG = 1.0
 MAX_WARNINGS = 20
+#: camK.npy and a meta file's intrinsic_matrix agree when no entry differs by more (px)
+K_TOL_PX = 0.01
 _FRAME_RE = re.compile(r"^(\d{4})\.mat$")
 
 
@@ -63,8 +71,9 @@ class GraspNetDataset(Dataset):
     ----------
     root : path
         The folder holding ``scenes/`` and ``models/``.
-    split : {"novel", "similar", "seen", "train", "test"}
-        Default ``novel`` (``test_novel`` etc. are accepted).
+    split : {"novel", "similar", "seen", "train", "test", "all"}
+        Default ``novel`` (``test_novel`` etc. are accepted); ``all`` is scenes 0-189,
+        as graspnetAPI's ``split="all"``.
     camera : {"realsense", "kinect"}
         Default ``realsense``.
     check_annotations : bool
@@ -92,6 +101,8 @@ class GraspNetDataset(Dataset):
         self.check_annotations = check_annotations
         #: (xml path, obj_id or None, message) for every cross-check disagreement found
         self.disagreements: list[tuple[Path, int | None, str]] = []
+        #: scene -> frames whose meta intrinsic_matrix differs from camK.npy
+        self.intrinsics_disagreements: dict[int, list[int]] = {}
         scenes_dir = require_dir(
             self.root / "scenes",
             "GraspNet scenes folder",
@@ -215,9 +226,11 @@ class GraspNetDataset(Dataset):
     # ------------------------------------------------------------------ GT
     def _gt(self, frame: Frame) -> list[GTInstance]:
         path = self.meta_path(frame)
-        poses, cls = read_pose_meta(
+        poses, cls, K_meta = read_pose_meta_k(
             path, factor_depth=1000.0, dataset="GraspNet", depth_unit="mm", redo="scene"
         )
+        if K_meta is not None and np.abs(K_meta - frame.K).max() > K_TOL_PX:
+            self._intrinsics_disagree(frame, path, K_meta)
         try:
             obj_ids = [int(round(float(c))) - 1 for c in cls]
         except (TypeError, ValueError):
@@ -288,6 +301,26 @@ class GraspNetDataset(Dataset):
                     f"XML pose differs from meta .mat by {dt * 1000:.1f} mm / {da:.2f} deg "
                     "(using the .mat)",
                 )
+
+    def _intrinsics_disagree(self, frame: Frame, path: Path, K_meta: np.ndarray) -> None:
+        """Warn (once per scene, the first frame named) that camK.npy and the meta differ."""
+        frames = self.intrinsics_disagreements.setdefault(frame.scene_id, [])
+        frames.append(frame.im_id)
+        if len(frames) > 1:
+            return
+
+        def fc(K):
+            return (f"fx {K[0, 0]:.2f} fy {K[1, 1]:.2f} cx {K[0, 2]:.2f} cy {K[1, 2]:.2f}")
+
+        warnings.warn(
+            f"{path}: intrinsic_matrix ({fc(K_meta)}) differs from "
+            f"{self.camera_dir(frame.scene_id) / 'camK.npy'} ({fc(frame.K)}) by up to "
+            f"{np.abs(K_meta - frame.K).max():.2f} px; using camK.npy, as graspnetAPI does "
+            "(later frames of this scene are counted in intrinsics_disagreements, not "
+            "repeated); check that camK.npy belongs to this scene and camera",
+            U6DWarning,
+            stacklevel=4,
+        )
 
     def _disagree(self, path: Path, oid: int | None, msg: str) -> None:
         self.disagreements.append((path, oid, msg))
