@@ -24,6 +24,14 @@ from u6d_bench.cli.demo import run_demo
 from u6d_bench.results import validate_file
 
 REPO = Path(__file__).resolve().parents[2]
+#: The demo's piles are settled by MuJoCo (the physics extra); without it the generator
+#: falls back to the rule-based layout (separated objects, other scores), so the tests of
+#: the piles and of the numbers docs/baselines.md quotes from them are skipped, as the
+#: tests of the other extras are.
+needs_physics = pytest.mark.skipif(
+    importlib.util.find_spec("mujoco") is None,
+    reason="needs MuJoCo, the physics extra: pip install -e '.[physics]'",
+)
 
 
 def _tables_module():
@@ -62,6 +70,7 @@ def test_demo_runs_every_stage(demo):
     assert any("[4/4]" in line for line in lines)
 
 
+@needs_physics
 def test_the_demo_is_cluttered(demo):
     """The default demo is a pile benchmark: GraspNet-like occlusion (docs/synthetic.md's
     histogram: ~30 % of clutter-tiny's instances under half visible), not tiny's
@@ -76,6 +85,7 @@ def test_the_demo_is_cluttered(demo):
     assert (vis < 0.5).mean() >= 0.2
 
 
+@needs_physics
 @pytest.mark.parametrize(
     "block, column", [("synthetic-scores", "dbscan-icp"), ("3dcor-scores", "`dbscan-icp`")]
 )

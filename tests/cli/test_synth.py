@@ -52,3 +52,16 @@ def test_help_names_the_options():
     assert r.exit_code == 0
     for opt in ("--preset", "--seed", "--objects", "--camera", "-o"):
         assert opt in r.output
+
+
+def test_preset_help_is_read_from_the_presets():
+    """The help once said clutter is 640x480 (it is 1280x720): it is now made from PRESETS."""
+    from u6d_bench.cli.synth import _preset_help
+    from u6d_bench.datasets.synth.presets import PRESETS
+
+    text = _preset_help()
+    for name, p in PRESETS.items():
+        assert (f"{name} ({p.scenes} scenes x {p.frames} frames, {p.size[0]}x{p.size[1]}, "
+                f"{p.objects[0]}-{p.objects[1]} objects") in text
+    assert "clutter (20 scenes x 10 frames, 1280x720," in text
+    assert "novel: 10 objects, so a clutter pile of novel objects holds 8-10" in text

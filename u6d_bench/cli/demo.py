@@ -31,7 +31,8 @@ __all__ = ["BANNER", "demo", "run_demo"]
     "--preset",
     default="clutter-tiny",
     show_default=True,
-    help="Synthetic preset (clutter-tiny: 3 scenes x 4 frames of 8-12 objects in piles, "
+    help="Synthetic preset (clutter-tiny: 3 scenes x 4 frames, piles of 8-12 objects "
+    "drawn, capped at the 10 novel objects: 10 in each pile at seed 0, "
     "settled by MuJoCo where the physics extra is installed; tiny: 4-6 separated objects, "
     "far easier; small and clutter take much longer).",
 )

@@ -9,14 +9,32 @@ import click
 from u6d_bench.cli._common import friendly_errors
 
 
+def _preset_help() -> str:
+    """The --preset help, read from PRESETS (scenes x frames, image size, objects)."""
+    from u6d_bench.datasets.synth.objects import object_ids
+    from u6d_bench.datasets.synth.presets import PRESETS
+
+    notes = {
+        "tiny": ", the default benchmark",
+        "clutter": ": GraspNet-like piles of textured objects, settled by MuJoCo",
+        "clutter-tiny": ": clutter's piles at tiny's size",
+    }
+    parts = [
+        f"{name} ({p.scenes} scenes x {p.frames} frames, {p.size[0]}x{p.size[1]}, "
+        f"{p.objects[0]}-{p.objects[1]} objects drawn per scene{notes.get(name, '')})"
+        for name, p in PRESETS.items()
+    ]
+    n = len(object_ids("novel"))
+    return ("; ".join(parts) + f". Draws are capped at the object set's size (novel: {n} "
+            f"objects, so a clutter pile of novel objects holds 8-{n}).")
+
+
 @click.command("synth")
 @click.option(
     "--preset",
     default="tiny",
     show_default=True,
-    help="tiny (3 scenes x 4 frames, 640x480, the default benchmark), small (10 x 10, "
-    "640x480), medium (30 x 20, 1280x720), clutter (20 x 10, 640x480: GraspNet-like piles "
-    "of textured objects, settled by MuJoCo) or clutter-tiny (3 x 4).",
+    help=_preset_help(),
 )
 @click.option("--seed", default=0, show_default=True, type=int, help="Same seed, same bytes.")
 @click.option(
