@@ -25,9 +25,12 @@ validation:
     anchors: warn
     absolute_links: warn
     unrecognized_links: warn
+extra_css:
+  - stylesheets/extra.css   # wrap wide code blocks; display formulas (docs/metrics.md)
 markdown_extensions:
   - admonition
   - attr_list
+  - md_in_html
   - tables
   - toc:
       permalink: true

@@ -513,6 +513,11 @@ def evaluate_file(
 
     The file is parsed once: validated, then its valid rows scored.
 
+    With ``bop19``/``bop24`` the file is read with the toolkit's rules
+    (``validate_file(..., bop=True)``): the BOP protocols score every row the toolkit's
+    scripts read (``results.bop_rows``), the default metrics the rows they can score;
+    the dataset rules come from the file's name where it is named the BOP way.
+
     Parameters
     ----------
     units_ok : bool
@@ -521,11 +526,6 @@ def evaluate_file(
     on_accepted : callable(ValidationReport), optional
         Called once the file is accepted, before scoring (``u6d-eval`` says there how
         many rows it dropped and how many warnings there are).
-
-    With ``bop19``/``bop24`` the file is read with the toolkit's rules
-    (``validate_file(..., bop=True)``): the BOP protocols score every row the toolkit's
-    scripts read (``results.bop_rows``), the default metrics the rows they can score;
-    the dataset rules come from the file's name where it is named the BOP way.
 
     Raises
     ------
