@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shlex
+import warnings
 from pathlib import Path
 
 import click
@@ -160,7 +161,11 @@ def build(
     elif dataset_name:
         raise U6DError(f"--dataset is for BOP-layout trees, not {kind}",
                        hint="leave it out: the dataset of this kind is fixed.")
-    ds = open_dataset(kind, root, split=split, camera=camera, **options)
+    # The dataset name in use is the first line said: what opening the tree warns about
+    # (missing targets, ...) is held and said after it.
+    with warnings.catch_warnings(record=True) as held:
+        warnings.simplefilter("always")
+        ds = open_dataset(kind, root, split=split, camera=camera, **options)
     if "name" in takes:
         from u6d_bench.datasets.build import dataset_name_notes
 
@@ -168,6 +173,8 @@ def build(
         click.echo(first)
         for note in notes:
             click.echo(f"warning: {note}", err=True)
+    for w in held:
+        warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     command = _canonical_command(
         kind,
         root,
