@@ -308,4 +308,24 @@ def targets_notes(scores: dict) -> list[str]:
                        f"built from, so {what}{count} was scored instead of BOP's targets "
                        f"and the figures are not BOP's. Put {name} (from the dataset's "
                        "BOP base archive) in the dataset folder and rebuild the split.")
+    out.extend(rules_notes(scores))
     return out
+
+
+def rules_notes(scores: dict) -> list[str]:
+    """Which dataset's rules (VSD delta, BOP24's estimates per image) the BOP protocols
+    applied, said once: the toolkit takes them from the result file's name
+    (``METHOD_DATASET-SPLIT``), so do the BOP modes where the file is named so."""
+    for proto in ("bop19", "bop24"):
+        entry = scores.get(proto)
+        rules = entry.get("dataset_rules") if isinstance(entry, dict) else None
+        if not isinstance(rules, dict) or not rules.get("dataset"):
+            continue
+        name, own = rules["dataset"], rules.get("bundle_dataset") or "?"
+        if rules.get("from") == "result file name":
+            other = "" if name == own else f" (the bundle's dataset is {own!r})"
+            return [f"BOP dataset rules of {name!r}, from the result file's name as the "
+                    f"toolkit takes them{other}"]
+        return [f"BOP dataset rules of {name!r}, the bundle's dataset (the result file is "
+                "not named METHOD_DATASET-SPLIT.csv, from which the toolkit takes them)"]
+    return []

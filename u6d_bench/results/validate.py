@@ -289,7 +289,7 @@ TOOLKIT_SCORES = {
     "not_rotation": "R not a rotation (all-zero or badly scaled placeholders?)",
     "reflection": "R a reflection (det < 0)",
     "duplicate": "exact duplicate rows (the toolkit scores every copy)",
-    "time": "negative times other than -1 (read as unknown)",
+    "time": "times other than seconds >= 0 or -1 (a negative one is read as unknown)",
 }
 #: How many ids or lines a collapsed finding names.
 FIRST_SHOWN = 3
@@ -335,8 +335,9 @@ def _time_mixed(p, keys, tm, line, rows) -> None:
         p.append(Problem(
             int(line[i]), "time", f"{tm[i]:g}",
             f"image (scene {keys[i, 0]}, image {keys[i, 1]}) mixes an unknown (negative) "
-            "time with real times: the time per image is then unknown (-1), as in the "
-            "toolkit", "write the image's time on every row of it, or -1 on all.", WARNING,
+            "time with real times: the file's average time per image is then unknown "
+            "(-1), as in the toolkit (one negative time anywhere makes it so)",
+            "write the image's time on every row of it, or -1 on all.", WARNING,
             "time_mixed"))
 
 
