@@ -288,6 +288,11 @@ def test_what_the_toolkit_scores_silently_is_said_once_per_kind(acc, name):
         assert errs[0].message.startswith(f"{WARNED[name][0][1]} rows are for")
         # the hint names the dataset's own ids
         assert ("BOP ids" if name == "allframes" else "(1, 10, 11, 20)") in errs[0].fix
+        # u6d-eval's BOP modes record the same count (and score the file as the toolkit:
+        # test_scored_with_the_toolkits_figures)
+        ours = _ours(acc, name)
+        assert ours["results"]["rows_not_in_default_metrics"] == WARNED[name][0][1]
+        assert ours["results"]["dropped_invalid_rows"] == 0
 
 
 @pytest.mark.parametrize("name", SCORED + ["metres"])

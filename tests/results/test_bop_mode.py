@@ -88,6 +88,15 @@ def test_a_file_for_another_split_is_one_error_naming_the_splits(tree, tmp_path,
     msg = rep.errors[0].message
     assert msg.startswith("this file is not for split 'u6dlmo-s2'")
     assert "it may be for 'u6dlmo-test'" in msg and "the file's scenes: 3" in msg
+    # the CLIs look the registered splits up themselves, in either mode
+    from u6d_bench.cli.validate import main as validate_main
+
+    for extra in ([], ["--bop"]):
+        r = CliRunner().invoke(validate_main, [str(path), "--bundle", str(tree["s2"].path),
+                                               *extra])
+        assert r.exit_code == 1, r.output
+        assert r.output.count("this file is not for split 'u6dlmo-s2'") == 1, r.output
+        assert "it may be for 'u6dlmo-test'" in r.output
 
 
 def test_object_present_but_not_a_target_is_not_called_absent(tree, tmp_path):
