@@ -173,8 +173,8 @@ def build(
         click.echo(first)
         for note in notes:
             click.echo(f"warning: {note}", err=True)
-    for w in held:
-        warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    for w in held:  # through the filters again (a caller's, pytest's, friendly_errors')
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
     command = _canonical_command(
         kind,
         root,
