@@ -169,6 +169,7 @@ def test_cli_validate_bop_and_eval_bop19(tree, tmp_path):
                                        str(tmp_path / "ev")])
     assert r.exit_code == 0, r.output
     assert "12 rows are for images outside" in r.output
+    assert "fails on blank lines" in r.output  # the BOP modes say it too
     assert "BOP dataset rules of 'u6dlmo', from the result file's name" in r.output
     itodd = _write(tmp_path / "m_itodd-test.csv", tree["lines"])
     r = CliRunner().invoke(eval_main, [str(itodd), "--bundle", bundle, "--bop24",
