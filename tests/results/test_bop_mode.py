@@ -170,14 +170,16 @@ def test_cli_validate_bop_and_eval_bop19(tree, tmp_path):
     assert r.exit_code == 0, r.output
     assert "12 rows are for images outside" in r.output
     assert "fails on blank lines" in r.output  # the BOP modes say it too
-    assert "BOP dataset rules of 'u6dlmo', from the result file's name" in r.output
+    assert "note: BOP dataset rules: 'u6dlmo', from the file name as in the toolkit\n" \
+        in r.output
     itodd = _write(tmp_path / "m_itodd-test.csv", tree["lines"])
     r = CliRunner().invoke(eval_main, [str(itodd), "--bundle", bundle, "--bop24",
                                        "--metrics", "ADD", "--no-plots", "--out",
                                        str(tmp_path / "ev3")])
     assert r.exit_code == 0, r.output
-    assert ("BOP dataset rules of 'itodd', from the result file's name as the toolkit takes "
-            "them (the bundle's dataset is 'u6dlmo')") in r.output
+    note = ("note: BOP dataset rules: 'itodd', from the file name as in the toolkit; the "
+            "bundle's is 'u6dlmo'")
+    assert note in r.output and len(note) <= 100
     r = CliRunner().invoke(eval_main, [str(path), "--bundle", bundle, "--metrics", "ADD",
                                        "--no-plots", "--out", str(tmp_path / "ev2")])
     assert r.exit_code == 1 and "--skip-invalid-rows or --bop19" in r.output

@@ -323,9 +323,8 @@ def rules_notes(scores: dict) -> list[str]:
             continue
         name, own = rules["dataset"], rules.get("bundle_dataset") or "?"
         if rules.get("from") == "result file name":
-            other = "" if name == own else f" (the bundle's dataset is {own!r})"
-            return [f"BOP dataset rules of {name!r}, from the result file's name as the "
-                    f"toolkit takes them{other}"]
-        return [f"BOP dataset rules of {name!r}, the bundle's dataset (the result file is "
-                "not named METHOD_DATASET-SPLIT.csv, from which the toolkit takes them)"]
+            other = "" if name == own else f"; the bundle's is {own!r}"
+            return [f"BOP dataset rules: {name!r}, from the file name as in the toolkit{other}"]
+        return [f"BOP dataset rules: {name!r}, the bundle's (the toolkit reads them from a "
+                "file name)"]
     return []
