@@ -124,6 +124,11 @@ def test_dataset_rules_from_a_bop_named_file(tree, tmp_path, name, rule):
         assert s[p]["dataset_rules"]["from"] == ("bundle" if name == "results.csv"
                                                  else "result file name")
     assert s["bop24"]["max_estimates_per_image"] == (200 if rule == "xyzibd" else 100)
+    from u6d_bench.cli.eval import rules_notes
+
+    (note,) = rules_notes(s)  # what u6d-eval says, once
+    assert note.startswith(f"BOP dataset rules: {rule!r}, ")
+    assert ("from the file name" in note) is (name != "results.csv")
 
 
 def test_toolkit_rejections_each_said_once(tree, tmp_path):
