@@ -4,6 +4,8 @@ images, on a hidden-GT split, and for another team's private submission."""
 
 from __future__ import annotations
 
+import time
+
 import lb_stack
 import numpy as np
 import pytest
@@ -38,7 +40,7 @@ def tree_bundle(dataset_tree, dataset_bundle, tmp_path_factory):
     return {"tree": tree, "bundle_path": bundle.path, "bundle": bundle, "csvs": csvs}
 
 
-def _stack(tmp_path, tree_bundle, *, images: bool, gt_hidden: bool):
+def _stack(tmp_path, tree_bundle, *, images: bool, gt_hidden: bool, **engine_kw):
     from fastapi.testclient import TestClient
     from lb_scorer import scorer
 
@@ -52,7 +54,7 @@ def _stack(tmp_path, tree_bundle, *, images: bool, gt_hidden: bool):
     split = tree_bundle["bundle"].split
     imgs = parse_images([f"{split}={tree_bundle['tree']}"] if images else [])
     st = make_settings(tmp_path / "data", None, secret=b"s", images=imgs)
-    engine = make_engine(st.database_url)
+    engine = make_engine(st.database_url, **engine_kw)
     migrate.upgrade(engine, lock_dir=st.data_dir)
     sm = make_sessionmaker(engine)
     with sm() as s:
@@ -60,7 +62,8 @@ def _stack(tmp_path, tree_bundle, *, images: bool, gt_hidden: bool):
         sp.quota_per_day, sp.gt_hidden = 10**6, gt_hidden
         teams = [repo.create_team(s, n)[1] for n in ("ov-a", "ov-b")]
         s.commit()
-    client = TestClient(app_module.create_app(st, engine=engine))
+    client = TestClient(app_module.create_app(st, engine=engine),
+                        raise_server_exceptions=False)
     heads = [{"Authorization": f"Bearer {tok}"} for tok in teams]
     ids = []
     for public, csv in zip(("true", "false"), tree_bundle["csvs"]):
@@ -135,3 +138,109 @@ def test_serve_refuses_a_bad_images_option(tmp_path):
 
     r = CliRunner().invoke(main, ["serve", "--data", str(tmp_path / "d"), "--images", "nosplit"])
     assert r.exit_code != 0 and "SPLIT=ROOT" in r.output, r.output
+
+
+def test_concurrent_overlays_never_exhaust_the_pool(tmp_path, tree_bundle, monkeypatch):
+    """H5: 45 overlay requests at once (both submissions, every k), on SQLite's default
+    pool (5 + 10 connections, 10 s checkout): while the render is held back, every one
+    of the 45 waits for it with no database connection checked out, the site's pages
+    answer 200 meanwhile, and once the render is let go all 45 get their PNG, none a
+    500. At 59e6042 each request waited for the render lock with its session's
+    connection, so 15 held the pool and the rest (pages included) timed out into 500."""
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    from u6d_bench.evaluation.vis import worst as worst_mod
+    from u6d_bench.leaderboard import overlays
+
+    gate, arrived, renders, lock = threading.Event(), [0], [0], threading.Lock()
+    real_render, real_submit = worst_mod.worst_estimate_crops, overlays.OverlayRenderer.submit
+
+    def held(*a, **kw):  # the render waits until the test lets it go (no timing)
+        assert gate.wait(300), "the test never let the render go"
+        renders[0] += 1
+        return real_render(*a, **kw)
+
+    def counted(self, job):  # a request that reached the executor (it waits from here)
+        with lock:
+            arrived[0] += 1
+        return real_submit(self, job)
+
+    monkeypatch.setattr(worst_mod, "worst_estimate_crops", held)
+    monkeypatch.setattr(overlays.OverlayRenderer, "submit", counted)
+    client, heads, (pub, priv), st = _stack(tmp_path, tree_bundle, images=True,
+                                            gt_hidden=False)
+    app_state = client.app.state
+    app_state.overlays.wait_s = 600.0  # long enough that no request is told to come back
+    pool = app_state.engine.pool
+    urls = [f"/submissions/{sid}/worst/{k}.png" for sid in (pub, priv) for k in range(4)]
+    urls = (urls * 6)[:45]
+    with ThreadPoolExecutor(len(urls)) as ex:
+        futs = [ex.submit(client.get, u, headers=heads[0]) for u in urls]
+        for _ in range(1200):  # until all 45 wait for the render (a deadlock guard only)
+            if arrived[0] >= len(urls) or any(f.done() for f in futs):
+                break
+            time.sleep(0.05)
+        try:
+            assert arrived[0] == len(urls), (arrived[0], [f.result().status_code
+                                                          for f in futs if f.done()])
+            assert pool.checkedout() == 0, pool.status()  # 45 waiting, no connection held
+            for u in (f"/submissions/{pub}", f"/splits/{tree_bundle['bundle'].split}",
+                      "/", f"/api/v1/submissions/{pub}") * 2:
+                r = client.get(u, headers=heads[0])
+                assert r.status_code == 200, (u, r.status_code, r.text[:300])
+        finally:
+            gate.set()
+        res = [f.result() for f in futs]
+    codes = [r.status_code for r in res]
+    assert codes == [200] * len(urls), codes
+    assert all(r.headers["content-type"] == "image/png" for r in res)
+    assert pool.checkedout() == 0, pool.status()
+    assert renders[0] == 2  # one render per submission, shared by its 22-23 requests
+    for sid in (pub, priv):
+        assert len([f for f in overlays.files_of(st.data_dir / "overlays", sid)
+                    if f.suffix == ".png"]) == 4
+
+
+def test_deleting_a_submission_deletes_its_overlays(tmp_path, tree_bundle):
+    """L4: the cached PNGs of a deleted submission go with it (they outlived it), by the
+    API and by the page's form."""
+    import re
+
+    from u6d_bench.leaderboard import overlays
+
+    client, heads, (pub, priv), st = _stack(tmp_path, tree_bundle, images=True,
+                                            gt_hidden=False)
+    cache = st.data_dir / "overlays"
+    for sid in (pub, priv):
+        assert client.get(f"/submissions/{sid}/worst/0.png", headers=heads[0]).status_code \
+            == 200
+        assert overlays.files_of(cache, sid)
+    assert client.delete(f"/api/v1/submissions/{pub}", headers=heads[0]).status_code == 204
+    assert overlays.files_of(cache, pub) == [] and overlays.files_of(cache, priv)
+    # the web form: log in, then delete
+    page = client.get("/login")
+    csrf = re.search(r'name="csrf" value="([^"]+)"', page.text).group(1)
+    token = heads[0]["Authorization"].split()[1]
+    client.post("/login", data={"token": token, "csrf": csrf}, follow_redirects=False)
+    csrf = re.search(r'name="csrf" value="([^"]+)"', client.get("/me").text).group(1)
+    r = client.post(f"/submissions/{priv}/delete", data={"csrf": csrf},
+                    follow_redirects=False)
+    assert r.status_code == 303
+    assert overlays.files_of(cache, priv) == []
+
+
+def test_a_render_that_ends_after_the_delete_removes_its_files(tmp_path, tree_bundle):
+    """The render asks whether its submission still exists after writing: a delete that
+    committed meanwhile leaves no files behind."""
+    from u6d_bench.leaderboard import overlays
+
+    client, heads, (pub, _), st = _stack(tmp_path, tree_bundle, images=True,
+                                         gt_hidden=False)
+    sub = client.get(f"/api/v1/submissions/{pub}", headers=heads[0]).json()
+    renderer = overlays.OverlayRenderer(st, exists=lambda sub_id: False)
+    job = overlays.OverlayJob(pub, sub["sha256"], tree_bundle["bundle"].sha256,
+                              float(sub["scored_at"]), st.images_root(tree_bundle["bundle"].split))
+    with pytest.raises(overlays.Unavailable, match="deleted"):
+        renderer.get(job, 0)
+    assert overlays.files_of(st.data_dir / "overlays", pub) == []

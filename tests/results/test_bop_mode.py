@@ -88,6 +88,15 @@ def test_a_file_for_another_split_is_one_error_naming_the_splits(tree, tmp_path,
     msg = rep.errors[0].message
     assert msg.startswith("this file is not for split 'u6dlmo-s2'")
     assert "it may be for 'u6dlmo-test'" in msg and "the file's scenes: 3" in msg
+    # the CLIs look the registered splits up themselves, in either mode
+    from u6d_bench.cli.validate import main as validate_main
+
+    for extra in ([], ["--bop"]):
+        r = CliRunner().invoke(validate_main, [str(path), "--bundle", str(tree["s2"].path),
+                                               *extra])
+        assert r.exit_code == 1, r.output
+        assert r.output.count("this file is not for split 'u6dlmo-s2'") == 1, r.output
+        assert "it may be for 'u6dlmo-test'" in r.output
 
 
 def test_object_present_but_not_a_target_is_not_called_absent(tree, tmp_path):
@@ -115,6 +124,11 @@ def test_dataset_rules_from_a_bop_named_file(tree, tmp_path, name, rule):
         assert s[p]["dataset_rules"]["from"] == ("bundle" if name == "results.csv"
                                                  else "result file name")
     assert s["bop24"]["max_estimates_per_image"] == (200 if rule == "xyzibd" else 100)
+    from u6d_bench.cli.eval import rules_notes
+
+    (note,) = rules_notes(s)  # what u6d-eval says, once
+    assert note.startswith(f"BOP dataset rules: {rule!r}, ")
+    assert ("from the file name" in note) is (name != "results.csv")
 
 
 def test_toolkit_rejections_each_said_once(tree, tmp_path):
@@ -160,6 +174,17 @@ def test_cli_validate_bop_and_eval_bop19(tree, tmp_path):
                                        str(tmp_path / "ev")])
     assert r.exit_code == 0, r.output
     assert "12 rows are for images outside" in r.output
+    assert "fails on blank lines" in r.output  # the BOP modes say it too
+    assert "note: BOP dataset rules: 'u6dlmo', from the file name as in the toolkit\n" \
+        in r.output
+    itodd = _write(tmp_path / "m_itodd-test.csv", tree["lines"])
+    r = CliRunner().invoke(eval_main, [str(itodd), "--bundle", bundle, "--bop24",
+                                       "--metrics", "ADD", "--no-plots", "--out",
+                                       str(tmp_path / "ev3")])
+    assert r.exit_code == 0, r.output
+    note = ("note: BOP dataset rules: 'itodd', from the file name as in the toolkit; the "
+            "bundle's is 'u6dlmo'")
+    assert note in r.output and len(note) <= 100
     r = CliRunner().invoke(eval_main, [str(path), "--bundle", bundle, "--metrics", "ADD",
                                        "--no-plots", "--out", str(tmp_path / "ev2")])
     assert r.exit_code == 1 and "--skip-invalid-rows or --bop19" in r.output
