@@ -184,16 +184,30 @@ def main(results, split, server, token, token_file, method, description, link, p
     headers = {"Authorization": f"Bearer {token}", "User-Agent": "u6d-submit"}
     try:
         with httpx.Client(base_url=base, headers=headers, timeout=600.0) as client:
-            r = client.post(
-                "/api/v1/submissions",
-                params={"split": split},  # lets the server check the quota before the body
-                data={"split": split, "method": method, "description": description,
-                      "link": link, "public": "false" if private else "true"},
-                files={"file": (name, _Progress(body, show_upload),
-                                "application/gzip" if is_gz else "text/csv")},
-            )
-            if tty:
-                click.echo("", err=True)
+            for attempt in range(1, BUSY_ATTEMPTS + 1):
+                r = client.post(
+                    "/api/v1/submissions",
+                    params={"split": split},  # lets the server check the quota first
+                    data={"split": split, "method": method, "description": description,
+                          "link": link, "public": "false" if private else "true"},
+                    files={"file": (name, _Progress(body, show_upload),
+                                    "application/gzip" if is_gz else "text/csv")},
+                )
+                if tty:
+                    click.echo("", err=True)
+                # 503/507: the server is overloaded or out of disk and stored nothing; the
+                # same upload again is safe (an identical one is answered "already submitted")
+                if r.status_code not in BUSY_STATUSES or attempt == BUSY_ATTEMPTS:
+                    break
+                wait_s = _retry_after_s(r)
+                click.echo(f"server busy (HTTP {r.status_code}: {_detail(r)}); retrying in "
+                           f"{wait_s:.0f} s (attempt {attempt + 1} of {BUSY_ATTEMPTS})",
+                           err=True)
+                time.sleep(wait_s)
+            if r.status_code in BUSY_STATUSES:
+                raise U6DError(f"the server stayed busy (HTTP {r.status_code}) through "
+                               f"{BUSY_ATTEMPTS} attempts: {_detail(r)}",
+                               hint="nothing was stored; run u6d-submit again later.")
             if r.status_code == 422:
                 _print_rejected(r)
                 sys.exit(1)
@@ -223,6 +237,22 @@ def main(results, split, server, token, token_file, method, description, link, p
     rank = f", rank {sub['rank']}" if sub.get("rank") else ""
     click.echo(f"AUC (%, pooled): {cells}{rank}")
     click.echo(sub["url"])
+
+
+#: Answers that mean "not stored, come back later" (overload, full disk): retried after the
+#: server's Retry-After, at most BUSY_ATTEMPTS uploads in all.
+BUSY_STATUSES = (503, 507)
+BUSY_ATTEMPTS = 5
+MAX_RETRY_AFTER_S = 120.0
+
+
+def _retry_after_s(r) -> float:
+    """The response's Retry-After in seconds (1-120; 5 when absent or not a number)."""
+    try:
+        v = float(r.headers.get("retry-after", "5"))
+    except ValueError:
+        v = 5.0
+    return min(max(v, 1.0), MAX_RETRY_AFTER_S) if v == v else 5.0
 
 
 def _detail(r) -> str:
@@ -263,8 +293,8 @@ def _wait(client, sub: dict, timeout: float, poll: float, tty: bool) -> dict:
         i += 1
         time.sleep(poll)
         r = client.get(f"/api/v1/submissions/{sub['id']}")
-        if r.status_code == 429:
-            time.sleep(float(r.headers.get("retry-after", "5")))
+        if r.status_code == 429 or r.status_code in BUSY_STATUSES:
+            time.sleep(_retry_after_s(r))
             continue
         if r.status_code >= 400:
             raise U6DError(f"lost track of submission {sub['id']} (HTTP {r.status_code}): "
