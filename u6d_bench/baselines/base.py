@@ -111,6 +111,13 @@ class Estimator(ABC):
             filled in by the runner.
         """
 
+    def segments(self) -> list:
+        """The 2D stage of the last :meth:`estimate` call: one
+        :class:`~u6d_bench.baselines.segments.Segment` (object, score, (H, W) mask) per
+        estimate, for ``u6d-predict --masks-out``. Default: none (the method has no 2D
+        stage, or does not say it)."""
+        return list(getattr(self, "_segments", []))
+
     def frame_rng(self, frame: Frame) -> np.random.Generator:
         """A generator seeded by ``seed`` and the frame's ids (order-independent)."""
         return np.random.default_rng(frame_seed(self.seed, frame.scene_id, frame.im_id))

@@ -27,6 +27,7 @@ from u6d_bench.baselines.scene import (
     scene_fitness,
     visible_inlier_ratio,
 )
+from u6d_bench.baselines.segments import Segment, mask_of_points
 from u6d_bench.geometry.registration import icp_point_to_plane
 from u6d_bench.geometry.transforms import random_rotations
 from u6d_bench.records import Estimate, Frame, ObjectModel
@@ -207,6 +208,15 @@ class DbscanIcp(Estimator):
                 R, t, score = register_cluster(cluster, raw, model, depth_m, K, starts, opts, rng)
                 cands.append((score, o, tag + (ci,), R, t))
         chosen = assign(cands)
+        # the 2D stage: the pixels of the cluster each chosen pose was fitted to
+        clusters_of = {("scene",): shared or [], **{("mask", o): c
+                                                     for o, c in per_object_clusters.items()}}
+        segs = []
+        for o, (s, R, _) in sorted(chosen.items()):
+            tag = next(c[2] for c in cands if c[1] == o and c[3] is R)
+            raw = clusters_of[tag[:-1]][tag[-1]][1]
+            segs.append(Segment(o, float(s), mask_of_points(raw, K, depth_m.shape)))
+        self._segments = segs
         return [
             Estimate(frame.scene_id, frame.im_id, o, float(s), R, t)
             for o, (s, R, t) in sorted(chosen.items())

@@ -60,6 +60,9 @@ class RunSpec:
     options: Mapping[str, Any] = field(default_factory=dict)
     bundle_sha256: str = ""
     masks: bool = False
+    #: also collect the estimator's 2D stage (``--masks-out``; not part of the fingerprint:
+    #: it changes no estimate)
+    segments: bool = False
 
     def fingerprint(self, estimator: Estimator) -> dict[str, Any]:
         d = estimator.describe()
@@ -159,14 +162,15 @@ def merge_objects(
 
 
 def run_task(
-    estimator: Estimator, task: FrameTask
-) -> tuple[tuple[int, int], list[Estimate], float]:
+    estimator: Estimator, task: FrameTask, segments: bool = False
+) -> tuple[tuple[int, int], list[Estimate], float, list[dict]]:
     """Read one image, estimate, and stamp every row with the image's time.
 
     Returns
     -------
     (scene_id, im_id), the estimates (``time_s`` set), seconds taken: reading the images
-    and the estimator's call (not its setup).
+    and the estimator's call (not its setup), and with ``segments`` the estimator's 2D
+    stage as BOP COCO result records (else ``[]``).
     """
     from u6d_bench.datasets.images import read_depth_m, read_mask, read_rgb
 
@@ -183,7 +187,12 @@ def run_task(
                 masks[obj_id] = read_mask(fr, obj_id, instance=j)
     estimates = estimator.estimate(fr, rgb, depth, list(task.obj_ids), masks)
     elapsed = time.perf_counter() - start
-    return task.key, _checked(estimator, task, estimates, elapsed), elapsed
+    records: list[dict] = []
+    if segments:
+        from u6d_bench.baselines.segments import coco_records
+
+        records = coco_records(fr.scene_id, fr.im_id, estimator.segments(), elapsed)
+    return task.key, _checked(estimator, task, estimates, elapsed), elapsed, records
 
 
 def _checked(estimator, task, estimates, elapsed) -> list[Estimate]:
@@ -224,11 +233,11 @@ def _pool_init(spec: RunSpec, objects: Mapping[int, ObjectModel]) -> None:
 
 
 def _pool_run(spec: RunSpec, task: FrameTask):
-    return run_task(_worker_estimator(spec, {}), task)
+    return run_task(_worker_estimator(spec, {}), task, spec.segments)
 
 
 def _dask_run(spec: RunSpec, objects, task: FrameTask):
-    return run_task(_worker_estimator(spec, objects), task)
+    return run_task(_worker_estimator(spec, objects), task, spec.segments)
 
 
 def _ordered(submit: Callable[[FrameTask], Any], result: Callable[[Any], Any], tasks, window):
@@ -254,7 +263,7 @@ def _results(
     tasks: Sequence[FrameTask],
     workers: int,
     scheduler: str | None,
-) -> Iterator[tuple[tuple[int, int], list[Estimate], float]]:
+) -> Iterator[tuple[tuple[int, int], list[Estimate], float, list[dict]]]:
     if scheduler:
         try:
             from distributed import Client
@@ -302,7 +311,7 @@ def _results(
             pool.shutdown(wait=True, cancel_futures=True)
     else:
         for task in tasks:
-            yield run_task(estimator, task)
+            yield run_task(estimator, task, spec.segments)
 
 
 # ----------------------------------------------------------------------------- resume
@@ -430,6 +439,7 @@ def run_predictions(
     overwrite: bool = False,
     progress: Callable[[int], None] | None = None,
     resumed: Callable[[int], None] | None = None,
+    masks_out: str | Path | None = None,
 ) -> RunSummary:
     """Estimate every task's frame and write the result CSV (resumable).
 
@@ -459,6 +469,11 @@ def run_predictions(
         unless ``resumed`` is given).
     resumed : callable, optional
         Called once with the number of images a resumed run skips (before any work).
+    masks_out : path, optional
+        Also write the estimator's 2D stage (its :meth:`~Estimator.segments`) as a BOP
+        COCO result JSON, scored by ``u6d-eval --coco segm``. Each image's records are
+        kept in ``<masks_out>.partial`` as they come (so a resumed run keeps them; the
+        log stays, as the progress file does) and the JSON is written when the run ends.
 
     Returns
     -------
@@ -468,12 +483,19 @@ def run_predictions(
     require_dir(output.parent, hint="create it")
     if workers < 1:
         raise U6DError(f"--workers must be >= 1, got {workers}")
-    spec = RunSpec(method, int(seed), dict(options or {}), bundle_sha256, bool(masks))
+    spec = RunSpec(method, int(seed), dict(options or {}), bundle_sha256, bool(masks),
+                   segments=masks_out is not None)
     estimator = load_estimator(method, seed=spec.seed, **dict(spec.options))
     run = spec.fingerprint(estimator)
     writer, done = _prepare_output(output, run, overwrite)
     todo = [t for t in tasks if t.key not in done]
     skipped = len(tasks) - len(todo)
+    seg_log = None
+    if masks_out is not None:
+        from u6d_bench.baselines.segments import open_partial
+
+        seg_log = open_partial(Path(masks_out), {t.key for t in tasks if t.key in done},
+                               overwrite=overwrite)
     if resumed:
         resumed(skipped)
     elif progress and skipped:
@@ -483,7 +505,11 @@ def run_predictions(
     times, rows = [], 0
     prog = progress_path(output)
     with writer, open(prog, "a") as plog:
-        for key, estimates, seconds in _results(spec, estimator, objects, todo, workers, scheduler):
+        for key, estimates, seconds, records in _results(spec, estimator, objects, todo,
+                                                         workers, scheduler):
+            if seg_log is not None:  # before the CSV row: a saved image always has its masks
+                seg_log.write(json.dumps({"image": list(key), "records": records}) + "\n")
+                seg_log.flush()
             n = writer.write_image(estimates)
             _fsync(output)
             rows += n
@@ -493,6 +519,11 @@ def run_predictions(
             plog.flush()
             if progress:
                 progress(1)
+    if seg_log is not None:
+        from u6d_bench.baselines.segments import finish_partial
+
+        seg_log.close()
+        finish_partial(Path(masks_out), {t.key for t in tasks})
     return RunSummary(
         output=output,
         images_total=len(tasks),

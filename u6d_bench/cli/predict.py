@@ -91,6 +91,9 @@ def list_methods() -> list[tuple[str, str, str, str]]:
     help="Dask scheduler (tcp://host:8786) to spread frames over; needs u6d-bench[dask].",
 )
 @click.option("--masks", is_flag=True, help="Give the estimator the dataset's instance masks.")
+@click.option("--masks-out", type=click.Path(dir_okay=False),
+              help="Also write the method's 2D stage (its segments) as BOP COCO result JSON "
+                   "(score with u6d-eval --coco segm); dbscan-icp and 3dcor have one.")
 @click.option("--overwrite", is_flag=True, help="Replace an existing result file.")
 @click.option("--data-dir", type=click.Path(file_okay=False), help="Bundle registry ($U6D_DATA).")
 @click.option(
@@ -115,6 +118,7 @@ def main(
     workers,
     scheduler,
     masks,
+    masks_out,
     overwrite,
     data_dir,
     progress,
@@ -189,6 +193,7 @@ def main(
         method=method, kind=kind, root=root, split=split, bundle=bundle, camera=camera,
         output=output, seed=seed, options=options, limit=limit, workers=workers,
         scheduler=scheduler, masks=masks, data_dir=data_dir, progress=progress,
+        masks_out=masks_out,
     )  # fmt: skip
     try:
         with reporter as pb:
@@ -206,6 +211,7 @@ def main(
                 overwrite=overwrite,
                 progress=pb.update,
                 resumed=getattr(pb, "resumed", None),
+                masks_out=masks_out,
             )
     except KeyboardInterrupt:
         from u6d_bench.baselines.runner import saved_images
@@ -224,6 +230,8 @@ def main(
         + (f"; {per:.2f} s per frame" if per == per else ""),
         err=True,
     )
+    if masks_out:
+        click.echo(f"wrote the 2D stage (segments as COCO masks) to {masks_out}", err=True)
 
 
 def resume_command(**a) -> str:
@@ -249,6 +257,8 @@ def resume_command(**a) -> str:
         cmd += ["--workers", str(a["workers"])]
     if a["masks"]:
         cmd.append("--masks")
+    if a.get("masks_out"):
+        cmd += ["--masks-out", str(a["masks_out"])]
     if not a["progress"]:
         cmd.append("--no-progress")
     return shlex.join(cmd)

@@ -108,3 +108,42 @@ def test_default_weights_are_the_shipped_checkpoint():
     assert DEFAULT_WEIGHTS.stat().st_size < 20 * 2**20
     net, meta = load_model(DEFAULT_WEIGHTS)
     assert meta["steps"] > 0 and net.config.voxel_m > 0
+
+
+def test_segment_mask_is_the_pixels_of_the_segmented_voxels(scene):
+    """The 2D stage (``--masks-out``): every pixel of a segmented voxel, none other; a
+    segment fed the GT mask gives back about that mask."""
+    model, R, t, depth, rgb, mask = scene
+    torch.manual_seed(0)
+    pred = Cor3DPredictor(Cor3DNet(TINY).eval(), InferenceOptions(min_component_px=5))
+    sc = pred.embed_scene(rgb, depth, K)
+    obj = pred.embed_object(1, model, None, SymmetrySpec.none())
+
+    def seg_of(voxels):
+        res = type("R", (), {"segment": voxels})()
+        return Cor3DEstimator._segment_mask(sc, res)
+
+    every = seg_of(np.arange(len(sc.cloud)))
+    assert np.array_equal(every, depth > 0)
+    assert not seg_of(np.zeros(0, dtype=np.int64)).any() and not seg_of(None).any()
+    from_gt = seg_of(np.nonzero(pred.segment(obj, sc, mask))[0])
+    iou = (from_gt & mask).sum() / (from_gt | mask).sum()
+    assert iou > 0.8
+
+
+def test_estimator_keeps_one_segment_per_estimate(scene, tmp_path):
+    model, R, t, depth, rgb, mask = scene
+    torch.manual_seed(0)
+    path = save_checkpoint(tmp_path / "tiny.pt", Cor3DNet(TINY))
+    obj = ObjectModel(obj_id=3, name="box", points=model[:2000], spec=SymmetrySpec.none())
+    est = Cor3DEstimator(seed=0, weights=str(path), n_pairs=2000, max_iters=200,
+                         use_masks=True)
+    est.setup({3: obj})
+    frame = Frame(scene_id=1, im_id=2, K=K, width=W, height=H)
+    out = est.estimate(frame, rgb, depth, [3], {3: mask})
+    segs = est.segments()
+    assert len(out) == len(segs) == 1
+    assert segs[0].obj_id == 3 and segs[0].score == out[0].score
+    assert segs[0].mask.shape == (H, W) and (segs[0].mask <= (depth > 0)).all()
+    est.estimate(frame, rgb, np.zeros_like(depth), [3])
+    assert est.segments() == []  # no stale segments of the previous image

@@ -21,6 +21,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from u6d_bench.baselines.base import Estimator
+from u6d_bench.baselines.segments import Segment
 from u6d_bench.errors import U6DError
 from u6d_bench.records import Estimate, Frame, ObjectModel
 
@@ -109,7 +110,7 @@ class Cor3DEstimator(Estimator):
     ) -> list[Estimate]:
         rng = self.frame_rng(frame)
         scene = self.predictor.embed_scene(rgb, depth_m, np.asarray(frame.K, dtype=np.float64))
-        out = []
+        out, segs = [], []
         for o in dict.fromkeys(int(i) for i in obj_ids):
             obj = self.objects.get(o)
             if obj is None:
@@ -118,4 +119,18 @@ class Cor3DEstimator(Estimator):
             res = self.predictor.estimate(obj, scene, rng, mask)
             if res is not None:
                 out.append(Estimate(frame.scene_id, frame.im_id, o, res.score, res.R, res.t))
+                segs.append(Segment(o, float(res.score), self._segment_mask(scene, res)))
+        self._segments = segs
         return out
+
+    @staticmethod
+    def _segment_mask(scene: Any, res: Any) -> np.ndarray:
+        """The pixels of the SPN segment: (H, W) bool, every pixel whose point fell in a
+        segmented voxel (``res.segment``, indices into ``scene.cloud``)."""
+        mask = np.zeros(scene.shape, dtype=bool)
+        if res.segment is not None and len(res.segment):
+            on = np.zeros(len(scene.cloud), dtype=bool)
+            on[res.segment] = True
+            pix = scene.pixels[on[scene.cloud.inverse]]
+            mask[pix[:, 1], pix[:, 0]] = True
+        return mask

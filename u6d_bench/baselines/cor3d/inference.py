@@ -90,6 +90,8 @@ class PoseResult:
     n_segmented: int
     n_matches: int
     n_inliers: int
+    #: the segmented scene voxels (indices into the scene cloud): the 2D stage
+    segment: np.ndarray | None = None
 
 
 class Cor3DPredictor:
@@ -187,7 +189,7 @@ class Cor3DPredictor:
                                                           o.prosac_threshold_m),
             )
             R, t = R1[0], t1[0]
-        return PoseResult(R, t, score, len(seg), len(keep), res.n_inliers)
+        return PoseResult(R, t, score, len(seg), len(keep), res.n_inliers, seg)
 
 
 def _group_order(spec: SymmetrySpec) -> int:
