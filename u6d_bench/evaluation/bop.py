@@ -58,11 +58,56 @@ BOP24_MAX_PER_IMAGE = {"xyzibd": 200}
 BOP24_MAX_PER_IMAGE_DEFAULT = 100
 
 
+def dataset_from_result_name(path) -> str | None:
+    """The dataset of a result file named the BOP way, as ``inout.parse_result_filename``.
+
+    ``METHOD_DATASET-SPLIT[-TYPE][_ID].csv``: the part after the first ``_``, up to its
+    first ``-``; None where the name is not of that form (the toolkit refuses such a name).
+    """
+    from pathlib import Path
+
+    stem = Path(str(path)).name.split(".")[0]
+    parts = stem.split("_")
+    if len(parts) < 2 or "-" not in parts[1] or not parts[1].split("-")[0]:
+        return None
+    return parts[1].split("-")[0]
+
+
+def dataset_rules(bundle, result_path=None) -> dict:
+    """Which dataset's rules (VSD delta, BOP24's estimates per image) the protocols apply.
+
+    The toolkit takes them from the result file's name (``METHOD_DATASET-SPLIT``); so do
+    the BOP modes when the file is named that way, else from the bundle's dataset.
+
+    Returns
+    -------
+    dict
+        ``dataset`` (the name used), ``from`` ("result file name" or "bundle"),
+        ``bundle_dataset``.
+    """
+    own = getattr(getattr(bundle, "bop", None), "dataset", None) or ""
+    named = None if result_path is None else dataset_from_result_name(result_path)
+    if named:
+        return {"dataset": named, "from": "result file name", "bundle_dataset": own}
+    return {"dataset": own, "from": "bundle", "bundle_dataset": own}
+
+
+def _with_dataset(tables, dataset: str | None):
+    """``tables`` under another dataset name (the rules keyed on it)."""
+    import dataclasses
+
+    if not dataset or dataset == tables.dataset:
+        return tables
+    return dataclasses.replace(tables, dataset=dataset)
+
+
 def protocols(bundle, results, *, bop19: bool = False, bop24: bool = False,
-              timings: dict | None = None, vsd=None) -> dict:
+              timings: dict | None = None, vsd=None, dataset: str | None = None) -> dict:
     """``{"bop19": ..., "bop24": ...}`` for the protocols asked (scores.json entries).
 
     ``vsd``: passed to :func:`bop19` (AR_VSD; :func:`u6d_bench.evaluation.vsd_inputs.bop19_vsd`).
+    ``dataset``: the dataset whose rules apply (:func:`dataset_rules`; default the
+    bundle's).
     """
     import time
 
@@ -73,8 +118,8 @@ def protocols(bundle, results, *, bop19: bool = False, bop24: bool = False,
     for name, on in (("bop19", bop19), ("bop24", bop24)):
         if on:
             t0 = time.perf_counter()
-            out[name] = (run_bop19(bundle, results, vsd=vsd) if name == "bop19"
-                         else run_bop24(bundle, results))
+            out[name] = (run_bop19(bundle, results, vsd=vsd, dataset=dataset)
+                         if name == "bop19" else run_bop24(bundle, results, dataset=dataset))
             if timings is not None:
                 timings[name] = time.perf_counter() - t0
     return out
@@ -82,7 +127,8 @@ def protocols(bundle, results, *, bop19: bool = False, bop24: bool = False,
 
 def protocol_scores(bundle, results, *, bop19: bool = False, bop24: bool = False,
                     vsd: bool | None = None, data_root=None,
-                    timings: dict | None = None) -> tuple[dict, dict]:
+                    timings: dict | None = None, rules: dict | None = None
+                    ) -> tuple[dict, dict]:
     """The scores.json entries of the protocols asked, and what the bootstrap resamples.
 
     Parameters
@@ -97,10 +143,17 @@ def protocol_scores(bundle, results, *, bop19: bool = False, bop24: bool = False
     per_gt : dict
         ``"bop19"``: per GT instance (validity, hits per error); ``"bop24"``: per
         detection; both taken out of the entries.
+    rules : dict, optional
+        :func:`dataset_rules` (default: the bundle's dataset); recorded in each entry
+        as ``dataset_rules``.
     """
     timings = {} if timings is None else timings
     vsd_fn = vsd_step(bundle, vsd, data_root, timings) if bop19 else None
-    entries = protocols(bundle, results, bop19=bop19, bop24=bop24, timings=timings, vsd=vsd_fn)
+    rules = dataset_rules(bundle) if rules is None else rules
+    entries = protocols(bundle, results, bop19=bop19, bop24=bop24, timings=timings, vsd=vsd_fn,
+                        dataset=rules.get("dataset"))
+    for entry in entries.values():
+        entry["dataset_rules"] = dict(rules)
     per_gt = {}
     if "bop19" in entries:
         per_gt["bop19"] = entries["bop19"].pop("_per_gt")
@@ -267,10 +320,20 @@ def pair_errors(tables, results, pairs: Pairs, error: str) -> np.ndarray:
 
     Vertices and symmetry sets per object (``misc.get_symmetry_transformations(info,
     0.01)``), raw GT rotations; MSSD is inf where ``||t_e - t_g|| >= diameter``.
+
+    The fast kernels (:mod:`u6d_bench.metrics.bop_errors`) agree with the toolkit to a few
+    ulps; every value they put within :func:`~u6d_bench.metrics.bop_toolkit_order.band`
+    of a decision is recomputed in the toolkit's own order of operations
+    (:mod:`u6d_bench.metrics.bop_toolkit_order`), so that each decision is the toolkit's:
+    the centre-distance shortcut, every threshold of BOP19 and BOP24 (normalised and mm),
+    the choice between two GT instances of nearly equal error, and non-finite values.
     """
-    from u6d_bench.metrics.bop_errors import mspd_set, mssd_set
+    from u6d_bench.metrics.bop_errors import hull_candidates, mspd_set, mssd_set
+    from u6d_bench.metrics.bop_toolkit_order import band, center_distance
     from u6d_bench.symmetry.formats import bop_symmetry_transformations
 
+    if error not in ("mssd", "mspd"):
+        raise U6DError(f"unknown BOP error {error!r}", hint="use mssd or mspd.")
     gt = tables.gt
     P = len(pairs.pair_est)
     out = np.full(P, np.nan)
@@ -283,23 +346,91 @@ def pair_errors(tables, results, pairs: Pairs, error: str) -> np.ndarray:
     obj = gt["obj_id"][g]
     if error == "mspd":
         K = _image_column(tables, "K", gt["scene_id"][g], gt["im_id"][g])
+        width = _image_column(tables, "width", gt["scene_id"][g], gt["im_id"][g])
+    recompute = np.zeros(P, bool)
+    # Placeholder rows (NaN/inf in R or t): the toolkit's errors are NaN there (inf for
+    # MSSD, whose centre-distance shortcut fails first); neither matches at any threshold.
+    finite = np.isfinite(R_e).all(axis=(1, 2)) & np.isfinite(t_e).all(axis=1)
     for oid in np.unique(obj):
         sel = np.flatnonzero(obj == oid)
         info = tables.models_info[int(oid)]
         Rs, ts = bop_symmetry_transformations(info, MAX_SYM_DISC_STEP, obj=int(oid))
         pts = tables.vertices[int(oid)]
         if error == "mssd":
-            near = np.linalg.norm(t_e[sel] - t_g[sel], axis=1) < float(info["diameter"])
-            vals = np.full(len(sel), np.inf)
+            diam = float(info["diameter"])
+            dist = np.linalg.norm(t_e[sel] - t_g[sel], axis=1)
+            for i in np.flatnonzero(np.abs(dist - diam) <= band(diam)):
+                dist[i] = center_distance(t_e[sel[i]], t_g[sel[i]])
+            near = dist < diam
+            vals = np.where(finite[sel] | ~near, np.inf, np.nan)
+            near &= finite[sel]
             s = sel[near]
             if len(s):
-                vals[near] = mssd_set(R_e[s], t_e[s], R_g[s], t_g[s], pts, Rs, ts)
+                vals[near] = mssd_set(R_e[s], t_e[s], R_g[s], t_g[s], pts, Rs, ts,
+                                      candidates=hull_candidates(pts))
             out[sel] = vals
-        elif error == "mspd":
-            out[sel] = mspd_set(R_e[sel], t_e[sel], R_g[sel], t_g[sel], K[sel], pts, Rs, ts)
+            raw_th = np.array([th * diam for th in MSSD_THRESHOLDS] + list(MSSD_MM_THRESHOLDS))
+            recompute[sel] = _near_any(vals, raw_th[None, :])
         else:
-            raise U6DError(f"unknown BOP error {error!r}", hint="use mssd or mspd.")
+            f = sel[finite[sel]]
+            if len(f):
+                out[f] = mspd_set(R_e[f], t_e[f], R_g[f], t_g[f], K[f], pts, Rs, ts)
+            # factor * e < th with factor = 640 / width: e meets th at th * width / 640
+            raw_th = np.asarray(MSPD_THRESHOLDS)[None, :] * (
+                width[sel].astype(np.float64)[:, None] / 640.0)
+            recompute[sel] = _near_any(out[sel], raw_th) | (~np.isfinite(out[sel]) & finite[sel])
+    recompute |= _near_ties(pairs, out)
+    _recompute_in_toolkit_order(tables, error, np.flatnonzero(recompute), out, obj,
+                                R_e, t_e, R_g, t_g, K if error == "mspd" else None)
     return out
+
+
+def _near_any(vals: np.ndarray, raw_th: np.ndarray) -> np.ndarray:
+    """Finite values within the recompute band of any of their thresholds (rows of raw_th)."""
+    from u6d_bench.metrics.bop_toolkit_order import band
+
+    v = vals[:, None]
+    with np.errstate(invalid="ignore"):
+        return (np.abs(v - raw_th) <= band(raw_th)).any(axis=1) & np.isfinite(vals)
+
+
+def _near_ties(pairs: Pairs, err: np.ndarray) -> np.ndarray:
+    """Pairs of one estimate whose errors are within the band of each other.
+
+    Greedy matching takes the GT of smallest error: two errors that round differently
+    here and in the toolkit could swap which GT an estimate takes.
+    """
+    from u6d_bench.metrics.bop_toolkit_order import band
+
+    out = np.zeros(len(err), bool)
+    multi = np.flatnonzero(pairs.group_n_gt[pairs.pair_group] > 1)
+    if len(multi) < 2:
+        return out
+    order = multi[np.lexsort((err[multi], pairs.pair_est[multi]))]
+    same = pairs.pair_est[order[1:]] == pairs.pair_est[order[:-1]]
+    a, b = err[order[:-1]], err[order[1:]]
+    with np.errstate(invalid="ignore"):
+        close = same & np.isfinite(a) & (np.abs(b - a) <= band(a))
+    out[order[:-1][close]] = True
+    out[order[1:][close]] = True
+    return out
+
+
+def _recompute_in_toolkit_order(tables, error, rows, out, obj, R_e, t_e, R_g, t_g, K):
+    """out[rows] = the toolkit's value, computed in its order (pose_error.mssd / mspd)."""
+    from u6d_bench.metrics.bop_toolkit_order import mspd_one, mssd_one, symmetry_transformations
+
+    syms: dict[int, list] = {}
+    for r in rows.tolist():
+        oid = int(obj[r])
+        if oid not in syms:
+            syms[oid] = symmetry_transformations(tables.models_info[oid], MAX_SYM_DISC_STEP)
+        pts = tables.vertices[oid]
+        if error == "mssd":
+            if np.isfinite(out[r]):  # inf: beyond the centre-distance shortcut
+                out[r] = mssd_one(R_e[r], t_e[r], R_g[r], t_g[r], pts, syms[oid])
+        else:
+            out[r] = mspd_one(R_e[r], t_e[r], R_g[r], t_g[r], K[r], pts, syms[oid])
 
 
 def raw_estimates(results) -> tuple[np.ndarray, np.ndarray]:
@@ -467,7 +598,7 @@ def _average_time(results, rows: np.ndarray) -> float:
     return float(np.mean(t[np.sort(first)]))
 
 
-def bop19(bundle, results, *, vsd=None) -> dict:
+def bop19(bundle, results, *, vsd=None, dataset: str | None = None) -> dict:
     """BOP19 as ``scripts/eval_bop19_pose.py``: AR_MSSD, AR_MSPD (and AR_VSD if given).
 
     Parameters
@@ -478,6 +609,8 @@ def bop19(bundle, results, *, vsd=None) -> dict:
     vsd : callable(tables, results, Localization) -> dict, optional
         Returns ``average_recall`` etc. of VSD (e.g. :func:`average_recall` on its
         errors); then ``bop19_average_recall`` is the mean of the three, as the script.
+    dataset : str, optional
+        The dataset whose rules apply (VSD's delta; default the bundle's).
 
     Returns
     -------
@@ -485,7 +618,7 @@ def bop19(bundle, results, *, vsd=None) -> dict:
         The script's names (``bop19_average_recall_mssd``, ...; fractions in [0, 1]), the
         per-threshold recalls and match counts, and the protocol's provenance.
     """
-    tables = tables_of(bundle)
+    tables = _with_dataset(tables_of(bundle), dataset)
     loc = localization(tables, results)
     out: dict[str, Any] = {"protocol": "bop19", "script": "scripts/eval_bop19_pose.py",
            "toolkit_commit": TOOLKIT_COMMIT}

@@ -143,6 +143,33 @@ def _check_options(auc: str, max_threshold_m: float) -> None:
                        f"{max_threshold_m}")
 
 
+def _check_arguments(bundle, results) -> None:
+    """Refuse swapped or unread arguments with the call that takes them.
+
+    :func:`evaluate_table` takes (bundle, ResultTable); the notebook API's
+    ``u6d_bench.evaluate`` takes (results, bundle) and reads files and DataFrames."""
+    is_bundle = hasattr(bundle, "gt") and hasattr(bundle, "objects")
+    if isinstance(bundle, ResultTable) or (
+            not is_bundle and hasattr(results, "gt") and hasattr(results, "objects")):
+        raise U6DError(
+            "evaluate_table(bundle, results): the arguments are swapped (the bundle "
+            "comes first, then the ResultTable)",
+            hint="call evaluate_table(bundle, table), or u6d_bench.evaluate(results, "
+                 "bundle), the notebook API, which takes them in the other order.")
+    if not (hasattr(results, "t_m") and hasattr(results, "line")):  # a ResultTable's columns
+        raise U6DError(
+            f"evaluate_table(bundle, results) needs a ResultTable as results, got "
+            f"{type(results).__name__}",
+            hint="read a file with u6d_bench.results.read_results(path, bundle=bundle), "
+                 "or score a file, DataFrame or arrays with u6d_bench.evaluate(results, "
+                 "bundle) (the notebook API) or evaluate_file(path, bundle).")
+    if not is_bundle:
+        raise U6DError(
+            f"evaluate_table(bundle, results) needs a loaded Bundle, got "
+            f"{type(bundle).__name__}",
+            hint="load it with u6d_bench.load_bundle(name_or_path).")
+
+
 def _metric_keys(metrics: Sequence[str] | None) -> list[str]:
     """Registry keys of the requested metrics (default ones if none), deduplicated."""
     names = list(metrics) if metrics else list(default_metrics())
@@ -302,8 +329,16 @@ def evaluate(
     results_info: dict | None = None,
     vsd: bool | None = None,
     data_root: str | Path | None = None,
+    bop_results: ResultTable | None = None,
+    bop_rules: dict | None = None,
 ) -> Evaluation:
-    """Score a result table against a bundle.
+    """Score a result table against a bundle (public name :func:`evaluate_table`).
+
+    The notebook API's ``u6d_bench.evaluate(results, bundle) -> Scores`` is the entry
+    point for files, DataFrames and arrays; this lower-level call takes a loaded bundle
+    and a :class:`~u6d_bench.records.ResultTable`, **in that order**, and returns the
+    whole :class:`Evaluation` (errors table, curves). Swapped arguments are refused with
+    a message that says so.
 
     Parameters
     ----------
@@ -334,6 +369,13 @@ def evaluate(
         Called as pairs are evaluated (units: pair x metric).
     results_info : dict, optional
         Provenance of the results (path, sha256, rows, dropped rows) for ``scores.json``.
+    bop_results : ResultTable, optional
+        The rows the BOP protocols score, where they differ from ``results`` (the file
+        read with the toolkit's rules: ``ValidationReport.bop_table``); default
+        ``results``.
+    bop_rules : dict, optional
+        Whose dataset rules the BOP protocols apply
+        (:func:`u6d_bench.evaluation.bop.dataset_rules`; default the bundle's).
 
     Returns
     -------
@@ -345,8 +387,8 @@ def evaluate(
     >>> from u6d_bench.datasets.examples import toy_bundle, toy_estimates
     >>> bundle = toy_bundle()  # a 10 cm cube in 2 images
     >>> estimates = toy_estimates()  # image 0 only, 1 cm off
-    >>> from u6d_bench.evaluation import evaluate
-    >>> ev = evaluate(bundle, estimates, metrics=["ADD", "ADD-S"])
+    >>> from u6d_bench.evaluation import evaluate_table
+    >>> ev = evaluate_table(bundle, estimates, metrics=["ADD", "ADD-S"])
     >>> ev.errors["add_mm"].round(3).tolist()  # per GT instance; inf = no estimate
     [10.0, inf]
     >>> ev.scores["counts"]["missing"], round(ev.scores["metrics"]["ADD"]["auc_pooled"], 3)
@@ -356,6 +398,7 @@ def evaluate(
     from u6d_bench.evaluation.analysis import error_analysis
     from u6d_bench.evaluation.stats import add_statistics
 
+    _check_arguments(bundle, results)
     _check_options(auc, max_threshold_m)
     options = AUCOptions(auc, max_threshold_m, threshold, factor)
     keys = _metric_keys(metrics)
@@ -395,13 +438,21 @@ def evaluate(
     if bop19 or bop24:
         from u6d_bench.evaluation.bop import protocol_scores
 
-        entries, per_gt_extra = protocol_scores(bundle, results, bop19=bop19, bop24=bop24,
-                                                vsd=vsd, data_root=data_root, timings=timings)
+        entries, per_gt_extra = protocol_scores(
+            bundle, results if bop_results is None else bop_results, bop19=bop19,
+            bop24=bop24, vsd=vsd, data_root=data_root, timings=timings, rules=bop_rules)
         scores.update(entries)
     add_statistics(scores, table.errors)  # recall at 0.1 d, ADD(-S), error statistics
     timings["total"] = time.perf_counter() - t_start
     return Evaluation(errors=table.errors, scores=scores, aucs=aucs, timings=timings,
                       per_gt=per_gt_extra)
+
+
+#: The lower-level call's public name: a bundle and a ResultTable in, the whole
+#: :class:`Evaluation` out. Named apart from the notebook API's ``u6d_bench.evaluate``
+#: (results, bundle) -> Scores, whose argument order is the opposite; ``evaluate`` here
+#: stays as the old name of the same function (both refuse swapped arguments, saying so).
+evaluate_table = evaluate
 
 
 #: The old name of :func:`u6d_bench.files.sha256_file` (a result file's digest in scores.json).
@@ -471,6 +522,11 @@ def evaluate_file(
         Called once the file is accepted, before scoring (``u6d-eval`` says there how
         many rows it dropped and how many warnings there are).
 
+    With ``bop19``/``bop24`` the file is read with the toolkit's rules
+    (``validate_file(..., bop=True)``): the BOP protocols score every row the toolkit's
+    scripts read (``results.bop_rows``), the default metrics the rows they can score;
+    the dataset rules come from the file's name where it is named the BOP way.
+
     Raises
     ------
     InvalidResultFile
@@ -484,7 +540,11 @@ def evaluate_file(
 
         bundle = load_bundle(bundle)
     path = Path(results_path)
-    report = validate_file(path, bundle=bundle)
+    bop = bool(options.get("bop19") or options.get("bop24"))
+    from u6d_bench.datasets.store import splits_holding
+
+    report = validate_file(path, bundle=bundle, bop=bop,
+                           suggest_splits=lambda keys: splits_holding(keys, exclude=bundle))
     # raises with the first problem unless rows may be dropped
     table = checked_table(report, skip_invalid_rows=skip_invalid_rows, warn=False)
     units = [w for w in report.warnings if w.kind == UNITS_KIND]
@@ -505,4 +565,18 @@ def evaluate_file(
         "skip_invalid_rows": bool(skip_invalid_rows),
         "warnings": len(report.warnings),
     }
+    if bop:
+        from u6d_bench.evaluation.bop import dataset_rules
+
+        bop_table = report.bop_table if report.bop_table is not None else table
+        # rows with errors are dropped; the rest are scored by the BOP protocols, and
+        # those the default metrics cannot score (ignored by the toolkit, or NaN, ...)
+        # are counted apart
+        info["dropped_invalid_rows"] = report.n_rows - len(bop_table)
+        info["bop_rows"] = len(bop_table)
+        info["rows_not_in_default_metrics"] = len(bop_table) - len(table)
+        info["bop_mode_warnings"] = {
+            q.kind: q.message for q in report.warnings}
+        options.setdefault("bop_rules", dataset_rules(bundle, path))
+        options.setdefault("bop_results", bop_table)
     return evaluate(bundle, table, results_info=info, **options)
