@@ -2,8 +2,9 @@
 
     python benchmarks/bench_segm_baselines.py [--dir DIR] [--methods dbscan-icp,3dcor]
 
-On the demo's synthetic benchmark (clutter-tiny preset, seed 0, novel objects: what
-``u6d-bench demo`` makes), each method runs with ``--masks-out``; its masks are scored
+On the frames of the clutter table of docs/baselines.md (``clutter`` preset, seed 0,
+novel objects, the first ``--scenes 4`` scenes x ``--frames 2``: what
+``benchmarks/make_clutter_table.py`` renders), each method runs with ``--masks-out``; its masks are scored
 like ``u6d-eval masks.json --coco segm`` (BOP's COCO AP over the visible masks) and its
 poses like ``u6d-eval --metrics ADD-S,IADD``. Prints a markdown table with the machine
 and load average.
@@ -25,7 +26,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dir", help="work folder (default: a temporary one)")
     ap.add_argument("--methods", default="dbscan-icp,3dcor")
-    ap.add_argument("--preset", default="clutter-tiny")
+    ap.add_argument("--preset", default="clutter")
+    ap.add_argument("--scenes", type=int, default=4, help="0: every scene of the preset")
+    ap.add_argument("--frames", type=int, default=2, help="0: every frame of a scene")
     args = ap.parse_args()
 
     from u6d_bench.baselines.runner import merge_objects, plan_tasks, run_predictions
@@ -41,7 +44,8 @@ def main() -> None:
     t0 = time.perf_counter()
     tree = work / "synth"
     if not (tree / "u6d_synth.json").is_file():
-        make_synthetic(tree, preset=args.preset, seed=0, object_set="novel")
+        make_synthetic(tree, preset=args.preset, seed=0, object_set="novel",
+                       scenes=args.scenes or None, frames=args.frames or None)
     ds = open_dataset("synthetic", tree)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -55,15 +59,17 @@ def main() -> None:
                         overwrite=True, masks_out=masks)
         _, seg = evaluate_coco_file(masks, bundle, "segm")
         _, box = evaluate_coco_file(masks, bundle, "bbox")
-        ev = evaluate_file(csv, bundle, metrics=["ADD-S", "IADD"])
+        ev = evaluate_file(csv, bundle, metrics=["ADD", "ADD-S", "IADD"])
         rows.append((method, seg, box, ev.scores["metrics"]))
         print(f"{method}: segm AP {seg['AP']:.4f}", file=sys.stderr)
-    print("| method | segm AP | AP50 | AP75 | bbox AP (amodal) | IADD AUC | ADD-S AUC |")
-    print("|---|---|---|---|---|---|---|")
+    print("| method | segm AP | AP50 | AP75 | AR100 | bbox AP (amodal) | ADD AUC | ADD-S AUC "
+          "| IADD AUC |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for method, seg, box, metrics in rows:
-        print(f"| {method} | {100 * seg['AP']:.2f} | {100 * seg['AP50']:.2f} | "
-              f"{100 * seg['AP75']:.2f} | {100 * box['AP']:.2f} | "
-              f"{metrics['IADD']['auc_pooled']:.2f} | {metrics['ADD-S']['auc_pooled']:.2f} |")
+        print(f"| `{method}` | {100 * seg['AP']:.2f} | {100 * seg['AP50']:.2f} | "
+              f"{100 * seg['AP75']:.2f} | {100 * seg['AR100']:.2f} | {100 * box['AP']:.2f} | "
+              f"{metrics['ADD']['auc_pooled']:.2f} | {metrics['ADD-S']['auc_pooled']:.2f} | "
+              f"{metrics['IADD']['auc_pooled']:.2f} |")
     cpu = platform.processor() or platform.machine()
     print(f"\n({len(tasks)} frames, {len(bundle.gt)} instances; {cpu}, "
           f"{os.cpu_count()} cores, Python {platform.python_version()}; "

@@ -321,7 +321,9 @@ def load_coco_gt(bundle) -> CocoGT:
     U6DError
         The bundle has none (naming why and how to rebuild), or a member is damaged.
     """
-    from u6d_bench.datasets.bundle import _load_npy, _open_zip, _read_member, _sha256_bytes
+    from u6d_bench.datasets.bundle import _load_npy
+    from u6d_bench.datasets.bundle_format import _sha256_bytes
+    from u6d_bench.datasets.bundle_verify import _open_zip, _read_member
 
     listed = bundle.manifest.members
     if not has_coco_gt(bundle):
