@@ -218,27 +218,52 @@ def worker(data_dir, db_url, once, max_jobs, poll_s, lease_s, max_attempts, scor
               help="The metric that ranks the split (default: iadd, or the split's current "
                    "one). bop19/bop24 also run that BOP protocol on every submission and "
                    "need a bundle with the raw BOP tables.")
+@click.option("--task", default=None, type=click.Choice(["pose", "segm", "bbox"]),
+              help="What the split takes (default: pose, or the split's current one): pose "
+                   "result CSVs, or BOP COCO result JSON of the 2D stage (segm: masks, bbox: "
+                   "boxes), scored as u6d-eval --coco and ranked by AP; needs a bundle with "
+                   "the 2D ground truth.")
 @friendly_errors
-def add_split(data_dir, db_url, bundle, name, replace, quota_per_day, public_gt, rank_by):
+def add_split(data_dir, db_url, bundle, name, replace, quota_per_day, public_gt, rank_by,
+              task):
     """Register a bundle (its GT stays on the server and is never served).
 
     Its GT counts as hidden (unless --public-gt): each team gets --quota-per-day scored
     submissions per 24 h and the scores API gives AUCs rounded to 0.01 and counts only.
     """
     _need_stack()
-    from u6d_bench.leaderboard import ranking, scoring
+    from sqlalchemy import func, select
+
+    from u6d_bench.leaderboard import coco_task, ranking, scoring
     from u6d_bench.leaderboard.storage import make_sessionmaker
     from u6d_bench.leaderboard.storage import repository as repo
+    from u6d_bench.leaderboard.storage.models import Submission
 
+    if task in coco_task.TASKS:  # a 2D split is ranked by its task's AP, by nothing else
+        if rank_by not in (None, task):
+            raise U6DError(f"--task {task} is ranked by its AP, not --rank-by {rank_by}",
+                           hint="leave out --rank-by")
+        rank_by = task
+    elif task == "pose" and coco_task.is_2d(rank_by):
+        raise U6DError(f"--rank-by {rank_by} is a 2D task", hint=f"pass --task {rank_by}")
     if rank_by is not None:  # before anything is registered
         ranking.check_rank_by(rank_by, scoring.load_bundle(bundle))
     settings = _settings(data_dir, db_url)
     engine = _engine(settings)
     with make_sessionmaker(engine)() as session:
         split = repo.add_split(session, settings.bundle_dir, bundle, name=name, replace=replace)
+        was_2d = coco_task.is_2d(split.rank_by)
+        if task == "pose" and was_2d and rank_by is None:
+            rank_by = "iadd"
+        if rank_by is not None and coco_task.is_2d(rank_by) != was_2d and session.scalar(
+                select(func.count()).select_from(Submission)
+                .where(Submission.split_id == split.id)):
+            raise U6DError(f"split {split.name!r} has submissions of its "
+                           f"{'2D' if was_2d else 'pose'} task: its task cannot change",
+                           hint="register the bundle as another split (--name)")
         if rank_by is not None:
             split.rank_by = rank_by
-        elif split.rank_by in ranking.BOP:  # --replace: the new bundle must have the tables
+        elif split.rank_by in ranking.BOP or was_2d:  # --replace: the new bundle needs them
             ranking.check_rank_by(split.rank_by, scoring.load_bundle(bundle))
         split.gt_hidden = not public_gt
         if quota_per_day is not None:

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from sqlalchemy import and_, delete, func, insert, or_, select, update
 from sqlalchemy.orm import joinedload
 
-from u6d_bench.leaderboard import egress, ranking, scoring, security
+from u6d_bench.leaderboard import coco_task, egress, ranking, scoring, security
 from u6d_bench.leaderboard.storage.models import Ranking, Split, Submission, Team
 
 #: rows per page of a ranking page; the most an API page may ask for
@@ -56,6 +56,8 @@ def _marks_of(scores: dict, hidden: bool) -> dict:
     for sort in sorts():
         key = ranking.metric_of(sort)
         ci = ranking.interval(scores, key, hidden=hidden) if key in scoring.HEADLINE else None
+        if key in coco_task.TASKS and scores.get("task") == key:  # a 2D split's AP
+            ci = coco_task.interval(scores, hidden=hidden)
         mean = (_shown(hidden, scoring.mean_per_object_auc(scoring.metric_entry(scores, key)))
                 if key in scoring.HEADLINE else None)
         out[sort] = (None, None, mean) if ci is None else (ci[0], ci[1], mean)

@@ -38,7 +38,7 @@ AUC_DECIMALS = 2
 BOP_DECIMALS = 4
 #: the submission columns of the headline figures (percent): key -> column
 COLUMNS = {"iadd": "iadd_auc", "add": "add_auc", "adds": "adds_auc", "acpd": "acpd_auc",
-           "bop19": "bop19_ar", "bop24": "bop24_ap"}
+           "bop19": "bop19_ar", "bop24": "bop24_ap", "segm": "coco_ap", "bbox": "coco_ap"}
 #: why a chart of a hidden-GT split is not drawn (the 404's detail)
 NOT_DRAWN = ("not drawn on a split whose GT is hidden: its curve, bins and overlays are "
              "the error distribution and GT facts (the rounded AUCs are on the page)")
@@ -75,9 +75,15 @@ def diff(split, a: float | None, b: float | None) -> float | None:
 
 
 def headline(sub) -> dict[str, float | None]:
-    """``{"iadd", "add", "adds", "acpd", "bop19", "bop24"}`` (percent) of a submission, as
-    its split may show them."""
-    return {k: auc(sub.split, getattr(sub, col, None)) for k, col in COLUMNS.items()}
+    """``{"iadd", "add", "adds", "acpd", "bop19", "bop24", "segm", "bbox"}`` (percent) of a
+    submission, as its split may show them (``segm``/``bbox``: the AP of a 2D split's
+    task, None on another split)."""
+    out = {k: auc(sub.split, getattr(sub, col, None)) for k, col in COLUMNS.items()}
+    task = getattr(sub.split, "rank_by", None)
+    for k in ("segm", "bbox"):  # one column, shown under its own split's task only
+        if k != task:
+            out[k] = None
+    return out
 
 
 def stored_scores(sub) -> dict:
@@ -205,6 +211,9 @@ def coarsen(scores: dict) -> dict:
         }
     out["metrics"] = metrics
     out.update(coarsen_bop(scores))
+    from u6d_bench.leaderboard import coco_task
+
+    out.update(coco_task.coarsen(scores))  # a 2D split's COCO figures, rounded to 1e-4
 
     ci = coarsen_intervals(scores.get("confidence_intervals"))
     if ci is not None:

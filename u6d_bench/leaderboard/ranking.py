@@ -16,7 +16,7 @@ import json
 
 import numpy as np
 
-from u6d_bench.leaderboard import scoring
+from u6d_bench.leaderboard import coco_task, scoring
 
 #: the worker's bootstrap: resamples, seed (the same for every submission of a split)
 RESAMPLES = 1000
@@ -30,15 +30,16 @@ BOP = {
     "bop19": ("BOP19 AR", "bop19", "bop19_average_recall", "bop19_ar"),
     "bop24": ("BOP24 AP", "bop24", "bop24_mAP", "bop24_ap"),
 }
-#: every metric a split may be ranked by (add-split --rank-by)
-RANK_BY = ("iadd", "add", "adds", "acpd", *BOP)
+#: every metric a split may be ranked by (add-split --rank-by; segm and bbox: the 2D
+#: tasks, add-split --task, :mod:`u6d_bench.leaderboard.coco_task`)
+RANK_BY = ("iadd", "add", "adds", "acpd", *BOP, *coco_task.TASKS)
 #: sorts by the unweighted mean of the per-object AUCs: ``"<metric>_mean"`` -> metric
 MEAN_SORTS = {f"{k}_mean": k for k in scoring.HEADLINE}
 #: the ``sort`` query parameter of the ranking page and API
 SORT_PATTERN = "^(" + "|".join((*RANK_BY, *MEAN_SORTS, "date", "method")) + ")$"
 #: submission column of each rankable metric
 COLUMN = {"iadd": "iadd_auc", "add": "add_auc", "adds": "adds_auc", "acpd": "acpd_auc",
-          **{k: v[3] for k, v in BOP.items()}}
+          **{k: v[3] for k, v in BOP.items()}, **dict.fromkeys(coco_task.TASKS, coco_task.COLUMN)}
 
 
 def bop_headline(scores: dict) -> dict[str, float | None]:
@@ -53,7 +54,11 @@ def bop_headline(scores: dict) -> dict[str, float | None]:
 
 
 def evaluator_options(rank_by: str | None) -> dict:
-    """What the worker passes to the evaluator for a split ranked by ``rank_by``."""
+    """What the worker passes to the evaluator for a split ranked by ``rank_by`` (a 2D
+    split: ``coco=<task>``, which :func:`~u6d_bench.leaderboard.scoring.default_scorer`
+    scores as ``u6d-eval --coco <task>``)."""
+    if coco_task.is_2d(rank_by):
+        return {"coco": rank_by}
     return {rank_by: True} if rank_by in BOP else {}
 
 
@@ -64,6 +69,8 @@ def check_rank_by(rank_by: str, bundle) -> str:
     if rank_by not in RANK_BY:
         raise U6DError(f"unknown ranking metric {rank_by!r}",
                        hint="pass --rank-by one of " + ", ".join(RANK_BY))
+    if coco_task.is_2d(rank_by):
+        return coco_task.check_task(rank_by, bundle)
     if rank_by in BOP:
         from u6d_bench.evaluation.bop import tables_of
 
@@ -78,7 +85,10 @@ def check_rank_by(rank_by: str, bundle) -> str:
 def columns(split, present) -> list[tuple[str, str, str]]:
     """``[(key, label, submission column)]`` of a ranking: the AUCs, and the BOP scores
     where the split is ranked by one or some submission has it (``present``: those BOP
-    keys, :func:`u6d_bench.leaderboard.board.bop_columns`)."""
+    keys, :func:`u6d_bench.leaderboard.board.bop_columns`); a 2D split's: its AP only."""
+    task = getattr(split, "rank_by", None)
+    if coco_task.is_2d(task):
+        return [(task, coco_task.TASKS[task], coco_task.COLUMN)]
     # a headline metric registered at run time has no submission column to rank by
     out = [(k, label, COLUMN[k]) for k, (label, _) in scoring.HEADLINE.items() if k in COLUMN]
     for key, (label, _, _, col) in BOP.items():

@@ -265,8 +265,10 @@ def default_scorer(results_path: Path, bundle, **options) -> tuple[dict, dict]:
         from u6d_bench.evaluation.evaluate import evaluate_file
     except ImportError as e:
         raise U6DError(f"the evaluator is not available: {e}") from None
-    from u6d_bench.leaderboard import ranking
+    from u6d_bench.leaderboard import coco_task, ranking
 
+    if options.get("coco"):  # a 2D split: u6d-eval --coco TASK --ci, nothing else
+        return coco_task.score(results_path, bundle, str(options["coco"])), None
     ev = evaluate_file(results_path, bundle, **options)  # bop19/bop24 where the split asks
     block, packed = ranking.bootstrap(ev, bundle)
     ev.scores["confidence_intervals"] = block

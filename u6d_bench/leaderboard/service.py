@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from u6d_bench.errors import U6DError
-from u6d_bench.leaderboard import overlays, scoring
+from u6d_bench.leaderboard import coco_task, overlays, scoring
 from u6d_bench.leaderboard.storage import repository as repo
 from u6d_bench.leaderboard.storage.models import Split, Submission
 from u6d_bench.leaderboard.web.text import (
@@ -153,7 +153,10 @@ def accept(session, sessionmaker, blobs, settings, team_id: int, split: Split, s
         session.commit()
         bundle = scoring.load_bundle(settings.bundle_dir / f"{split.bundle_sha256}.u6d")
         try:
-            v = scoring.validate_upload(up.path, bundle)
+            if coco_task.is_2d(split.rank_by):  # a 2D split takes BOP COCO result JSON
+                v = coco_task.validate_upload(up.path, bundle, split.rank_by)
+            else:
+                v = scoring.validate_upload(up.path, bundle)
         except U6DError as e:
             raise Rejected(None, str(e).replace(str(up.path), "results.csv")) from None
         if not v.ok:

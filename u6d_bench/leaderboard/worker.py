@@ -28,7 +28,7 @@ from pathlib import Path
 from sqlalchemy import Engine, or_, select, update
 
 from u6d_bench.errors import U6DError
-from u6d_bench.leaderboard import ranking, scoring
+from u6d_bench.leaderboard import coco_task, ranking, scoring
 from u6d_bench.leaderboard.config import Settings
 from u6d_bench.leaderboard.faults import classify
 from u6d_bench.leaderboard.storage.blobs import BlobStore
@@ -150,6 +150,7 @@ def _finish(conn, job_id, sub_id, token, status, *, error="", scores=None, curve
             iadd_auc=head["iadd"], add_auc=head["add"], adds_auc=head["adds"],
             acpd_auc=head["acpd"], **{ranking.COLUMN[k]: v
                                       for k, v in ranking.bop_headline(scores).items()},
+            coco_ap=coco_task.headline(scores),
         )
     conn.execute(update(Submission).where(Submission.id == sub_id).values(**values))
     if scores is not None:  # its split's stored ranking, in the same transaction

@@ -71,7 +71,8 @@ class Split(Base):
     gt_hidden: Mapped[bool] = mapped_column(Boolean, default=True, server_default=true())
     #: scored submissions per team per 24 h; None: the deployment's default
     quota_per_day: Mapped[int | None] = mapped_column(Integer, nullable=True)
-    #: the metric that ranks the split: iadd, add, adds, acpd, bop19, bop24 (migration 0005)
+    #: the metric that ranks the split: iadd, add, adds, acpd, bop19, bop24 (migration 0005);
+    #: segm or bbox: a 2D split, which takes COCO uploads ranked by that task's AP (0010)
     rank_by: Mapped[str] = mapped_column(String(20), default="iadd", server_default="iadd")
     #: when its stored ranking (``rankings``) was last computed; None: never (migration 0007)
     ranked_at: Mapped[float | None] = mapped_column(Float, nullable=True)
@@ -154,6 +155,8 @@ class Submission(Base):
     #: BOP19 average recall and BOP24 mAP, percent, where the split asks for them (0005)
     bop19_ar: Mapped[float | None] = mapped_column(Float, nullable=True)
     bop24_ap: Mapped[float | None] = mapped_column(Float, nullable=True)
+    #: COCO AP, percent, of an upload to a 2D split (``rank_by`` segm or bbox; 0010)
+    coco_ap: Mapped[float | None] = mapped_column(Float, nullable=True)
     created_at: Mapped[float] = mapped_column(Float)
     scored_at: Mapped[float | None] = mapped_column(Float, nullable=True)
 

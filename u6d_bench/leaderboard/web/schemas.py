@@ -24,6 +24,10 @@ class Headline(BaseModel):
                                 "split runs BOP19 and the bundle has depth for AR_VSD)")
     bop24: float | None = Field(None, description="BOP24 mAP, percent (where the split runs "
                                 "BOP24)")
+    segm: float | None = Field(None, description="COCO segmentation AP, percent (a 2D split "
+                               "of task segm)")
+    bbox: float | None = Field(None, description="COCO box AP, percent (a 2D split of task "
+                               "bbox)")
 
 
 class SubmissionOut(BaseModel):
