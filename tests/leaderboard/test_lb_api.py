@@ -423,7 +423,7 @@ def test_migrations_match_models(stack):
     from u6d_bench.leaderboard.storage.models import Base
 
     engine = stack[1]
-    assert migrate.current_revision(engine) == "0007"
+    assert migrate.current_revision(engine) == "0010"
     with engine.connect() as conn:
         diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)
     assert diff == []
