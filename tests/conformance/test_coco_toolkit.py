@@ -62,16 +62,35 @@ import inspect, os
 import pycocotools.cocoeval as ce
 out["fork"] = int("COCOAPI_ISCROWD_AS_IGNORE" in inspect.getsource(ce))
 out["dir"] = os.path.dirname(ce.__file__)
+import importlib.util
+out["skimage"] = int(importlib.util.find_spec("skimage") is not None)
+"""
+#: pycoco_utils imports scikit-image for mask -> polygon only; the RLE path BOP's 2D
+#: scripts take never calls it. Where the toolkit's interpreter lacks it, this stands in
+#: and fails loudly if it were ever called.
+_SKIMAGE_STUB = """def _absent(*a, **k):
+    raise RuntimeError("scikit-image is not installed: only BOP's polygon masks need it")
+
+
+find_contours = approximate_polygon = _absent
 """
 
 
 def _pycocotools_as_bop_runs_it(bop_toolkit, tmp) -> str:
-    """"" where the toolkit's interpreter has BOP's fork; else a folder holding a copy of
-    its released pycocotools with the fork's two changes (module docstring)."""
+    """"" where the toolkit's interpreter has BOP's fork and scikit-image; else a folder
+    (first on its path) holding a copy of its released pycocotools with the fork's two
+    changes (module docstring) and/or a stand-in for scikit-image (:data:`_SKIMAGE_STUB`)."""
     found = bop_toolkit.call(_FIND)
-    if int(found["fork"]):
+    if int(found["fork"]) and int(found["skimage"]):
         return ""
     dst = tmp / "pycoco-bop" / "pycocotools"
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    if not int(found["skimage"]):
+        (dst.parent / "skimage").mkdir(exist_ok=True)
+        (dst.parent / "skimage" / "__init__.py").write_text("from . import measure\n")
+        (dst.parent / "skimage" / "measure.py").write_text(_SKIMAGE_STUB)
+    if int(found["fork"]):
+        return str(dst.parent)
     shutil.copytree(str(found["dir"]), dst, ignore=shutil.ignore_patterns("__pycache__"))
     for name, (old, new) in _FORK_EDITS.items():
         text = (dst / name).read_text()

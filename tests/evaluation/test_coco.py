@@ -312,3 +312,25 @@ def test_cli_scores_and_refuses(synth, tmp_path):
     assert r.exit_code == 1
     assert "record 2: error [category_id]: unknown category" in r.output
     assert "Traceback" not in r.output
+
+
+def test_ci_of_a_one_scene_split_says_the_scene_interval_is_skipped(tmp_path):
+    """Resampling the one scene of a split gives that scene every time: a [AP, AP]
+    'interval' would claim a certainty there is none, so it is left out, said so."""
+    from u6d_bench.datasets.base import open_dataset
+    from u6d_bench.datasets.build import build_bundle
+    from u6d_bench.datasets.masks import load_coco_gt
+    from u6d_bench.datasets.synth.generate import make_synthetic
+    from u6d_bench.evaluation.coco import evaluate_coco_file, format_coco_table
+
+    make_synthetic(tmp_path / "one", preset="tiny", seed=3, scenes=1, frames=3, noise=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        bundle = build_bundle(open_dataset("synthetic", tmp_path / "one"), tmp_path / "o.u6d")
+    recs = _perfect(load_coco_gt(bundle), drop=(0, 3))
+    _, s = evaluate_coco_file(_write(tmp_path / "r.json", recs), bundle, "segm", ci=True,
+                              n_resamples=50)
+    ci = s["confidence_intervals"]
+    assert ci["image"]["AP"] is not None
+    assert "AP" not in ci["scene"] and "1 scene" in ci["scene"]["method"]["skipped"]
+    assert "scene 95%" not in format_coco_table(s) and "image 95%" in format_coco_table(s)

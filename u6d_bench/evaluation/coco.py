@@ -399,10 +399,17 @@ def evaluate_coco_file(path, bundle, task: str, *, bbox_type: str = "amodal",
     scores["records_dropped_invalid"] = report.n_records - len(records)
     scores["bundle"] = bundle.sha256
     if ci and scores.get("AP", -1) >= 0:
+        # one scene resampled is the same scene every time: no interval, said so
+        n_scenes = len({k[0] for k in gt.image_sizes()})
+        units = ("image", "scene") if n_scenes >= 2 else ("image",)
         scores["confidence_intervals"] = {
             unit: score_coco(records, gt, task, bbox_type, resampling_unit=unit,
                              n_resamples=n_resamples, seed=seed)["confidence_intervals"]
-            for unit in ("image", "scene")}
+            for unit in units}
+        if n_scenes < 2:
+            scores["confidence_intervals"]["scene"] = {
+                "method": {"unit": "scene", "skipped": "the split has 1 scene: resampling "
+                           "scenes gives no interval"}}
     return report, scores
 
 
