@@ -4,10 +4,10 @@
 
 On the frames of the clutter table of docs/baselines.md (``clutter`` preset, seed 0,
 novel objects, the first ``--scenes 4`` scenes x ``--frames 2``: what
-``benchmarks/make_clutter_table.py`` renders), each method runs with ``--masks-out``; its masks are scored
-like ``u6d-eval masks.json --coco segm`` (BOP's COCO AP over the visible masks) and its
-poses like ``u6d-eval --metrics ADD-S,IADD``. Prints a markdown table with the machine
-and load average.
+``benchmarks/make_clutter_table.py`` renders), each method runs with ``--masks-out``;
+its masks are scored like ``u6d-eval masks.json --coco segm`` (BOP's COCO AP over the
+visible masks) and its poses like ``u6d-eval --metrics ADD,ADD-S,IADD``. Prints a
+markdown table with the machine and load average.
 """
 
 from __future__ import annotations
