@@ -206,6 +206,9 @@ def main() -> None:
     ap.add_argument("--per-image", type=int, default=100)
     ap.add_argument("--work", help="work folder (default: a temporary one)")
     ap.add_argument("--skip-toolkit", action="store_true")
+    ap.add_argument("--inputs-only", action="store_true",
+                    help="write the tree and the result file, time nothing (light on memory: "
+                         "run it outside the heavy lock, then time under it)")
     args = ap.parse_args()
     work = Path(args.work or tempfile.mkdtemp(prefix="bench-coco-"))
     name = "u6dcocobench"
@@ -225,6 +228,8 @@ def main() -> None:
         n = len(json.loads(res_path.read_text()))
     print(f"inputs: {n} masks in {args.images} images, {res_path.stat().st_size / 1e6:.0f} MB "
           f"of JSON ({time.perf_counter() - t0:.0f} s to write)", file=sys.stderr)
+    if args.inputs_only:
+        return
     bundle = work / "bench.u6d"
     bin_ = Path(sys.executable).parent
     bundle.unlink(missing_ok=True)

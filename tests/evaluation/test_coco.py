@@ -334,3 +334,22 @@ def test_ci_of_a_one_scene_split_says_the_scene_interval_is_skipped(tmp_path):
     assert ci["image"]["AP"] is not None
     assert "AP" not in ci["scene"] and "1 scene" in ci["scene"]["method"]["skipped"]
     assert "scene 95%" not in format_coco_table(s) and "image 95%" in format_coco_table(s)
+
+
+@pytest.mark.parametrize("gz", [False, True])
+def test_reading_under_a_memory_limit_does_not_allocate_the_bound(tmp_path, gz):
+    """read(max_bytes + 1) asked for the whole 4 GiB bound at once: a small file failed
+    with MemoryError under a 1.5 GB address-space limit (a capped server, a CI box)."""
+    import subprocess
+    import sys
+
+    path = tmp_path / ("r.json.gz" if gz else "r.json")
+    text = b"[" + b",".join([b'{"a": 1}'] * 1000) + b"]"
+    path.write_bytes(gzip.compress(text) if gz else text)
+    code = ("import resource, sys; resource.setrlimit(resource.RLIMIT_AS, (1500 * 2**20,) * 2)"
+            "\nfrom u6d_bench.results.coco_json import DEFAULT_MAX_BYTES, read_text_bounded"
+            f"\nd = read_text_bounded({str(path)!r}, DEFAULT_MAX_BYTES)"
+            f"\nassert d == {text!r}, len(d)"
+            f"\nassert read_text_bounded({str(path)!r}, {len(text)}) == d  # exactly the bound")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]

@@ -119,6 +119,9 @@ class CocoReport:
                 "warnings": [p.to_dict() for p in self.warnings]}
 
 
+_READ_CHUNK = 16 * 1024**2
+
+
 def read_text_bounded(path: Path, max_bytes: int) -> bytes:
     """The file's bytes (gunzipped where it is gzip), refusing more than ``max_bytes``."""
     try:
@@ -126,7 +129,16 @@ def read_text_bounded(path: Path, max_bytes: int) -> bytes:
             magic = f.read(2)
             f.seek(0)
             stream = gzip.GzipFile(fileobj=f) if magic == b"\x1f\x8b" else f
-            data = stream.read(max_bytes + 1)
+            # in chunks: read(max_bytes + 1) asks for the whole bound at once (4 GiB by
+            # default), which fails under a memory limit whatever the file's size
+            parts, n = [], 0
+            while n <= max_bytes:
+                chunk = stream.read(min(_READ_CHUNK, max_bytes + 1 - n))
+                if not chunk:
+                    break
+                parts.append(chunk)
+                n += len(chunk)
+            data = b"".join(parts)
     except FileNotFoundError:
         raise U6DError("result file not found", path=path) from None
     except (OSError, EOFError, zlib.error) as e:
