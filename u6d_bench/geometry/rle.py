@@ -63,13 +63,22 @@ def encode_mask(mask: np.ndarray) -> dict:
                                                                     int(mask.shape[1])]}
 
 
-def decode_strings(strings: list[bytes]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+#: characters decoded per block by :func:`decode_strings` (bounds its temporaries:
+#: about 10 int64 arrays of this length, 320 MB)
+DECODE_BLOCK_CHARS = 4 * 1024**2
+
+
+def decode_strings(strings: list[bytes], block_chars: int = DECODE_BLOCK_CHARS
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Decode many compressed COCO count strings at once.
 
     Parameters
     ----------
     strings : list of bytes
         One compressed ``counts`` per mask (ASCII).
+    block_chars : int
+        The strings are decoded in blocks of about this many characters (whole strings;
+        the result does not depend on it), so memory stays bounded for any file.
 
     Returns
     -------
@@ -83,11 +92,38 @@ def decode_strings(strings: list[bytes]) -> tuple[np.ndarray, np.ndarray, np.nda
     """
     m = len(strings)
     lens = np.fromiter((len(s) for s in strings), dtype=np.int64, count=m)
+    ends = np.cumsum(lens)
+    parts, cuts = [], [0]
+    while cuts[-1] < m:  # [cuts[-1], j): whole strings, at least one, ~block_chars
+        j = int(np.searchsorted(ends, (ends[cuts[-1] - 1] if cuts[-1] else 0) + block_chars,
+                                side="right"))
+        cuts.append(max(j, cuts[-1] + 1))
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        parts.append(_decode_block(strings[a:b], lens[a:b]))
+    if not parts:
+        return np.zeros(0, np.int64), np.zeros(1, np.int64), np.zeros(0, bool)
+    counts = np.concatenate([c for c, _, _ in parts])
+    per = np.concatenate([np.diff(o) for _, o, _ in parts])
+    offsets = np.concatenate([[0], np.cumsum(per)]).astype(np.int64)
+    return counts, offsets, np.concatenate([bd for _, _, bd in parts])
+
+
+def _segmented_cumsum(x: np.ndarray, first: np.ndarray) -> np.ndarray:
+    """Cumulative sums of ``x`` restarting where ``first`` is True (int64, exact)."""
+    cs = np.cumsum(x)
+    base = np.maximum.accumulate(np.where(first, np.arange(len(x)), 0))
+    return cs - cs[base] + x[base]
+
+
+def _decode_block(strings: list[bytes], lens: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`decode_strings` of one block: every character at once, no Python loop."""
+    m = len(strings)
     buf = np.frombuffer(b"".join(strings), dtype=np.uint8).astype(np.int64) - 48
     owner = np.repeat(np.arange(m), lens)
     bad = np.zeros(m, bool)
     badc = (buf < 0) | (buf > 63)
-    np.logical_or.at(bad, owner[badc], True)
+    bad[owner[badc]] = True  # set, not accumulated: repeated indices are fine
     buf = np.where(badc, 0, buf)
     end = (buf & 0x20) == 0  # last group of a value
     ends_at = np.cumsum(lens)
@@ -100,10 +136,12 @@ def decode_strings(strings: list[bytes]) -> tuple[np.ndarray, np.ndarray, np.nda
     start = np.flatnonzero(np.concatenate([[True], end[:-1]]))  # first char of each value
     k = np.arange(len(buf)) - start[gid]
     long = k >= MAX_GROUPS
-    np.logical_or.at(bad, owner[long], True)
+    bad[owner[long]] = True
     k = np.where(long, 0, k)
-    x = np.zeros(n_vals, np.int64)
-    np.add.at(x, gid, (buf & 0x1F) << (5 * k))
+    # a value is the sum of its groups' bits: < 2**35, exact in float64, so a weighted
+    # bincount (one pass) instead of np.add.at (unbuffered, ~20x slower)
+    x = np.bincount(gid, weights=((buf & 0x1F) << (5 * k)).astype(np.float64),
+                    minlength=n_vals).astype(np.int64)
     vlen = np.diff(np.concatenate([start, [len(buf)]]))
     neg = (buf[np.flatnonzero(end)] & 0x10) != 0
     x = np.where(neg, x - (np.int64(1) << (5 * np.minimum(vlen, MAX_GROUPS))), x)
@@ -112,20 +150,15 @@ def decode_strings(strings: list[bytes]) -> tuple[np.ndarray, np.ndarray, np.nda
     offsets = np.concatenate([[0], np.cumsum(per)])
     pos = np.arange(n_vals) - offsets[vowner]  # index of the value within its string
     # counts[j] = x[j] + counts[j - 2] for j > 2: a running sum per string and parity,
-    # starting at j = 1 (odd) and j = 2 (even); j = 0 stays as it is.
+    # starting at j = 1 (odd) and j = 2 (even); j = 0 stays as it is. The values of one
+    # parity are already in (string, position) order: no sort is needed.
     counts = x.copy()
-    chain = pos >= 1
-    key = vowner[chain] * 2 + (pos[chain] % 2)
-    order = np.lexsort((pos[chain], key))
-    xs = x[chain][order]
-    cs = np.cumsum(xs)
-    ks = key[order]
-    first = np.concatenate([[True], ks[1:] != ks[:-1]]) if len(ks) else np.zeros(0, bool)
-    base = np.maximum.accumulate(np.where(first, np.arange(len(ks)), 0)) if len(ks) else ks
-    run = cs - cs[base] + xs[base]
-    sub = np.empty(len(xs), np.int64)
-    sub[order] = run
-    counts[chain] = sub
+    for parity in (1, 0):
+        idx = np.flatnonzero((pos >= 1) & (pos % 2 == parity))
+        if len(idx):
+            o = vowner[idx]
+            first = np.concatenate([[True], o[1:] != o[:-1]])
+            counts[idx] = _segmented_cumsum(x[idx], first)
     return counts, offsets, bad
 
 
