@@ -312,3 +312,44 @@ def test_cli_scores_and_refuses(synth, tmp_path):
     assert r.exit_code == 1
     assert "record 2: error [category_id]: unknown category" in r.output
     assert "Traceback" not in r.output
+
+
+def test_ci_of_a_one_scene_split_says_the_scene_interval_is_skipped(tmp_path):
+    """Resampling the one scene of a split gives that scene every time: a [AP, AP]
+    'interval' would claim a certainty there is none, so it is left out, said so."""
+    from u6d_bench.datasets.base import open_dataset
+    from u6d_bench.datasets.build import build_bundle
+    from u6d_bench.datasets.masks import load_coco_gt
+    from u6d_bench.datasets.synth.generate import make_synthetic
+    from u6d_bench.evaluation.coco import evaluate_coco_file, format_coco_table
+
+    make_synthetic(tmp_path / "one", preset="tiny", seed=3, scenes=1, frames=3, noise=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        bundle = build_bundle(open_dataset("synthetic", tmp_path / "one"), tmp_path / "o.u6d")
+    recs = _perfect(load_coco_gt(bundle), drop=(0, 3))
+    _, s = evaluate_coco_file(_write(tmp_path / "r.json", recs), bundle, "segm", ci=True,
+                              n_resamples=50)
+    ci = s["confidence_intervals"]
+    assert ci["image"]["AP"] is not None
+    assert "AP" not in ci["scene"] and "1 scene" in ci["scene"]["method"]["skipped"]
+    assert "scene 95%" not in format_coco_table(s) and "image 95%" in format_coco_table(s)
+
+
+@pytest.mark.parametrize("gz", [False, True])
+def test_reading_under_a_memory_limit_does_not_allocate_the_bound(tmp_path, gz):
+    """read(max_bytes + 1) asked for the whole 4 GiB bound at once: a small file failed
+    with MemoryError under a 1.5 GB address-space limit (a capped server, a CI box)."""
+    import subprocess
+    import sys
+
+    path = tmp_path / ("r.json.gz" if gz else "r.json")
+    text = b"[" + b",".join([b'{"a": 1}'] * 1000) + b"]"
+    path.write_bytes(gzip.compress(text) if gz else text)
+    code = ("import resource, sys; resource.setrlimit(resource.RLIMIT_AS, (1500 * 2**20,) * 2)"
+            "\nfrom u6d_bench.results.coco_json import DEFAULT_MAX_BYTES, read_text_bounded"
+            f"\nd = read_text_bounded({str(path)!r}, DEFAULT_MAX_BYTES)"
+            f"\nassert d == {text!r}, len(d)"
+            f"\nassert read_text_bounded({str(path)!r}, {len(text)}) == d  # exactly the bound")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
