@@ -187,9 +187,9 @@ def test_xml_disagreement_is_reported(dataset_copy, tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error", U6DWarning)
         ds = GraspNetDataset(root, scenes=[160], check_annotations=False)
-        # with_masks=False: only the XML check is under test here
-        build_bundle(ds, tmp_path / "y.u6d", assume_asymmetric=True, n_points=100,
-                     with_masks=False)
+        # nor about 2D ground truth: a layout without per-instance masks builds silently
+        # (the manifest's coco_gt line says why none is stored)
+        build_bundle(ds, tmp_path / "y.u6d", assume_asymmetric=True, n_points=100)
 
 
 def test_xml_object_set_disagreement(dataset_copy, tmp_path):

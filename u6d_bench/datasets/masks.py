@@ -366,7 +366,11 @@ def coco_gt_or_reason(dataset, tables, *, required: bool = False
 
     from u6d_bench.errors import U6DWarning
 
-    if not hasattr(dataset, "scene_dir"):  # GraspNet, YCB-V: label images, no BOP masks
+    from u6d_bench.datasets.bop import BopDataset
+
+    # GraspNet, YCB-V's own layout: label images, no per-instance BOP masks (GraspNet
+    # trees have scene folders too, so the layout is told by the class, not by attributes)
+    if not isinstance(dataset, BopDataset):
         if required:
             raise U6DError("this layout has no per-instance masks: no 2D ground truth",
                            hint="build without --with-masks.")
