@@ -62,7 +62,7 @@ def test_skip_invalid_rows_scores_the_rest_parsing_once(tmp_path, bundle, monkey
 
     calls = []
     parse = validate.parse_file
-    monkeypatch.setattr(validate, "parse_file", lambda p: calls.append(p) or parse(p))
+    monkeypatch.setattr(validate, "parse_file", lambda p, **kw: calls.append(p) or parse(p, **kw))
     path = _file(tmp_path, BAD_ROW)
     accepted = []
     ev = evaluate_file(path, bundle, skip_invalid_rows=True, metrics=["ADD"],
