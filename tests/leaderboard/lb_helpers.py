@@ -244,3 +244,24 @@ def wait_for(pred, timeout: float = 60.0, every: float = 0.1, what: str = "condi
             return v
         time.sleep(every)
     raise AssertionError(f"timed out waiting for {what}")
+
+
+# ------------------------------------------------------------------ route table
+def app_routes(app) -> list[tuple[str, object]]:
+    """``[(path, route)]`` of every route of a FastAPI app, those of included routers too.
+
+    FastAPI 0.16x keeps an included router as one ``_IncludedRouter`` entry of
+    ``app.routes`` (no ``path``, no ``methods``): a loop over ``app.routes`` alone sees
+    only ``/openapi.json`` and the static mount. ``fastapi.routing.iter_route_contexts``
+    expands them; older versions list the routes themselves.
+    """
+    try:
+        from fastapi.routing import iter_route_contexts
+    except ImportError:
+        return [(r.path, r) for r in app.routes]
+    out = []
+    for rc in iter_route_contexts(app.routes):
+        route = rc.original_route
+        out.append((rc.path or getattr(route, "path", ""), route))
+    assert len(out) > 5, f"the route table looks empty: {out}"
+    return out

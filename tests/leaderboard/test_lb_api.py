@@ -199,11 +199,12 @@ def test_gt_never_served(client, make_team, run_worker, bundle, bundle_path, tmp
     run_worker()
     values = {"split": "tiny", "sub_id": str(sid), "fmt": "svg"}
     bodies = []
-    for route in stack[0].routes:
+    routes = lb_helpers.app_routes(stack[0])  # the included routers' routes too
+    assert any(p == "/submissions/{sub_id}/per_object.{fmt}" for p, _ in routes)
+    for path, route in routes:
         methods = getattr(route, "methods", set()) or set()
         if "GET" not in methods:
             continue
-        path = route.path
         if path.startswith("/static"):
             continue
         url = re.sub(r"{(\w+)}", lambda m: values.get(m.group(1), "1"), path)

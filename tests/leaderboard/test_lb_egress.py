@@ -149,3 +149,297 @@ def test_h2_csv_export_of_a_hidden_split_is_rounded(client, make_team, run_worke
                 continue
             assert re.fullmatch(r"-?\d+(\.\d{1,2})?", row[col]), (col, row[col])
             assert float(row[col]) == api[int(row["id"])][col[:-4]]
+
+
+# ------------------------------------------------ every route, on a hidden split
+#: routes that send no number derived from a split's GT, and why (the walk skips them)
+NO_NUMBERS = {
+    ("GET", "/healthz"): "liveness and the server's clock",
+    ("GET", "/openapi.json"): "the API's schema, the same for every deployment",
+    ("GET", "/static"): "the package's stylesheet",
+    ("GET", "/login"): "the login form",
+    ("POST", "/login"): "sets the session cookie and redirects",
+    ("POST", "/logout"): "ends the session and redirects",
+    ("POST", "/submissions/{sub_id}/visibility"): "changes a flag and redirects",
+    ("POST", "/submissions/{sub_id}/delete"): "deletes and redirects",
+    ("DELETE", "/api/v1/submissions/{sub_id}"): "204 without a body",
+}
+#: routes whose every request answers 404 on a hidden split (nothing drawn)
+NOT_ON_HIDDEN = {"/submissions/{sub_id}/curves.{fmt}", "/submissions/{sub_id}/visibility.{fmt}",
+                 "/compare/curves.{fmt}", "/submissions/{sub_id}/worst/{k}.png"}
+#: optional query parameters tried one at a time (svg only for charts)
+VARIANTS = {"sort": ("iadd", "add", "iadd_mean", "date", "method"), "order": ("asc",),
+            "all": (1,), "metric": ("add", "adds", "acpd"), "chart": ("add", "acpd"),
+            "team": ("walk-a",)}
+#: figures shown rounded to 0.01 (%), and the BOP fractions shown rounded to 1e-4
+FINE = {"auc_pooled", "auc_mean_per_object", "auc", "estimate", "low", "high"}
+BOP_FIELDS = ("bop19_average_recall", "bop24_mAP")
+#: floats sent as they are: the file's own runtime, object geometry, evaluator settings
+AS_IS = {"mean_time_per_image_s", "diameter_m", "box_diagonal_m", "auc_threshold_m",
+         "level", "max_threshold"}
+AS_IS_BLOCKS = {"options", "results", "bundle", "format", "format_version",
+                "package_version"}
+COLUMN_NAMES = ("iadd_auc", "add_auc", "adds_auc", "acpd_auc", "bop19_ar", "bop24_ap")
+GT_WARNING = {"line": 2, "column": "obj_id", "value": "[1 0 2]", "severity": "warning",
+              "message": "object 2 is not in image (scene 1, image 0) of this split: the "
+              "estimate will count as extra", "fix": "estimate only the objects listed",
+              "kind": "object_not_in_image"}
+
+
+def perturb(obj, bump: int, key: str | None = None):
+    """A scores dict whose shown figures keep their rounding (``bump`` 1 or 4 thousandths
+    above the rounded value) and whose never-shown numbers all move."""
+    if isinstance(obj, dict):
+        return {k: (v if k in AS_IS_BLOCKS else perturb(v, bump, k)) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [perturb(v, bump, key) for v in obj]
+    if isinstance(obj, bool) or not isinstance(obj, float):
+        return obj
+    if key in FINE:
+        return round(obj, 2) + bump * 1e-3
+    if key and key.startswith(BOP_FIELDS):
+        return round(obj, 4) + bump * 1e-5
+    if key in AS_IS:
+        return obj
+    return obj * (1.0 + 0.1 * bump) + 0.01 * bump
+
+
+def _set_state(stack, ids, bump: int, originals) -> None:
+    """Store the perturbed numbers in every submission, as a worker would have, and
+    recompute the split's stored ranking."""
+    import json
+
+    from u6d_bench.leaderboard import board
+    from u6d_bench.leaderboard.storage.models import Submission
+
+    with stack[2]() as s:
+        for sid in ids:
+            sub = s.get(Submission, sid)
+            o = originals[sid]
+            sub.scores_json = json.dumps(perturb(o["scores"], bump))
+            sub.curves_json = json.dumps(perturb(o["curves"], bump))
+            for c in COLUMN_NAMES:
+                v = o[c]
+                setattr(sub, c, None if v is None else round(v, 2) + bump * 1e-3)
+            # a GT-derived warning stored by an older version: never shown
+            sub.warnings_json = json.dumps([GT_WARNING] if bump == 4 else [])
+        board.recompute_session(s, sub.split_id)
+        s.commit()
+    stack[0].state.chart_cache.clear()
+
+
+def _params(path: str) -> list[str]:
+    return re.findall(r"{(\w+)(?::\w+)?}", path)
+
+
+def _query_params(dependant) -> list:
+    """The query parameters of a route and of all its dependencies."""
+    out = list(dependant.query_params)
+    for d in dependant.dependencies:
+        out += _query_params(d)
+    return out
+
+
+def _requests(app, ids, fmt_ids):
+    """Every request the walk makes: ``[(method, path, url, kwargs-maker name)]``; fails
+    on a route it cannot exercise."""
+    from fastapi.routing import APIRoute
+    from starlette.routing import Mount
+
+    fill = {"sub_id": ids, "split": ["tiny"], "fmt": ["svg", "png"], "k": [0]}
+    query_fill = {"a": ids[:1], "b": ids[1:2]}
+    out, seen, missing = [], set(), []
+    for path, route in lb_helpers.app_routes(app):
+        methods = sorted(({"GET"} if isinstance(route, Mount)
+                          else set(getattr(route, "methods", ()) or ())) - {"HEAD"})
+        for method in methods:
+            key = (method, path)
+            seen.add(key)
+            if key in NO_NUMBERS:
+                continue
+            names = _params(path)
+            if any(n not in fill for n in names) or isinstance(route, Mount):
+                missing.append(f"{method} {path}: cannot fill {names}")
+                continue
+            required, optional = [], []
+            if isinstance(route, APIRoute):
+                for q in _query_params(route.dependant):
+                    (required if q.field_info.is_required() else optional).append(q.alias)
+            if any(q not in query_fill for q in required):
+                missing.append(f"{method} {path}: cannot fill the query {required}")
+                continue
+            if method != "GET" and key not in EXERCISE:
+                missing.append(f"{method} {path}: not in EXERCISE nor NO_NUMBERS")
+                continue
+            combos = [{}]
+            for n in names:
+                combos = [{**c, n: v} for c in combos for v in fill[n]]
+            for c in combos:
+                url = path
+                for n, v in c.items():
+                    url = re.sub(r"{" + n + r"(?::\w+)?}", str(v), url)
+                query = {q: query_fill[q][0] for q in required}
+                out.append((method, path, url, query))
+                if c.get("fmt", "svg") == "svg" and method == "GET":
+                    for q in optional:
+                        for v in VARIANTS.get(q, ()):
+                            out.append((method, path, url, {**query, q: v}))
+    stale = [k for k in NO_NUMBERS if k not in seen]
+    assert not missing, "routes the walk cannot exercise:\n" + "\n".join(missing)
+    assert not stale, f"NO_NUMBERS lists routes that do not exist: {stale}"
+    return out
+
+
+def _refused_csv(bundle) -> bytes:
+    """A file the server refuses (a NaN translation on line 3), with rows for every
+    image and object: its warnings must tell nothing about the GT."""
+    lines = [HEADER.strip()]
+    for s_ in (1, 2):
+        for i in (0, 1):
+            for o in (1, 2):
+                lines.append(f"{s_},{i},{o},0.9,1 0 0 0 1 0 0 0 1,10 20 700,0.1")
+    lines[2] = "1,0,2,0.9,1 0 0 0 1 0 0 0 1,nan 20 700,0.1"
+    return ("\n".join(lines) + "\n").encode()
+
+
+def _exercise_upload(client, headers, bundle, _url):
+    return client.post("/api/v1/submissions", headers=headers,
+                       data={"split": "tiny", "method": "walk", "public": "false"},
+                       files={"file": ("r.csv", _refused_csv(bundle), "text/csv")})
+
+
+def _exercise_submit(client, headers, bundle, _url):
+    page = client.get("/submit", headers=headers)
+    m = re.search(r'name="csrf" value="([^"]+)"', page.text)
+    return client.post("/submit", headers=headers,
+                       data={"split": "tiny", "method": "walk", "private": "1",
+                             "csrf": m.group(1) if m else ""},
+                       files={"file": ("r.csv", _refused_csv(bundle), "text/csv")})
+
+
+def _exercise_patch(client, headers, bundle, url):
+    return client.patch(url, headers=headers, json={"description": "walk"})
+
+
+#: how the walk sends the routes that are not GET
+EXERCISE = {("POST", "/api/v1/submissions"): _exercise_upload,
+            ("POST", "/submit"): _exercise_submit,
+            ("PATCH", "/api/v1/submissions/{sub_id}"): _exercise_patch}
+
+_DECIMALS = re.compile(r"\d+\.(\d+)")
+_ROUNDED_KEYS = {"iadd", "add", "adds", "acpd", "bop19", "bop24", "auc", "auc_pooled",
+                 "auc_mean_per_object", "estimate", "low", "high", "ci", "a", "b", "diff"}
+
+
+def _json_too_fine(obj, key=None, path="") -> list[str]:
+    """The figures of a JSON body finer than the documented precision (0.01 %; BOP
+    fractions 1e-4)."""
+    out = []
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            out += _json_too_fine(v, k, f"{path}.{k}")
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            out += _json_too_fine(v, key, f"{path}[{i}]")
+    elif isinstance(obj, float):
+        places = 4 if key and str(key).startswith(BOP_FIELDS) else 2
+        if (key in _ROUNDED_KEYS or places == 4) and abs(obj - round(obj, places)) > 1e-9:
+            out.append(f"{path}={obj!r}")
+    return out
+
+
+def test_every_route_sends_a_hidden_split_only_coarsened_numbers(
+        stack, make_team, run_worker, bundle, tmp_path):
+    """Walk the app's route table (app.routes: a new route is walked without editing this
+    test) as anonymous, as the submitting team and as another team, web session and API
+    token, on a hidden split, twice: once with every stored figure 1/1000 above its
+    rounding and every never-shown number (errors, curves, analysis bins and counts per
+    bin, an old GT-derived warning) as scored, once with the figures 4/1000 above and the
+    never-shown numbers all moved. A response that differs between the two depends on
+    something finer than the documented precision or on a GT fact that must not leave;
+    JSON figures must also be written rounded."""
+    import json
+
+    from fastapi.testclient import TestClient
+
+    from u6d_bench.leaderboard import security
+    from u6d_bench.leaderboard.storage.models import Submission
+
+    app = stack[0]
+    app.state.limiter = security.RateLimiter(10**6, 10**6)
+    app.state.anon_limiter = security.RateLimiter(10**6, 10**6)
+    clients = {}
+    for name in ("anonymous", "owner", "other"):
+        c = TestClient(app)
+        c.__enter__()
+        clients[name] = [c, {}]
+    try:
+        for name, team in (("owner", "walk-a"), ("other", "walk-b")):
+            h, token = make_team(team)
+            c = clients[name][0]
+            page = c.get("/login")
+            csrf = re.search(r'name="csrf" value="([^"]+)"', page.text).group(1)
+            assert c.post("/login", data={"token": token, "csrf": csrf},
+                          follow_redirects=False).status_code == 303
+            clients[name][1] = h
+        owner = clients["owner"]
+        ids = []
+        for j, (public, noise) in enumerate(((True, 2.0), (False, 7.0))):
+            r = _upload(owner[0], owner[1], lb_helpers.results_csv(
+                bundle, tmp_path / f"w{j}.csv", noise_mm=noise, seed=j), public=public,
+                method=f"walk{j}")
+            assert r.status_code == 202, r.text
+            ids.append(r.json()["id"])
+        assert run_worker() == 2
+        originals = {}
+        with stack[2]() as s:
+            for sid in ids:
+                sub = s.get(Submission, sid)
+                originals[sid] = {"scores": json.loads(sub.scores_json),
+                                  "curves": json.loads(sub.curves_json),
+                                  **{c: getattr(sub, c) for c in COLUMN_NAMES}}
+        assert originals[ids[0]]["scores"].get("analysis"), "the scores have no analysis"
+        requests = _requests(app, ids, ids)
+        got: dict[int, dict] = {}
+        for bump in (1, 4):
+            _set_state(stack, ids, bump, originals)
+            got[bump] = {}
+            for viewer, (c, h) in clients.items():
+                for i, (method, path, url, query) in enumerate(requests):
+                    if method == "GET":
+                        r = c.get(url, params=query, headers=h)
+                    else:
+                        r = EXERCISE[(method, path)](c, h, bundle, url)
+                    got[bump][(viewer, i)] = (r.status_code, r.content,
+                                              r.headers.get("content-type", ""))
+        differ, fine, failed, ok_routes = [], [], [], set()
+        for (viewer, i), (status, body, ctype) in got[1].items():
+            method, path, url, query = requests[i]
+            where = f"{viewer} {method} {url} {query}"
+            if status >= 500 or status == 429:
+                failed.append(f"{where}: {status}")
+            if status < 300:
+                ok_routes.add(path)
+            if got[4][(viewer, i)][:2] != (status, body):
+                differ.append(where)
+            if "json" in ctype:
+                try:
+                    doc = json.loads(body)
+                except ValueError:
+                    doc = None
+                fine += [f"{where}: {x}" for x in _json_too_fine(doc)]
+            if status == 404 and path in NOT_ON_HIDDEN and b"hidden" not in body \
+                    and b"no submission" not in body:
+                failed.append(f"{where}: 404 without saying why")
+        assert not failed, "\n".join(failed)
+        assert not differ, ("responses that depend on numbers below the precision or on "
+                            "GT facts:\n" + "\n".join(differ))
+        assert not fine, "figures finer than 0.01 %:\n" + "\n".join(fine)
+        # every walked route answered something at least once (not all refusals)
+        walked = {p for _, p, _, _ in requests}
+        assert walked - ok_routes <= NOT_ON_HIDDEN | {"/api/v1/submissions", "/submit"}, \
+            walked - ok_routes
+        assert ok_routes & NOT_ON_HIDDEN == set(), ok_routes & NOT_ON_HIDDEN
+    finally:
+        for c, _ in clients.values():
+            c.__exit__(None, None, None)

@@ -184,6 +184,10 @@ class Validation:
     text: str = ""
     #: SHA-256 of the parsed rows (:func:`rows_digest`); "" if the file did not parse
     rows_sha256: str = ""
+    #: refused by a check that read the split's hidden GT (the refusal spends quota)
+    used_hidden_gt: bool = False
+    #: the parsed rows without errors (None where the file did not parse); not stored
+    table: object = field(default=None, repr=False)
 
 
 def rows_digest(table) -> str:
@@ -203,8 +207,23 @@ def rows_digest(table) -> str:
 def _problem(p) -> dict:
     return {
         k: (None if getattr(p, k, None) is None else _jsonable(getattr(p, k)))
-        for k in ("line", "column", "value", "message", "fix", "severity")
+        for k in ("line", "column", "value", "message", "fix", "severity", "kind")
     }
+
+
+def without_gt(bundle):
+    """The bundle as a hidden-GT split's upload checks may see it: objects and images,
+    no GT (no "object not in that image" findings, no GT distance range)."""
+    import dataclasses
+
+    import numpy as np
+
+    from u6d_bench.records import GTTable
+
+    z = np.zeros(0, dtype=np.int64)
+    empty = GTTable(scene_id=z, im_id=z, obj_id=z, R=np.zeros((0, 3, 3)),
+                    t_m=np.zeros((0, 3)), visib_fract=np.zeros(0))
+    return dataclasses.replace(bundle, gt=empty, bop=None)
 
 
 def _jsonable(v):
@@ -216,13 +235,42 @@ def _jsonable(v):
         return str(v)
 
 
-def validate_upload(path: Path, bundle, *, max_problems: int = 200) -> Validation:
-    """``u6d-validate``'s checks on an uploaded CSV against the split's bundle."""
+def validate_upload(path: Path, bundle, *, max_problems: int = 200,
+                    gt_hidden: bool = False) -> Validation:
+    """``u6d-validate``'s checks on an uploaded CSV against the split's bundle.
+
+    ``gt_hidden``: the split's GT is hidden. Its findings must not tell GT facts to a
+    refused upload (which spends no quota): the file is checked against the bundle
+    without its GT (:func:`without_gt`: no "object not in that image" warnings, the
+    metres check on its default depth); only then, for a file that passes, the unit
+    check runs against the GT distances, and a refusal by it says no GT figure and is
+    marked ``used_hidden_gt`` (the caller spends a quota unit on it).
+    """
     try:
         from u6d_bench.results import validate_file
     except ImportError as e:
         raise U6DError(f"the results reader is not available: {e}") from None
     from u6d_bench.results.units import KIND as UNITS_KIND
+
+    if gt_hidden:
+        v = validate_upload(path, without_gt(bundle), max_problems=max_problems)
+        if not v.ok or v.table is None or not len(v.table):
+            return v
+        from u6d_bench.results.units import check_t_units
+
+        found = check_t_units(v.table.t_mm, bundle)
+        if found is None:
+            return v
+        _, fix, med = found
+        msg = (f"t does not look like millimetres for this split: the median camera "
+               f"distance |t| is {med:.4g} ({med / 1000:.3g} m read in mm); scored as it "
+               "is, every estimate would fail. The split's GT is hidden: this check read "
+               "its GT distances, so this refusal counts against your quota")
+        err = {"line": int(v.table.line[0]), "column": "t", "value": f"median |t| {med:.4g}",
+               "message": msg, "fix": fix, "severity": "error", "kind": UNITS_KIND}
+        return Validation(ok=False, n_rows=v.n_rows, errors=[err], warnings=v.warnings,
+                          text=f"results.csv:{err['line']}: t: {msg}\n  fix: {fix}\n",
+                          rows_sha256=v.rows_sha256, used_hidden_gt=True)
 
     report = validate_file(path, bundle=bundle)
     table = getattr(report, "table", None)
@@ -245,6 +293,7 @@ def validate_upload(path: Path, bundle, *, max_problems: int = 200) -> Validatio
         warnings=[_problem(p) for p in warnings[:max_problems]],
         text=text.replace(str(path), "results.csv"),
         rows_sha256="" if table is None else rows_digest(table),
+        table=table,
     )
 
 

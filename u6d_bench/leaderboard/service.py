@@ -94,6 +94,15 @@ def store_submission(sessionmaker, blobs, *, spooled: Path, sha256: str, team_id
         return sub.id, created
 
 
+def spend_quota(sessionmaker, team_id: int, split_id: int) -> None:
+    """Count one submission against a team's quota on a split without storing one (a
+    refusal whose verdict was computed from the split's hidden GT)."""
+    with sessionmaker() as s:
+        repo.lock_team(s, team_id)
+        repo.log_quota(s, team_id, split_id)
+        s.commit()
+
+
 def delete_submission(sessionmaker, blobs, sub_id: int, sha256: str) -> None:
     """Delete a submission; its file too if nothing else refers to it (under the lock)."""
     from u6d_bench.leaderboard import board
@@ -146,9 +155,14 @@ def accept(session, sessionmaker, blobs, settings, team_id: int, split: Split, s
         session.commit()
         bundle = scoring.load_bundle(settings.bundle_dir / f"{split.bundle_sha256}.u6d")
         try:
-            v = scoring.validate_upload(up.path, bundle)
+            v = scoring.validate_upload(up.path, bundle, gt_hidden=bool(split.gt_hidden))
         except U6DError as e:
             raise Rejected(None, str(e).replace(str(up.path), "results.csv")) from None
+        if v.used_hidden_gt:  # the verdict tells a GT fact: it costs what a probe costs
+            spend_quota(sessionmaker, team_id, split.id)
+            raise Rejected(v, "the file has 1 error; nothing was stored. The check that "
+                           "refused it read the split's hidden GT, so the refusal used one "
+                           "of your submissions of the quota")
         if not v.ok:
             n = len(v.errors)
             raise Rejected(v, f"the file has {n} error{'s' * (n != 1)}; nothing was stored")

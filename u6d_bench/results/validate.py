@@ -248,7 +248,9 @@ def check_rows(parsed: Parsed, bundle=None) -> tuple[np.ndarray, list[Problem], 
         valid &= ~bad
         gk = np.stack([bundle.gt.scene_id, bundle.gt.im_id, bundle.gt.obj_id], 1)
         a, b = _key_codes(keys, gk.astype(np.int64))
-        absent = valid & ~np.isin(a, b)
+        # a bundle without GT (the leaderboard's view of a hidden-GT split) says nothing
+        # about which objects an image holds
+        absent = valid & ~np.isin(a, b) & (len(bundle.gt) > 0)
         _rows(p, absent, line, "obj_id", keys,
               lambda i: f"object {keys[i, 2]} is not in image (scene {keys[i, 0]}, image "
               f"{keys[i, 1]}) of this split: the estimate will count as extra",
