@@ -67,18 +67,32 @@ def _stem(path: Path) -> str:
 @click.option("--units-ok", is_flag=True,
               help="Score files whose translations look like another unit than mm.")
 @click.option("--ci", is_flag=True,
-              help="95 % bootstrap intervals (images resampled) for every AUC, recall, AR "
-                   "and AP; with several files also a paired test of each against the first.")
+              help="95 % bootstrap intervals for every AUC, recall, AR and AP; with several "
+                   "files also a paired test of each against the first (Holm-adjusted).")
+@click.option("--ci-unit", default=None, metavar="image|scene|block:N",
+              help="What --ci resamples: images, whole scenes, or blocks of N consecutive "
+                   "frames within each scene (circular block bootstrap). Default: per "
+                   "split (block:N for video-like test sets such as LM-O and YCB-V, scene "
+                   "for GraspNet or many scenes, image when every image is its own "
+                   "scene); the unit and its reason are printed with the intervals.")
 @click.option("--ci-resamples", type=click.IntRange(min=10), default=1000, show_default=True,
               help="Bootstrap resamples for --ci.")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seed of the bootstrap resamples (--ci).")
+@click.option("--coco", "coco_task", type=click.Choice(["segm", "bbox"]),
+              help="Score BOP's COCO result JSON (2D segmentation or detection) as the "
+                   "toolkit's eval_bop22_coco.py (AP, AP50, ..., AR_large, per-object AP; "
+                   "needs pycocotools and a bundle with masks).")
+@click.option("--bbox-type", type=click.Choice(["amodal", "modal"]), default="amodal",
+              show_default=True, help="--coco bbox: GT boxes of the full (amodal) or the "
+                                      "visible (modal) mask, as the toolkit's --bbox_type.")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
 @click.option("--json", "as_json", is_flag=True, help="Print scores.json to stdout.")
 @friendly_errors
 def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kind, factor,
          bop19, data_root, no_vsd, bop24, continuous_steps, out_dir, skip_invalid_rows,
-         no_plots, label_opts, units_ok, ci, ci_resamples, seed, quiet, as_json):
+         no_plots, label_opts, units_ok, ci, ci_unit, ci_resamples, seed, coco_task, bbox_type,
+         quiet, as_json):
     """Score BOP19 result files (scene_id,im_id,obj_id,score,R,t,time; t in mm).
 
     Each file is validated first; a file with errors is refused (listing them) unless
@@ -96,6 +110,7 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
       u6d-eval a.csv b.csv --bundle novel.u6d --auc absolute --max-threshold 0.1
       u6d-eval results.csv.gz --split novel --bop19 --metrics ADD-S,IADD,MSSD,MSPD
       u6d-eval a.csv b.csv --split novel --ci --label ours --label baseline
+      u6d-eval masks_lmo-test.json --bundle lmo-test.u6d --coco segm
     """
     from u6d_bench.cli.validate import load_split
     from u6d_bench.errors import U6DError
@@ -118,6 +133,12 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
         metric_key(m)  # unknown names fail before any work
     b = load_split(split, bundle)
     paths = [Path(p) for p in results]
+    if coco_task:
+        from u6d_bench.cli._eval_coco import run_coco
+
+        return run_coco(paths, b, coco_task, bbox_type=bbox_type, out_dir=out_dir,
+                        skip_invalid=skip_invalid_rows, ci=ci, n_resamples=ci_resamples,
+                        seed=seed, quiet=quiet, as_json=as_json)
     if label_opts and len(label_opts) != len(paths):
         raise U6DError(f"{len(label_opts)} --label for {len(paths)} result files",
                        hint="give one --label per file, in the files' order, or none.")
@@ -134,10 +155,12 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
 
         open_depth(b)  # no depth: fail before any scoring, naming the fixes
     resampling = None
+    if ci_unit is not None and not ci:
+        raise U6DError("--ci-unit without --ci", hint="add --ci, or drop --ci-unit.")
     if ci:
-        from u6d_bench.evaluation.bootstrap import resample_images
+        from u6d_bench.evaluation.bootstrap import resampling_for
 
-        resampling = resample_images(b.gt.scene_id, b.gt.im_id, ci_resamples, seed)
+        resampling = resampling_for(b, ci_resamples, seed, ci_unit)
     evaluations, outs, replicas, invalid = {}, {}, {}, {}
     for path, label in zip(paths, labels):
         try:
@@ -145,13 +168,17 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
                 bars: list = []
 
                 def accepted(report, path=path, label=label, stack=stack, bars=bars):
-                    dropped = report.n_rows - len(report.table)
+                    kept = report.table if report.bop_table is None else report.bop_table
+                    dropped = report.n_rows - len(kept)
                     if dropped:
                         click.echo(f"warning: {path}: dropped {dropped} invalid rows of "
                                    f"{report.n_rows} (--skip-invalid-rows)", err=True)
-                    if report.warnings and talk:
-                        click.echo(f"{path}: {len(report.warnings)} warnings (u6d-validate "
-                                   "lists them)", err=True)
+                    if report.warnings and talk and (bop19 or bop24):
+                        # the BOP modes' findings: one line per kind, with its count
+                        for w in report.warnings:
+                            click.echo(w.format(path), err=True)
+                    elif report.warnings and talk:
+                        _echo_warnings(report, path)
                     big = talk and len(report.table) >= LARGE_JOB_ROWS
                     hint = missing_numba_hint() if big else None
                     if hint:
@@ -188,11 +215,9 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
             invalid[path] = "invalid"
             continue
         if resampling is not None:
-            from u6d_bench.evaluation.bootstrap import confidence_intervals, replicates
+            from u6d_bench.evaluation.bootstrap import attach_intervals
 
-            replicas[label] = replicates(ev, resampling)
-            ev.scores["confidence_intervals"] = confidence_intervals(
-                ev, resampling, reps=replicas[label])
+            replicas[label] = attach_intervals(ev, resampling)
         if out_dir is None:
             out = path.parent / f"{_stem(path)}_eval"
         else:
@@ -203,6 +228,8 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
         if talk:
             click.echo(f"\n{label}" + ("" if label == _stem(path) else f"\n({path})"))
             click.echo(format_table(ev.scores))
+            for note in targets_notes(ev.scores):
+                click.echo(f"note: {note}", err=True)
             click.echo("wrote " + ", ".join(str(p) for p in outs[label].values()))
             if removed:
                 click.echo("removed from an earlier run (not written this time): "
@@ -211,11 +238,11 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
         comp_dir = Path(out_dir) if out_dir else paths[0].parent / "comparison"
         paired = None
         if resampling is not None:
-            from u6d_bench.evaluation.bootstrap import paired_test
+            from u6d_bench.evaluation.bootstrap import adjust_paired, paired_test
 
             first, *rest = list(evaluations)
-            paired = {f"{lab} - {first}": paired_test(replicas[lab], replicas[first],
-                                                       resampling) for lab in rest}
+            paired = adjust_paired({f"{lab} - {first}": paired_test(
+                replicas[lab], replicas[first], resampling) for lab in rest})
         removed = []
         comp = write_comparison(evaluations, comp_dir, plots=not no_plots, paired=paired,
                                 removed=removed)
@@ -239,3 +266,46 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
         click.echo(f"error: {len(invalid)} of {len(paths)} result files not scored: "
                    + ", ".join(f"{p} ({why})" for p, why in invalid.items()), err=True)
         sys.exit(1)
+
+
+#: Warnings of an accepted file printed before scoring (all of them: u6d-validate).
+SHOWN_WARNINGS = 5
+
+
+def _echo_warnings(report, path) -> None:
+    """The first few warnings of an accepted file, each with its line and fix, grouped
+    by kind so that one many-row finding does not hide the others."""
+    first: dict[str, list] = {}
+    for w in report.warnings:
+        first.setdefault(w.kind, []).append(w)
+    shown = [ws[0] for ws in first.values()][:SHOWN_WARNINGS]
+    n = len(report.warnings)
+    click.echo(f"{path}: {n} warning{'s' if n != 1 else ''} (scored as written):", err=True)
+    for w in shown:
+        more = len(first[w.kind]) - 1
+        click.echo("  " + w.format(path) + (f" (+{more} more like it)" if more else ""),
+                   err=True)
+    rest = n - sum(len(first[w.kind]) for w in shown)
+    if rest or any(len(first[w.kind]) > 1 for w in shown):
+        click.echo(f"  `u6d-validate {path}` lists every one"
+                   + (f" ({rest} of other kinds not shown)" if rest else ""), err=True)
+
+
+def targets_notes(scores: dict) -> list[str]:
+    """Notes for BOP protocols scored without the dataset's targets file: BOP scores the
+    instances of ``test_targets_bop19.json`` (``_bop24``), and without it every GT
+    instance (image) of the split is scored, so the figures are not BOP's."""
+    out = []
+    for proto, name in (("bop19", "test_targets_bop19.json"),
+                        ("bop24", "test_targets_bop24.json")):
+        entry = scores.get(proto)
+        src = entry.get("targets") if isinstance(entry, dict) else None
+        if isinstance(src, str) and src.startswith("every"):
+            n = entry.get("valid_gt", entry.get("targets_count"))
+            count = f" ({n} GT instances)" if isinstance(n, int) else ""
+            what = src.split(" (")[0]
+            out.append(f"{proto.upper()}: {name} is missing from the tree the split was "
+                       f"built from, so {what}{count} was scored instead of BOP's targets "
+                       f"and the figures are not BOP's. Put {name} (from the dataset's "
+                       "BOP base archive) in the dataset folder and rebuild the split.")
+    return out
