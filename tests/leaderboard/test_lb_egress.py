@@ -221,6 +221,7 @@ def _set_state(stack, ids, bump: int, originals) -> None:
             for c in COLUMN_NAMES:
                 v = o[c]
                 setattr(sub, c, None if v is None else round(v, 2) + bump * 1e-3)
+            sub.description = ""  # the walk's PATCH sets it: the same in both passes
             # a GT-derived warning stored by an older version: never shown
             sub.warnings_json = json.dumps([GT_WARNING] if bump == 4 else [])
         board.recompute_session(s, sub.split_id)
@@ -348,6 +349,21 @@ def _json_too_fine(obj, key=None, path="") -> list[str]:
     return out
 
 
+_SVG_ID = re.compile(rb"\b[mp][0-9a-f]{10}\b")
+
+
+def _normalised(body: bytes, ctype: str) -> bytes:
+    """The body without what differs between two drawings of one chart: matplotlib names
+    an SVG clip path or marker after a hash with a random salt (``url(#p1bde9bda6d)``)."""
+    return _SVG_ID.sub(b"svg-id", body) if "svg" in ctype else body
+
+
+def _first_difference(a: bytes, b: bytes) -> str:
+    """Where two bodies first differ, with 40 bytes of context (for the message)."""
+    i = next((j for j, (x, y) in enumerate(zip(a, b)) if x != y), min(len(a), len(b)))
+    return f"byte {i}: {a[max(0, i - 40):i + 40]!r} vs {b[max(0, i - 40):i + 40]!r}"
+
+
 def test_every_route_sends_a_hidden_split_only_coarsened_numbers(
         stack, make_team, run_worker, bundle, tmp_path):
     """Walk the app's route table (app.routes: a new route is walked without editing this
@@ -410,8 +426,9 @@ def test_every_route_sends_a_hidden_split_only_coarsened_numbers(
                         r = c.get(url, params=query, headers=h)
                     else:
                         r = EXERCISE[(method, path)](c, h, bundle, url)
-                    got[bump][(viewer, i)] = (r.status_code, r.content,
-                                              r.headers.get("content-type", ""))
+                    ctype = r.headers.get("content-type", "")
+                    got[bump][(viewer, i)] = (r.status_code, _normalised(r.content, ctype),
+                                              ctype)
         differ, fine, failed, ok_routes = [], [], [], set()
         for (viewer, i), (status, body, ctype) in got[1].items():
             method, path, url, query = requests[i]
@@ -421,7 +438,7 @@ def test_every_route_sends_a_hidden_split_only_coarsened_numbers(
             if status < 300:
                 ok_routes.add(path)
             if got[4][(viewer, i)][:2] != (status, body):
-                differ.append(where)
+                differ.append(f"{where}: {_first_difference(body, got[4][(viewer, i)][1])}")
             if "json" in ctype:
                 try:
                     doc = json.loads(body)

@@ -95,6 +95,8 @@ def _overlay_job(state, sub_id: int, team: int | None) -> overlays.OverlayJob:
     """What the render needs, read in a short session of its own (given back at once)."""
     with state.sessionmaker() as session:
         s = visible_or_404(session, sub_id, team)
+        if egress.hidden(s.split):  # say why, as the other charts of a hidden split do
+            raise HTTPException(404, egress.NOT_DRAWN)
         if not overlays_shown(state.settings, s):
             raise HTTPException(404, f"no overlays for submission {sub_id}")
         return overlays.OverlayJob(s.id, s.sha256, s.split.bundle_sha256, float(s.scored_at),
