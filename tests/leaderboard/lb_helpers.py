@@ -22,9 +22,11 @@ HERE = Path(__file__).resolve().parent
 
 
 # ------------------------------------------------------------------ tiny bundle
-def make_bundle(path: Path, split: str = "tiny", seed: int = 0) -> Path:
+def make_bundle(path: Path, split: str = "tiny", seed: int = 0,
+                absent: tuple = ()) -> Path:
     """A bundle of two generated meshes (a box, a cylinder with its continuous symmetry)
-    seen in 2 scenes x 2 images: 8 GT instances."""
+    seen in 2 scenes x 2 images: 8 GT instances, less the ``(scene, image, object)`` keys
+    in ``absent`` (an image without that object)."""
     import trimesh
 
     from u6d_bench.datasets.bundle import write_bundle
@@ -47,7 +49,8 @@ def make_bundle(path: Path, split: str = "tiny", seed: int = 0) -> Path:
             diameter_m=diam, box_diagonal_m=float(np.linalg.norm(np.ptp(v, axis=0))),
         )
     rng = np.random.default_rng(seed)
-    keys = [(s, i, o) for s in (1, 2) for i in (0, 1) for o in (1, 2)]
+    keys = [(s, i, o) for s in (1, 2) for i in (0, 1) for o in (1, 2)
+            if (s, i, o) not in absent]
     n = len(keys)
     gt = GTTable(
         scene_id=np.array([k[0] for k in keys], dtype=np.int64),

@@ -327,6 +327,10 @@ EXERCISE = {("POST", "/api/v1/submissions"): _exercise_upload,
             ("POST", "/submit"): _exercise_submit,
             ("PATCH", "/api/v1/submissions/{sub_id}"): _exercise_patch}
 
+#: what the findings computed from a split's GT say (which objects an image holds, the
+#: GT distance range): never in a hidden split's responses
+GT_FACTS = (b"is not in image", b"object_not_in_image", b"not a scored GT instance",
+            b"object_not_target", b"GT distances are")
 _DECIMALS = re.compile(r"\d+\.(\d+)")
 _ROUNDED_KEYS = {"iadd", "add", "adds", "acpd", "bop19", "bop24", "auc", "auc_pooled",
                  "auc_mean_per_object", "estimate", "low", "high", "ci", "a", "b", "diff"}
@@ -439,6 +443,7 @@ def test_every_route_sends_a_hidden_split_only_coarsened_numbers(
                 ok_routes.add(path)
             if got[4][(viewer, i)][:2] != (status, body):
                 differ.append(f"{where}: {_first_difference(body, got[4][(viewer, i)][1])}")
+            fine += [f"{where}: says {m!r}" for m in GT_FACTS if m in body]
             if "json" in ctype:
                 try:
                     doc = json.loads(body)
@@ -460,3 +465,90 @@ def test_every_route_sends_a_hidden_split_only_coarsened_numbers(
     finally:
         for c, _ in clients.values():
             c.__exit__(None, None, None)
+
+
+def _holes_split(stack, tmp_path, *, hidden: bool) -> None:
+    """Register split ``holes``: the tiny scene with object 2 absent from (scene 1,
+    image 0), so a file estimating it there gets the "not in image" finding."""
+    from u6d_bench.leaderboard.storage import repository as repo
+
+    path = lb_helpers.make_bundle(tmp_path / "holes.u6d", split="holes", seed=3,
+                                  absent=((1, 0, 2),))
+    with stack[2]() as s:
+        sp = repo.add_split(s, stack[0].state.settings.bundle_dir, path)
+        sp.gt_hidden, sp.quota_per_day = hidden, 10**6
+        s.commit()
+
+
+def _post(client, headers, split: str, name: str, data: bytes):
+    return client.post("/api/v1/submissions", headers=headers,
+                       data={"split": split, "method": "l1", "public": "false"},
+                       files={"file": (name, data, "text/csv")})
+
+
+def _quota_used(stack, team: str, split: str) -> int:
+    from sqlalchemy import select
+
+    from u6d_bench.leaderboard.storage import repository as repo
+    from u6d_bench.leaderboard.storage.models import Split
+
+    with stack[2]() as s:
+        sp = s.scalar(select(Split).where(Split.name == split))
+        return repo.quota_used(s, repo.get_team(s, team).id, sp.id, 0.0)
+
+
+def _rows_csv(rows: list[tuple], t_scale: float = 1.0) -> bytes:
+    """A result file of ``(scene, im, obj, t_mm)`` rows (identity rotations)."""
+    lines = [HEADER.strip()]
+    for s_, i, o, t in rows:
+        lines.append(f"{s_},{i},{o},0.9,1 0 0 0 1 0 0 0 1,"
+                     f"{' '.join(f'{v * t_scale:.6f}' for v in t)},0.1")
+    return ("\n".join(lines) + "\n").encode()
+
+
+def test_l1_a_refused_upload_tells_no_gt_fact(client, make_team, stack, bundle, tmp_path):
+    """Before: a refused upload spent no quota, yet its warnings were computed against the
+    hidden GT ("object 2 is not in image (scene 1, image 0)": which objects each image
+    holds) and a file in cm was told "the split's GT distances are 0.52-0.89 m" (free
+    bisection of the GT range). Now the checks of a hidden split run without its GT; the
+    one that needs it (the unit check) spends one quota unit when it refuses, and its
+    message names the unit, not the GT range."""
+    _holes_split(stack, tmp_path, hidden=True)
+    make_team("l1")
+    h = make_team("l1b")[0]
+    keys = [(s_, i, o) for s_ in (1, 2) for i in (0, 1) for o in (1, 2)]
+    # refused by a NaN (the last line), with a row of object 2 in (1, 0), where it is not
+    refused = _rows_csv([(*k, (10.0, 20.0, 700.0)) for k in keys]).replace(
+        b"2,1,2,0.9,1 0 0 0 1 0 0 0 1,10.000000", b"2,1,2,0.9,1 0 0 0 1 0 0 0 1,nan", 1)
+    r = _post(client, h, "holes", "refused.csv", refused)
+    assert r.status_code == 422, r.text
+    assert "nan" in r.text.lower() or "finite" in r.text.lower(), r.text
+    assert "not in image" not in r.text and "object_not_in_image" not in r.text, r.text
+    assert _quota_used(stack, "l1b", "holes") == 0  # a refusal by the GT-free checks
+    # accepted with that row: no GT-derived warning is stored or shown either
+    ok = _rows_csv([(*k, (10.0, 20.0, 700.0)) for k in keys])
+    r = _post(client, h, "holes", "ok.csv", ok)
+    assert r.status_code == 202, r.text
+    assert "not in image" not in client.get(f"/api/v1/submissions/{r.json()['id']}",
+                                            headers=h).text
+    # a file in cm: refused by the unit check, which read the GT: it costs a unit
+    cm = _rows_csv([(*k, (10.0, 20.0, 700.0)) for k in keys], t_scale=0.1)
+    r = _post(client, h, "holes", "cm.csv", cm)
+    assert r.status_code == 422, r.text
+    assert "centimetres" in r.text and "multiply t by 10" in r.text, r.text
+    assert "GT distances are" not in r.text and " m;" not in r.text, r.text
+    assert "quota" in r.text, r.text
+    assert _quota_used(stack, "l1b", "holes") == 2  # the accepted file and the refusal
+    # the checks themselves still work where the GT is public (the test can fail)
+    with stack[2]() as s:
+        from sqlalchemy import update
+
+        from u6d_bench.leaderboard.storage.models import Split
+
+        s.execute(update(Split).where(Split.name == "holes").values(gt_hidden=False))
+        s.commit()
+    r = _post(client, make_team("l1c")[0], "holes", "refused.csv", refused)
+    assert r.status_code == 422 and "not in image" in r.text, r.text
+    r = _post(client, make_team("l1d")[0], "holes", "cm.csv", cm)
+    assert r.status_code == 422 and "GT distances are" in r.text, r.text
+    assert _quota_used(stack, "l1d", "holes") == 0

@@ -265,8 +265,9 @@ def validate_upload(path: Path, bundle, *, max_problems: int = 200,
         found = check_t_units(v.table.t_mm, bundle)
         if found is None:
             return v
-        _, fix, med = found
-        msg = (f"t does not look like millimetres for this split: the median camera "
+        full, fix, med = found
+        # the unit's name (in the fix too) but not the GT distance range of the message
+        msg = (f"{full.split(':')[0]} for this split: the file's median camera "
                f"distance |t| is {med:.4g} ({med / 1000:.3g} m read in mm); scored as it "
                "is, every estimate would fail. The split's GT is hidden: this check read "
                "its GT distances, so this refusal counts against your quota")
