@@ -209,8 +209,12 @@ def _set_state(stack, ids, bump: int, originals) -> None:
     recompute the split's stored ranking."""
     import json
 
-    from u6d_bench.leaderboard import board
     from u6d_bench.leaderboard.storage.models import Submission
+
+    try:  # the stored ranking (before it, at 59e6042, views ranked the live rows)
+        from u6d_bench.leaderboard import board
+    except ImportError:
+        board = None
 
     with stack[2]() as s:
         for sid in ids:
@@ -224,7 +228,8 @@ def _set_state(stack, ids, bump: int, originals) -> None:
             sub.description = ""  # the walk's PATCH sets it: the same in both passes
             # a GT-derived warning stored by an older version: never shown
             sub.warnings_json = json.dumps([GT_WARNING] if bump == 4 else [])
-        board.recompute_session(s, sub.split_id)
+        if board is not None:
+            board.recompute_session(s, sub.split_id)
         s.commit()
     stack[0].state.chart_cache.clear()
 
@@ -453,10 +458,10 @@ def test_every_route_sends_a_hidden_split_only_coarsened_numbers(
             if status == 404 and path in NOT_ON_HIDDEN and b"hidden" not in body \
                     and b"no submission" not in body:
                 failed.append(f"{where}: 404 without saying why")
-        assert not failed, "\n".join(failed)
         assert not differ, ("responses that depend on numbers below the precision or on "
                             "GT facts:\n" + "\n".join(differ))
         assert not fine, "figures finer than 0.01 %:\n" + "\n".join(fine)
+        assert not failed, "\n".join(failed)
         # every walked route answered something at least once (not all refusals)
         walked = {p for _, p, _, _ in requests}
         assert walked - ok_routes <= NOT_ON_HIDDEN | {"/api/v1/submissions", "/submit"}, \
