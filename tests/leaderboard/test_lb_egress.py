@@ -180,10 +180,16 @@ AS_IS = {"mean_time_per_image_s", "diameter_m", "box_diagonal_m", "auc_threshold
 AS_IS_BLOCKS = {"options", "results", "bundle", "format", "format_version",
                 "package_version"}
 COLUMN_NAMES = ("iadd_auc", "add_auc", "adds_auc", "acpd_auc", "bop19_ar", "bop24_ap")
-GT_WARNING = {"line": 2, "column": "obj_id", "value": "[1 0 2]", "severity": "warning",
-              "message": "object 2 is not in image (scene 1, image 0) of this split: the "
-              "estimate will count as extra", "fix": "estimate only the objects listed",
-              "kind": "object_not_in_image"}
+GT_WARNINGS = [
+    {"line": 2, "column": "obj_id", "value": "[1 0 2]", "severity": "warning",
+     "message": "object 2 is not in image (scene 1, image 0) of this split: the estimate "
+     "will count as extra", "fix": "estimate only the objects listed",
+     "kind": "object_not_in_image"},
+    {"line": 2, "column": "R", "value": "", "severity": "warning",
+     "message": "3 of 4 rows with a GT instance near their t fit it with R transposed "
+     "(median rotation error 0.4 deg) and not as written (37 deg); 1 fit as written: the "
+     "rotations look transposed (column-major)", "fix": "transpose R",
+     "kind": "rotation_transposed"}]
 
 
 def perturb(obj, bump: int, key: str | None = None):
@@ -226,8 +232,8 @@ def _set_state(stack, ids, bump: int, originals) -> None:
                 v = o[c]
                 setattr(sub, c, None if v is None else round(v, 2) + bump * 1e-3)
             sub.description = ""  # the walk's PATCH sets it: the same in both passes
-            # a GT-derived warning stored by an older version: never shown
-            sub.warnings_json = json.dumps([GT_WARNING] if bump == 4 else [])
+            # GT-derived warnings stored by an older version: never shown
+            sub.warnings_json = json.dumps(GT_WARNINGS if bump == 4 else [])
         if board is not None:
             board.recompute_session(s, sub.split_id)
         s.commit()

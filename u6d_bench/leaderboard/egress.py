@@ -43,8 +43,10 @@ COLUMNS = {"iadd": "iadd_auc", "add": "add_auc", "adds": "adds_auc", "acpd": "ac
 NOT_DRAWN = ("not drawn on a split whose GT is hidden: its curve, bins and overlays are "
              "the error distribution and GT facts (the rounded AUCs are on the page)")
 #: validation findings that are computed from a split's GT (never shown on hidden splits)
-GT_WARNING_KINDS = frozenset({"object_not_in_image", "t_units"})
-_GT_WARNING_TEXT = re.compile(r"is not in image|GT distances|split's GT|camera distance")
+GT_WARNING_KINDS = frozenset({"object_not_in_image", "object_not_target", "t_units",
+                              "pose_inverted", "rotation_transposed"})
+_GT_WARNING_TEXT = re.compile(r"is not in image|not a scored GT|GT distances|split's GT|"
+                              r"camera distance|from the GT instance|a GT instance near")
 
 
 def hidden(split) -> bool:
