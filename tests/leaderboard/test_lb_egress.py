@@ -563,3 +563,38 @@ def test_l1_a_refused_upload_tells_no_gt_fact(client, make_team, stack, bundle, 
     r = _post(client, make_team("l1d")[0], "holes", "cm.csv", cm)
     assert r.status_code == 422 and "GT distances are" in r.text, r.text
     assert _quota_used(stack, "l1d", "holes") == 0
+
+
+#: the stored columns of a submission that derive from the split's GT
+STORED_NUMBERS = frozenset({"scores_json", "curves_json", "replicates_json", "warnings_json",
+                            "iadd_auc", "add_auc", "adds_auc", "acpd_auc", "bop19_ar",
+                            "bop24_ap"})
+
+
+def test_the_web_layer_reads_stored_numbers_only_through_the_egress():
+    """The route walk sees the routes there are; this sees the code: no module of the web
+    layer nor template reads a submission's stored scores, curves, warnings or headline
+    columns itself (``leaderboard/egress.py`` does, and ``board.py`` for the stored
+    ranking). At 59e6042 ``web/views.py`` and ``web/routes/pages.py`` read ``iadd_auc``
+    and ``scores_json`` directly."""
+    import ast
+
+    import u6d_bench.leaderboard as lb
+
+    root = Path(lb.__file__).parent
+    found = []
+    for py in sorted((root / "web").rglob("*.py")):
+        for node in ast.walk(ast.parse(py.read_text(), str(py))):
+            if isinstance(node, ast.Attribute) and node.attr in STORED_NUMBERS:
+                found.append(f"{py.relative_to(root)}:{node.lineno}: .{node.attr}")
+            if isinstance(node, ast.Call) and getattr(node.func, "id", "") == "getattr" \
+                    and len(node.args) > 1 and isinstance(node.args[1], ast.Constant) \
+                    and node.args[1].value in STORED_NUMBERS:
+                found.append(f"{py.relative_to(root)}:{node.lineno}: getattr {node.args[1].value}")
+    pattern = re.compile(r"\.(" + "|".join(sorted(STORED_NUMBERS)) + r")\b")
+    for html in sorted((root / "templates").rglob("*.html")):
+        for n, line in enumerate(html.read_text().splitlines(), 1):
+            if pattern.search(line):
+                found.append(f"{html.relative_to(root)}:{n}: {line.strip()[:80]}")
+    assert (root / "web" / "views.py").exists() and (root / "templates").is_dir()
+    assert not found, "stored numbers read without leaderboard/egress.py:\n" + "\n".join(found)
