@@ -193,3 +193,41 @@ def test_l8_one_bundle_hidden_and_public_is_refused(tmp_path, bundle_path, db_ur
     assert run("add-split", str(other), "--name", "open", "--public-gt").exit_code == 0
     r = run("add-split", str(other), "--name", "closed")
     assert r.exit_code != 0 and "open" in r.output, r.output
+
+
+def test_the_stored_ranking_follows_every_change(client, make_team, run_worker, bundle,
+                                                 tmp_path):
+    """The ranking is stored, so each change that moves it must redo it: a submission
+    scored, made private or public, renamed (two methods become one), deleted; the API
+    and the CSV read the same stored rows."""
+    ha, _ = make_team("alpha")
+    hb, _ = make_team("beta")
+    ids = {}
+    for name, h, noise, seed in (("a1", ha, 1.0, 0), ("a2", ha, 4.0, 1), ("b1", hb, 2.5, 2)):
+        p = lb_helpers.results_csv(bundle, tmp_path / f"{name}.csv", noise_mm=noise, seed=seed)
+        r = _upload(client, h, p, method=name)
+        assert r.status_code == 202
+        ids[name] = r.json()["id"]
+    assert run_worker() == 3
+
+    def board_now(**params):
+        doc = client.get("/api/v1/splits/tiny/leaderboard", params=params).json()
+        return [(e["method"], e["rank"]) for e in doc["entries"]]
+
+    assert board_now() == [("a1", 1), ("b1", 2), ("a2", 3)]
+    r = client.patch(f"/api/v1/submissions/{ids['a1']}", headers=ha, json={"public": False})
+    assert r.status_code == 200
+    assert board_now() == [("b1", 1), ("a2", 2)]
+    r = client.patch(f"/api/v1/submissions/{ids['a1']}", headers=ha, json={"public": True})
+    assert board_now() == [("a1", 1), ("b1", 2), ("a2", 3)]
+    # a2 renamed a1: one method, its best row (a1's) stays; all=1 keeps both
+    r = client.patch(f"/api/v1/submissions/{ids['a2']}", headers=ha,
+                     json={"method": "a\u200b1"})
+    assert r.status_code == 200 and r.json()["method"] == "a1"
+    assert board_now() == [("a1", 1), ("b1", 2)]
+    assert board_now(all=1) == [("a1", 1), ("b1", 2), ("a1", 3)]
+    assert client.delete(f"/api/v1/submissions/{ids['a1']}", headers=ha).status_code == 204
+    assert board_now() == [("b1", 1), ("a1", 2)]
+    csv_rows = list(csv.DictReader(io.StringIO(
+        client.get("/splits/tiny/leaderboard.csv").text)))
+    assert [(r["method"], r["rank"]) for r in csv_rows] == [("b1", "1"), ("a1", "2")]
