@@ -43,10 +43,11 @@ _EXT = {"yaml": ".yaml", "bop": ".json", "authors": ".json"}
 )
 @click.option(
     "--tol-rel",
-    type=float,
-    default=0.01,
+    default="auto",
     show_default=True,
-    help="Residual tolerance as a fraction of the diameter (p98 of point-to-surface distances).",
+    help="Residual tolerance as a fraction of the diameter (p98 of point-to-surface "
+    "distances), or auto: 0.025 for a mesh that looks scanned (dense, no exactly coplanar "
+    "faces), 0.01 for a CAD model; the summary says which and why.",
 )
 @click.option(
     "--max-order",
@@ -103,6 +104,12 @@ def main(
     """
     from u6d_bench.symmetry.annotate import Options
 
+    if tol_rel != "auto":
+        try:
+            tol_rel = float(tol_rel)
+        except ValueError:
+            raise U6DError(f"--tol-rel must be auto or a number, got {tol_rel!r}",
+                           hint="e.g. --tol-rel 0.025 (2.5 % of the diameter).") from None
     options = Options(
         tol_rel=tol_rel, max_order=max_order, texture=texture, seed=seed, time_budget=time_budget
     )
@@ -118,9 +125,10 @@ def main(
 def _single(path, output, fmt, options, unit, as_json, plot):
     from u6d_bench.symmetry.annotate import annotate_file
     from u6d_bench.symmetry.annotate import report as rp
+    from u6d_bench.symmetry.annotate.batch import object_name
 
     a = annotate_file(path, options, unit)
-    text = _spec_text(a, options, fmt, obj_id=None, name=path.stem)
+    text = _spec_text(a, options, fmt, obj_id=None, name=object_name(path))
     to_stdout = output is not None and str(output) == "-"
     if output is not None and not to_stdout:
         rp.write(output, text)
@@ -215,9 +223,11 @@ def _batch(folder, output, fmt, options, unit, names, as_json, plot):
             shape = a.geometric.spec.group_name
             other = "" if a.appearance is None else f" (shape alone {shape})"
             flag = "" if a.complete else "  (partial)"
+            kind = ("" if not a.tol_note.startswith("auto")
+                    else " [auto: scan]" if "scanned" in a.tol_note else " [auto: CAD]")
             click.echo(
                 f"{it.obj_id:>4} {it.name:<28} writes {a.spec.group_name:<6}{other:<20} "
-                f"{a.time_s:6.2f} s  {a.units}{flag}"
+                f"{a.time_s:6.2f} s  {a.units}  {rp.margin_text(a)}{kind}{flag}"
             )
     rp.write(output / "models_info.json", json.dumps(info_out, indent=2) + "\n")
     if as_json:

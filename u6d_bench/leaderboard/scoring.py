@@ -123,14 +123,22 @@ class Gunzip:
             raise U6DError("the gzip file is truncated", hint="upload the complete .csv.gz file")
 
 
+#: What a gzip upload may inflate to beyond ``max_ratio`` times its compressed bytes.
+GZIP_SLACK_BYTES = 16 << 20
+
+
 def spool_upload(stream, tmp_dir: Path, *, max_bytes: int, max_csv_bytes: int,
-                 deadline: float | None = None) -> Upload:
+                 deadline: float | None = None, max_ratio: float | None = None) -> Upload:
     """Copy an uploaded file object to ``tmp_dir`` as CSV, hashing as it goes.
 
     A gzip stream (by its magic bytes, not by its name) is decompressed on the fly, every
     member of it, in bounded chunks (:class:`Gunzip`); the SHA-256 is of the CSV bytes, so
     the same results gzipped or not are one submission. ``deadline`` (``time.monotonic``)
-    bounds the time spent. The file is created 0600 and fsynced before this returns.
+    bounds the time spent. ``max_ratio``: the CSV may grow to at most that many times
+    the compressed bytes received so far, plus ``GZIP_SLACK_BYTES``; a gzip bomb is
+    refused (:class:`UploadTooLarge`) the moment it passes that, with at most that much
+    on disk, not ``max_csv_bytes``. The file is created 0600 and fsynced before this
+    returns.
     """
     import time
 
@@ -163,6 +171,12 @@ def spool_upload(stream, tmp_dir: Path, *, max_bytes: int, max_csv_bytes: int,
                             f"the CSV is larger than the limit of {max_csv_bytes / 1e6:.0f} MB "
                             "after decompression"
                         )
+                    if max_ratio is not None and out > max_ratio * raw + GZIP_SLACK_BYTES:
+                        raise UploadTooLarge(
+                            f"the gzip file inflates more than {max_ratio:g} times (over "
+                            f"{out / 1e6:.0f} MB of CSV from {raw / 1e6:.1f} MB received): "
+                            "refused as a gzip bomb",
+                            hint="upload the plain CSV (or a .csv.gz of ordinary results)")
                     if deadline is not None and time.monotonic() > deadline:
                         raise U6DError("the upload took too long to process",
                                        hint="upload a smaller file")
@@ -192,6 +206,8 @@ class Validation:
     used_hidden_gt: bool = False
     #: the parsed rows without errors (None where the file did not parse); not stored
     table: object = field(default=None, repr=False)
+    #: errors found, the ones not listed in ``errors`` included
+    n_errors: int = 0
 
 
 def rows_digest(table) -> str:
@@ -239,9 +255,16 @@ def _jsonable(v):
         return str(v)
 
 
-def validate_upload(path: Path, bundle, *, max_problems: int = 200,
-                    gt_hidden: bool = False) -> Validation:
-    """``u6d-validate``'s checks on an uploaded CSV against the split's bundle.
+#: Findings of each severity an upload's validation keeps (the first by line; the rest
+#: are counted): what a request may hold, whatever the file.
+MAX_PROBLEMS = 100
+
+
+def validate_upload(path: Path, bundle, *, max_problems: int = MAX_PROBLEMS,
+                    deadline: float | None = None, gt_hidden: bool = False) -> Validation:
+    """``u6d-validate``'s checks on an uploaded CSV against the split's bundle, keeping
+    the first ``max_problems`` errors and warnings (the rest counted) and stopping at
+    ``deadline`` (``time.monotonic()``) with an error that says so.
 
     ``gt_hidden``: the split's GT is hidden. Its findings must not tell GT facts to a
     refused upload (which spends no quota): the file is checked against the bundle
@@ -257,7 +280,8 @@ def validate_upload(path: Path, bundle, *, max_problems: int = 200,
     from u6d_bench.results.units import KIND as UNITS_KIND
 
     if gt_hidden:
-        v = validate_upload(path, without_gt(bundle), max_problems=max_problems)
+        v = validate_upload(path, without_gt(bundle), max_problems=max_problems,
+                            deadline=deadline)
         if not v.ok or v.table is None or not len(v.table):
             return v
         from u6d_bench.results.units import check_t_units
@@ -275,9 +299,10 @@ def validate_upload(path: Path, bundle, *, max_problems: int = 200,
                "message": msg, "fix": fix, "severity": "error", "kind": UNITS_KIND}
         return Validation(ok=False, n_rows=v.n_rows, errors=[err], warnings=v.warnings,
                           text=f"results.csv:{err['line']}: t: {msg}\n  fix: {fix}\n",
-                          rows_sha256=v.rows_sha256, used_hidden_gt=True)
+                          rows_sha256=v.rows_sha256, used_hidden_gt=True,
+                          n_errors=1)
 
-    report = validate_file(path, bundle=bundle)
+    report = validate_file(path, bundle=bundle, max_problems=max_problems, deadline=deadline)
     table = getattr(report, "table", None)
     errors = list(getattr(report, "errors", []))
     warnings = list(getattr(report, "warnings", []))
@@ -299,6 +324,7 @@ def validate_upload(path: Path, bundle, *, max_problems: int = 200,
         text=text.replace(str(path), "results.csv"),
         rows_sha256="" if table is None else rows_digest(table),
         table=table,
+        n_errors=int(report.n_errors) + len(units),
     )
 
 
@@ -315,8 +341,10 @@ def default_scorer(results_path: Path, bundle, **options) -> tuple[dict, dict]:
         from u6d_bench.evaluation.evaluate import evaluate_file
     except ImportError as e:
         raise U6DError(f"the evaluator is not available: {e}") from None
-    from u6d_bench.leaderboard import ranking
+    from u6d_bench.leaderboard import coco_task, ranking
 
+    if options.get("coco"):  # a 2D split: u6d-eval --coco TASK --ci, nothing else
+        return coco_task.score(results_path, bundle, str(options["coco"])), None
     ev = evaluate_file(results_path, bundle, **options)  # bop19/bop24 where the split asks
     block, packed = ranking.bootstrap(ev, bundle)
     ev.scores["confidence_intervals"] = block

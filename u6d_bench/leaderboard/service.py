@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from u6d_bench.errors import U6DError
-from u6d_bench.leaderboard import overlays, scoring
+from u6d_bench.leaderboard import coco_task, overlays, scoring
 from u6d_bench.leaderboard.storage import repository as repo
 from u6d_bench.leaderboard.storage.models import Split, Submission
 from u6d_bench.leaderboard.web.text import (
@@ -148,7 +148,8 @@ def accept(session, sessionmaker, blobs, settings, team_id: int, split: Split, s
         up = scoring.spool_upload(stream, settings.tmp_dir,
                                   max_bytes=settings.max_upload_bytes,
                                   max_csv_bytes=settings.max_csv_bytes,
-                                  deadline=time.monotonic() + settings.upload_timeout_s)
+                                  deadline=time.monotonic() + settings.upload_timeout_s,
+                                  max_ratio=settings.max_gzip_ratio)
     except scoring.UploadTooLarge:
         raise
     except U6DError as e:
@@ -162,17 +163,24 @@ def accept(session, sessionmaker, blobs, settings, team_id: int, split: Split, s
         session.commit()
         bundle = scoring.load_bundle(settings.bundle_dir / f"{split.bundle_sha256}.u6d")
         try:
-            v = scoring.validate_upload(up.path, bundle, gt_hidden=bool(split.gt_hidden))
+            if coco_task.is_2d(split.rank_by):  # a 2D split takes BOP COCO result JSON
+                v = coco_task.validate_upload(up.path, bundle, split.rank_by)
+            else:
+                v = scoring.validate_upload(
+                    up.path, bundle, deadline=time.monotonic() + settings.validation_timeout_s,
+                    gt_hidden=bool(split.gt_hidden))
         except U6DError as e:
             raise Rejected(None, str(e).replace(str(up.path), "results.csv")) from None
-        if v.used_hidden_gt:  # the verdict tells a GT fact: it costs what a probe costs
+        if getattr(v, "used_hidden_gt", False):  # the verdict tells a GT fact: it costs what a probe costs
             spend_quota(sessionmaker, team_id, split.id)
             raise Rejected(v, "the file has 1 error; nothing was stored. The check that "
                            "refused it read the split's hidden GT, so the refusal used one "
                            "of your submissions of the quota")
         if not v.ok:
-            n = len(v.errors)
-            raise Rejected(v, f"the file has {n} error{'s' * (n != 1)}; nothing was stored")
+            n = max(v.n_errors, len(v.errors))
+            shown = f" (the first {len(v.errors)} listed)" if n > len(v.errors) else ""
+            raise Rejected(v, f"the file has {n} error{'s' * (n != 1)}{shown}; nothing was "
+                           "stored")
         if v.n_rows == 0:
             raise Rejected(v, "the file has no estimates (empty or a header only); "
                            "nothing was stored")

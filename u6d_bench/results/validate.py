@@ -22,7 +22,14 @@ from u6d_bench.geometry.transforms import (
 from u6d_bench.keys import key_codes
 from u6d_bench.records import ResultTable
 from u6d_bench.results.parse import HEADER, Parsed, parse_file
-from u6d_bench.results.problems import ERROR, WARNING, Problem, ValidationReport, shorten
+from u6d_bench.results.problems import (
+    ERROR,
+    WARNING,
+    Problem,
+    ProblemList,
+    ValidationReport,
+    shorten,
+)
 
 #: R is refused beyond this ``max |R^T R - I|`` (and with det <= 0); the rule and its
 #: warning threshold live in :mod:`u6d_bench.geometry.transforms`.
@@ -34,6 +41,8 @@ METRES_MIN_GT_MM = 50.0
 #: Times of one image may differ by this much (seconds; BOP's own tolerance).
 TIME_TOL = 1e-3
 _MAX_ID = 2**53
+#: Rows re-orthonormalised at a time (bounds the SVD's temporary arrays).
+_BLOCK = 1 << 16
 
 
 def rotation_checks(R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -56,15 +65,26 @@ def _key_codes(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return code_a, code_b
 
 
-def _duplicates(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rows of ``x`` (n, k) float equal to an earlier row: (dup mask, index of the first)."""
-    n = len(x)
-    bits = np.ascontiguousarray(x + 0.0).view(np.uint64)  # + 0.0: -0.0 == 0.0
+def _duplicates(blocks, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Rows equal to an earlier row: (dup mask, index of the first), both over ``rows``.
+
+    ``blocks``: an (n, k) array or a list of arrays (n, k_i) side by side (ids, R, t),
+    read at ``rows`` (default all). They are hashed one column at a time, so no (m, k)
+    copy of the rows is made (a 10^7-row file: 1.2 GB saved); equal hashes are
+    confirmed exactly.
+    """
+    if isinstance(blocks, np.ndarray):
+        blocks = [blocks]
+    blocks = [b.reshape(len(b), -1) for b in blocks]
+    take = np.arange(len(blocks[0])) if rows is None else np.asarray(rows)
+    n = len(take)
     h = np.zeros(n, dtype=np.uint64)
     with np.errstate(over="ignore"):
-        for j in range(x.shape[1]):
-            h = (h ^ bits[:, j]) * np.uint64(0x100000001B3)
-            h ^= h >> np.uint64(29)
+        for b in blocks:
+            for j in range(b.shape[1]):
+                col = b[take, j].astype(np.float64) + 0.0  # + 0.0: -0.0 == 0.0
+                h = (h ^ col.view(np.uint64)) * np.uint64(0x100000001B3)
+                h ^= h >> np.uint64(29)
     order = np.argsort(h, kind="stable")
     hs = h[order]
     same = np.flatnonzero(hs[1:] == hs[:-1]) + 1  # candidates, confirmed exactly below
@@ -75,15 +95,23 @@ def _duplicates(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     run_start = np.maximum.accumulate(np.where(np.r_[True, hs[1:] != hs[:-1]], np.arange(n), 0))
     for pos in same:
         i, j = order[run_start[pos]], order[pos]
-        if np.array_equal(x[i], x[j]):
+        if all(np.array_equal(b[take[i]].astype(np.float64), b[take[j]].astype(np.float64))
+               for b in blocks):
             dup[j] = True
             first[j] = i
     return dup, first
 
 
 def _rows(problems, mask, line, column, values, message, fix, kind, severity=ERROR):
-    """Add one Problem per flagged row; ``message`` may be a callable of the row index."""
-    for i in np.flatnonzero(mask):
+    """Add one Problem per flagged row; ``message`` may be a callable of the row index.
+    Where ``problems`` keeps only the first findings of a kind (:class:`ProblemList`),
+    the other rows are only counted (no Problem is made for them)."""
+    flagged = np.flatnonzero(mask)
+    room = problems.room(severity, kind) if isinstance(problems, ProblemList) else None
+    if room is not None and len(flagged) > room:
+        problems.omit(severity, kind, len(flagged) - room)
+        flagged = flagged[:room]
+    for i in flagged:
         msg = message(i) if callable(message) else message
         problems.append(
             Problem(int(line[i]), column, _fmt(values[i]), msg, fix, severity, kind)
@@ -115,7 +143,9 @@ def check_rows(parsed: Parsed, bundle=None, *, bop: bool = False
     """
     v, line = parsed.values, parsed.line
     n = len(line)
-    p: list[Problem] = []
+    # the BOP modes read every finding's line (which rows the toolkit scores) and then
+    # say one per kind: they keep them all
+    p: list[Problem] = ProblemList(None if bop else parsed.max_per_kind)
     valid = np.ones(n, dtype=bool)
     ids = {}
     id_bad = np.zeros(n, dtype=bool)
@@ -153,7 +183,7 @@ def check_rows(parsed: Parsed, bundle=None, *, bop: bool = False
     _rows(p, ~finR, line, "R", v["R"], "R contains NaN or inf",
           "write a finite rotation for every row; drop rows without an estimate.",
           "not_finite")
-    Rz = np.where(finR[:, None, None], R, 0.0)
+    Rz = R if finR.all() else np.where(finR[:, None, None], R, 0.0)  # no copy if finite
     with np.errstate(invalid="ignore", over="ignore"):
         err, det = rotation_checks(Rz)
     refused, warned = read_rotation_rule(err, det)
@@ -191,8 +221,7 @@ def check_rows(parsed: Parsed, bundle=None, *, bop: bool = False
     keys = np.stack([ids["scene_id"], ids["im_id"], ids["obj_id"]], axis=1)
     vi = np.flatnonzero(valid)
     if len(vi):
-        pose = np.concatenate([keys[vi].astype(np.float64), R[vi].reshape(-1, 9), t[vi]], 1)
-        dup, first = _duplicates(pose)
+        dup, first = _duplicates([keys, R.reshape(n, 9), t], vi)
         if dup.any():
             dmask = np.zeros(n, dtype=bool)
             dmask[vi[dup]] = True
@@ -289,7 +318,7 @@ TOOLKIT_SCORES = {
     "not_rotation": "R not a rotation (all-zero or badly scaled placeholders?)",
     "reflection": "R a reflection (det < 0)",
     "duplicate": "exact duplicate rows (the toolkit scores every copy)",
-    "time": "negative times other than -1 (read as unknown)",
+    "time": "times other than seconds >= 0 or -1 (a negative one is read as unknown)",
 }
 #: How many ids or lines a collapsed finding names.
 FIRST_SHOWN = 3
@@ -335,8 +364,9 @@ def _time_mixed(p, keys, tm, line, rows) -> None:
         p.append(Problem(
             int(line[i]), "time", f"{tm[i]:g}",
             f"image (scene {keys[i, 0]}, image {keys[i, 1]}) mixes an unknown (negative) "
-            "time with real times: the time per image is then unknown (-1), as in the "
-            "toolkit", "write the image's time on every row of it, or -1 on all.", WARNING,
+            "time with real times: the file's average time per image is then unknown "
+            "(-1), as in the toolkit (one negative time anywhere makes it so)",
+            "write the image's time on every row of it, or -1 on all.", WARNING,
             "time_mixed"))
 
 
@@ -544,8 +574,9 @@ def table_of(parsed: Parsed, rows: np.ndarray, *, project: bool = True) -> Resul
         err = parsed.rotation_error
         err = orthonormality_error(R) if err is None else err[rows]
         off = err > 1e-12
-        if off.any():  # BOP's 6-decimal rounding: use the nearest rotation
-            R[off] = orthonormalize(R[off])
+        off = np.flatnonzero(off)  # BOP's 6-decimal rounding: use the nearest rotation,
+        for k in range(0, len(off), _BLOCK):  # in blocks: the SVD's temporaries stay small
+            R[off[k:k + _BLOCK]] = orthonormalize(R[off[k:k + _BLOCK]])
     return ResultTable(
         scene_id=v["scene_id"][rows].astype(np.int64),
         im_id=v["im_id"][rows].astype(np.int64),
@@ -561,7 +592,8 @@ def table_of(parsed: Parsed, rows: np.ndarray, *, project: bool = True) -> Resul
 
 
 def validate_file(path: str | Path, *, bundle=None, bop: bool = False,
-                  suggest_splits=None) -> ValidationReport:
+                  suggest_splits=None, max_problems: int | None = None,
+                  deadline: float | None = None) -> ValidationReport:
     """Check a result file (``.csv`` or ``.csv.gz``) and parse its valid rows.
 
     Parameters
@@ -580,6 +612,14 @@ def validate_file(path: str | Path, *, bundle=None, bop: bool = False,
     suggest_splits : callable, optional
         ``(image_keys (n, 2) int) -> list of split names`` that hold those images: named
         in the fix of a file that is not for the given split.
+    max_problems : int, optional
+        List only the first ``max_problems`` errors and the first ``max_problems``
+        warnings (by line); the others are counted in ``report.omitted``, and no Problem
+        is ever made for them, so memory does not grow with the number of bad lines.
+        None (the default) lists every finding.
+    deadline : float, optional
+        ``time.monotonic()`` past which the line-by-line checks stop with a fatal
+        ``deadline`` error naming the line reached.
 
     Returns
     -------
@@ -592,13 +632,19 @@ def validate_file(path: str | Path, *, bundle=None, bop: bool = False,
     U6DError
         Only if the file cannot be read at all (missing, a folder, no permission).
     """
+    from collections import Counter
+
+    if max_problems is not None:
+        max_problems = max(1, int(max_problems))
     path = Path(path)
-    parsed = parse_file(path, bop=True) if bop else parse_file(path)
+    parsed = parse_file(path, bop=bop, max_problems=max_problems, deadline=deadline)
     report = ValidationReport(path=path, n_rows=parsed.n_rows)
     problems = list(parsed.problems)
+    omitted: Counter = Counter(getattr(parsed.problems, "omitted", {}))
     fatal = parsed.fatal
     if not fatal:
         valid, more, fatal = check_rows(parsed, bundle, bop=bop)
+        omitted.update(getattr(more, "omitted", {}))
         if suggest_splits is not None:
             more = [_with_suggestions(q, parsed, suggest_splits) for q in more]
         problems += more
@@ -607,6 +653,7 @@ def validate_file(path: str | Path, *, bundle=None, bop: bool = False,
             if bop and parsed.toolkit_rows is not None:
                 report.bop_table = table_of(parsed, np.flatnonzero(parsed.toolkit_rows),
                                             project=False)
+            parsed.values.clear()  # the tables hold the rows: the file's numbers go
             from u6d_bench.results.conventions import pose_convention_problems
 
             # transposed rotations, inverted poses: warnings, the rows stay as written
@@ -615,6 +662,17 @@ def validate_file(path: str | Path, *, bundle=None, bop: bool = False,
     problems.sort(key=lambda q: q.line)
     report.errors = [q for q in problems if q.severity == ERROR]
     report.warnings = [q for q in problems if q.severity == WARNING]
+    if max_problems is not None:  # each kind kept its first ones: these are the first
+        # a stop at the deadline is always said, wherever in the file it came
+        stop = [q for q in report.errors if q.kind == "deadline"]
+        first = [q for q in report.errors if q.kind != "deadline"]
+        keep = max(0, max_problems - len(stop))
+        for q in first[keep:] + report.warnings[max_problems:]:
+            omitted[(q.severity, q.kind)] += 1
+        report.errors = sorted(first[:keep] + stop, key=lambda q: q.line)
+        report.warnings = report.warnings[:max_problems]
+    for (severity, kind), k in sorted(omitted.items()):
+        report.omitted.setdefault(severity, {})[kind] = k
     return report
 
 
