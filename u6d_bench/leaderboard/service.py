@@ -171,7 +171,8 @@ def accept(session, sessionmaker, blobs, settings, team_id: int, split: Split, s
                     gt_hidden=bool(split.gt_hidden))
         except U6DError as e:
             raise Rejected(None, str(e).replace(str(up.path), "results.csv")) from None
-        if getattr(v, "used_hidden_gt", False):  # the verdict tells a GT fact: it costs what a probe costs
+        # a verdict that tells a GT fact costs what a probe costs (a 2D split's has no flag)
+        if getattr(v, "used_hidden_gt", False):
             spend_quota(sessionmaker, team_id, split.id)
             raise Rejected(v, "the file has 1 error; nothing was stored. The check that "
                            "refused it read the split's hidden GT, so the refusal used one "
