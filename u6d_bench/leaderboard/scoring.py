@@ -202,6 +202,10 @@ class Validation:
     text: str = ""
     #: SHA-256 of the parsed rows (:func:`rows_digest`); "" if the file did not parse
     rows_sha256: str = ""
+    #: refused by a check that read the split's hidden GT (the refusal spends quota)
+    used_hidden_gt: bool = False
+    #: the parsed rows without errors (None where the file did not parse); not stored
+    table: object = field(default=None, repr=False)
     #: errors found, the ones not listed in ``errors`` included
     n_errors: int = 0
 
@@ -223,8 +227,23 @@ def rows_digest(table) -> str:
 def _problem(p) -> dict:
     return {
         k: (None if getattr(p, k, None) is None else _jsonable(getattr(p, k)))
-        for k in ("line", "column", "value", "message", "fix", "severity")
+        for k in ("line", "column", "value", "message", "fix", "severity", "kind")
     }
+
+
+def without_gt(bundle):
+    """The bundle as a hidden-GT split's upload checks may see it: objects and images,
+    no GT (no "object not in that image" findings, no GT distance range)."""
+    import dataclasses
+
+    import numpy as np
+
+    from u6d_bench.records import GTTable
+
+    z = np.zeros(0, dtype=np.int64)
+    empty = GTTable(scene_id=z, im_id=z, obj_id=z, R=np.zeros((0, 3, 3)),
+                    t_m=np.zeros((0, 3)), visib_fract=np.zeros(0))
+    return dataclasses.replace(bundle, gt=empty, bop=None)
 
 
 def _jsonable(v):
@@ -242,15 +261,46 @@ MAX_PROBLEMS = 100
 
 
 def validate_upload(path: Path, bundle, *, max_problems: int = MAX_PROBLEMS,
-                    deadline: float | None = None) -> Validation:
+                    deadline: float | None = None, gt_hidden: bool = False) -> Validation:
     """``u6d-validate``'s checks on an uploaded CSV against the split's bundle, keeping
     the first ``max_problems`` errors and warnings (the rest counted) and stopping at
-    ``deadline`` (``time.monotonic()``) with an error that says so."""
+    ``deadline`` (``time.monotonic()``) with an error that says so.
+
+    ``gt_hidden``: the split's GT is hidden. Its findings must not tell GT facts to a
+    refused upload (which spends no quota): the file is checked against the bundle
+    without its GT (:func:`without_gt`: no "object not in that image" warnings, the
+    metres check on its default depth); only then, for a file that passes, the unit
+    check runs against the GT distances, and a refusal by it says no GT figure and is
+    marked ``used_hidden_gt`` (the caller spends a quota unit on it).
+    """
     try:
         from u6d_bench.results import validate_file
     except ImportError as e:
         raise U6DError(f"the results reader is not available: {e}") from None
     from u6d_bench.results.units import KIND as UNITS_KIND
+
+    if gt_hidden:
+        v = validate_upload(path, without_gt(bundle), max_problems=max_problems,
+                            deadline=deadline)
+        if not v.ok or v.table is None or not len(v.table):
+            return v
+        from u6d_bench.results.units import check_t_units
+
+        found = check_t_units(v.table.t_mm, bundle)
+        if found is None:
+            return v
+        full, fix, med = found
+        # the unit's name (in the fix too) but not the GT distance range of the message
+        msg = (f"{full.split(':')[0]} for this split: the file's median camera "
+               f"distance |t| is {med:.4g} ({med / 1000:.3g} m read in mm); scored as it "
+               "is, every estimate would fail. The split's GT is hidden: this check read "
+               "its GT distances, so this refusal counts against your quota")
+        err = {"line": int(v.table.line[0]), "column": "t", "value": f"median |t| {med:.4g}",
+               "message": msg, "fix": fix, "severity": "error", "kind": UNITS_KIND}
+        return Validation(ok=False, n_rows=v.n_rows, errors=[err], warnings=v.warnings,
+                          text=f"results.csv:{err['line']}: t: {msg}\n  fix: {fix}\n",
+                          rows_sha256=v.rows_sha256, used_hidden_gt=True,
+                          n_errors=1)
 
     report = validate_file(path, bundle=bundle, max_problems=max_problems, deadline=deadline)
     table = getattr(report, "table", None)
@@ -273,6 +323,7 @@ def validate_upload(path: Path, bundle, *, max_problems: int = MAX_PROBLEMS,
         warnings=[_problem(p) for p in warnings[:max_problems]],
         text=text.replace(str(path), "results.csv"),
         rows_sha256="" if table is None else rows_digest(table),
+        table=table,
         n_errors=int(report.n_errors) + len(units),
     )
 

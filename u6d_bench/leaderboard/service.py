@@ -94,6 +94,15 @@ def store_submission(sessionmaker, blobs, *, spooled: Path, sha256: str, team_id
         return sub.id, created
 
 
+def spend_quota(sessionmaker, team_id: int, split_id: int) -> None:
+    """Count one submission against a team's quota on a split without storing one (a
+    refusal whose verdict was computed from the split's hidden GT)."""
+    with sessionmaker() as s:
+        repo.lock_team(s, team_id)
+        repo.log_quota(s, team_id, split_id)
+        s.commit()
+
+
 def delete_submission(sessionmaker, blobs, sub_id: int, sha256: str,
                       overlay_dir: Path | None = None) -> None:
     """Delete a submission; its file too if nothing else refers to it (under the lock),
@@ -158,9 +167,16 @@ def accept(session, sessionmaker, blobs, settings, team_id: int, split: Split, s
                 v = coco_task.validate_upload(up.path, bundle, split.rank_by)
             else:
                 v = scoring.validate_upload(
-                    up.path, bundle, deadline=time.monotonic() + settings.validation_timeout_s)
+                    up.path, bundle, deadline=time.monotonic() + settings.validation_timeout_s,
+                    gt_hidden=bool(split.gt_hidden))
         except U6DError as e:
             raise Rejected(None, str(e).replace(str(up.path), "results.csv")) from None
+        # a verdict that tells a GT fact costs what a probe costs (a 2D split's has no flag)
+        if getattr(v, "used_hidden_gt", False):
+            spend_quota(sessionmaker, team_id, split.id)
+            raise Rejected(v, "the file has 1 error; nothing was stored. The check that "
+                           "refused it read the split's hidden GT, so the refusal used one "
+                           "of your submissions of the quota")
         if not v.ok:
             n = max(v.n_errors, len(v.errors))
             shown = f" (the first {len(v.errors)} listed)" if n > len(v.errors) else ""

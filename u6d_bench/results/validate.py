@@ -471,6 +471,8 @@ def _split_checks(p, bundle, keys, line, valid, toolkit_ok, bop: bool) -> np.nda
 
 def _absent_objects(p, bundle, keys, line, valid) -> None:
     """Estimates of an object without a scored GT instance in that image (warnings)."""
+    if not len(bundle.gt):  # a bundle without GT (a hidden split's upload check) knows
+        return  # nothing of which objects an image holds
     gk = np.stack([bundle.gt.scene_id, bundle.gt.im_id, bundle.gt.obj_id], 1)
     a, b = _key_codes(keys, gk.astype(np.int64))
     absent = valid & ~np.isin(a, b)
