@@ -1,21 +1,37 @@
-"""The BOP toolkit's own scripts against `u6d-eval --bop19` / `--bop24`, same tree, same
-predictions, one worker each, at two sizes; and VSD's error calculation alone.
+"""The BOP toolkit's own scripts against `u6d-eval`, whole process against whole process,
+same tree, same predictions, one worker each, at four sizes; and VSD's error calculation
+alone.
 
-For each size: a synthetic BOP tree with depth (`u6d-bench synth`), a result CSV of
-perturbed GT poses (small, medium and large errors mixed), a bundle built from the tree
-with depth (timed apart), then
+Sizes (``--sizes``):
+
+- ``tiny``: a synthetic tree with depth (`u6d-bench synth`), 2 images;
+- ``lmo``: a tree like LM-O made from the LM-O data (``--lmo``, default
+  ``../shared/data/lmo``): its 8 real models (LM-O's eggbox and glue symmetries), the 200
+  images' GT of scene 2, generated visibilities and targets, and estimates written the
+  way detectors write them (one or two detections per object, missed objects, false
+  positives, float32 poses, one time per image); no depth, so BOP19 without VSD on both
+  sides;
+- ``large``: synthetic, 100 images, 4 estimates per GT instance, VSD on;
+- ``xl``: synthetic clutter (8-12 objects per image, discrete and continuous symmetries),
+  500 images, 5 estimates per GT instance (>= 20,000 rows), VSD on.
+
+For each size:
 
 - toolkit: ``scripts/eval_bop19_pose.py`` (VSD with its vispy renderer on Mesa's
-  software GL, MSSD, MSPD; every error and threshold a subprocess, as it ships), and
-  ``scripts/eval_bop24_pose.py``; ``scripts/eval_calc_errors.py --error_type=vsd`` alone
-  for the VSD error calculation (a patched copy of the toolkit that knows the tree:
-  tests/conformance/bop_scripts.py);
-- ours: ``u6d-eval CSV --bundle B --bop19`` and ``--bop24`` as a user runs them (a new
-  process: start-up, reading, validation, all metrics, scores.json), and the VSD error
-  calculation alone in-process (``evaluation.vsd_inputs.bop19_vsd``, depth read from the
-  bundle included).
+  software GL, MSSD, MSPD; every error and threshold a subprocess, as it ships) and
+  ``scripts/eval_bop24_pose.py``, one after the other (a patched copy of the toolkit that
+  knows the tree: tests/conformance/bop_scripts.py); ``eval_calc_errors.py
+  --error_type=vsd`` alone;
+- ours: ``u6d-eval CSV --bundle B --bop19 --bop24 --out DIR`` as a user runs it (a new
+  process: start-up, reading, validation, the default metrics, both BOP protocols, every
+  plot, scores.json), its peak memory (max RSS), and ``u6d-eval --version``.
 
-    nice python benchmarks/bench_bop.py [--sizes tiny,large] [--work DIR] [--skip-toolkit]
+Wall and CPU seconds (user + sys of the child processes: the machine is shared, CPU is
+the fairer comparison). The toolkit runs of ``large`` and ``xl`` take up to hours: they
+run only with ``--toolkit-large``.
+
+    nice python benchmarks/bench_bop.py [--sizes tiny,lmo,large,xl] [--work DIR]
+        [--skip-toolkit] [--toolkit-large]
 
 Prints the table (and the ARs / APs of both, which must agree) with ``uptime``.
 """
@@ -42,8 +58,18 @@ from tests.conformance.bop_scripts import (  # noqa: E402
     run_bop_script,
 )
 
-#: size -> (preset, scenes, frames, estimates per GT instance)
-SIZES = {"tiny": ("tiny", 1, 2, 2), "large": ("small", 10, 10, 4)}
+#: synthetic size -> (preset, scenes, frames, estimates per GT instance)
+SIZES = {"tiny": ("tiny", 1, 2, 2), "large": ("small", 10, 10, 4),
+         "xl": ("clutter-tiny", 25, 20, 5)}
+#: sizes whose toolkit runs need --toolkit-large
+SLOW_TOOLKIT = ("large", "xl")
+#: LM-O's models_info.json symmetries (eggbox 10, glue 11), mm
+LMO_SYMMETRIES = {
+    10: [-0.999964, -0.00333777, -0.0077452, 0.232611, 0.00321462, -0.999869, 0.0158593,
+         0.694388, -0.00779712, 0.0158338, 0.999844, -0.0792063, 0, 0, 0, 1],
+    11: [-0.999633, 0.026679, 0.00479336, -0.262139, -0.0266744, -0.999644, 0.00100504,
+         -0.197966, 0.00481847, 0.000876815, 0.999988, 0.0321652, 0, 0, 0, 1],
+}
 
 
 def _uptime() -> str:
@@ -57,17 +83,35 @@ def _children_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def _u6d_eval(csv: Path, bundle: Path, flag: str, out: Path) -> tuple[float, dict]:
-    cmd = [sys.executable, "-c", "from u6d_bench.cli.eval import main; main()", str(csv),
-           "--bundle", str(bundle), flag, "--metrics", "TE", "--no-plots", "--json",
-           "--out", str(out)]
-    env = dict(os.environ, PYTHONPATH=str(REPO))
+def _timed(cmd: list[str], env: dict | None = None, cwd: str | None = None,
+           timeout: float | None = None) -> tuple[float, float, int, str]:
+    """Wall s, CPU s (user + sys of the child), max RSS (KiB) and stdout of one command."""
     t0, c0 = time.perf_counter(), _children_cpu()
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    proc = subprocess.run(["/usr/bin/time", "-f", "%M", *cmd], capture_output=True,
+                          text=True, env=env, cwd=cwd, timeout=timeout)
     dt, cpu = time.perf_counter() - t0, _children_cpu() - c0
     if proc.returncode != 0:
-        raise RuntimeError(f"u6d-eval failed:\n{proc.stderr[-3000:]}")
-    return dt, cpu, json.loads(proc.stdout)
+        raise RuntimeError(f"{cmd[:3]} failed:\n{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}")
+    rss = int(proc.stderr.strip().splitlines()[-1])
+    return dt, cpu, rss, proc.stdout
+
+
+def _u6d_eval(csv: Path, bundle: Path, out: Path, vsd: bool = True
+              ) -> tuple[float, float, int, dict]:
+    """``u6d-eval CSV --bundle B --bop19 --bop24 --out DIR``, plots included
+    (``--no-vsd`` for a tree without depth)."""
+    cmd = [sys.executable, "-c", "from u6d_bench.cli.eval import main; main()", str(csv),
+           "--bundle", str(bundle), "--bop19", "--bop24", "--out", str(out), "-q"]
+    cmd += [] if vsd else ["--no-vsd"]
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    dt, cpu, rss, _ = _timed(cmd, env=env)
+    return dt, cpu, rss, json.loads((out / "scores.json").read_text())
+
+
+def _u6d_version() -> tuple[float, float]:
+    cmd = [sys.executable, "-c", "from u6d_bench.cli.eval import main; main()", "--version"]
+    dt, cpu, _, _ = _timed(cmd, env=dict(os.environ, PYTHONPATH=str(REPO)))
+    return dt, cpu
 
 
 def _our_vsd_seconds(csv: Path, bundle_path: Path) -> tuple[float, int]:
@@ -110,14 +154,124 @@ def _toolkit_vsd_seconds(python, toolkit, work, csv) -> float:
     return time.perf_counter() - t0
 
 
-def run_size(size: str, work: Path, toolkit_dir: Path | None, python: str | None) -> dict:
-    from u6d_bench.datasets.base import open_dataset
-    from u6d_bench.datasets.build import build_bundle
+def _lmo_source() -> Path:
+    for cand in (REPO.parent / "shared" / "data" / "lmo",
+                 REPO.parents[1] / "shared" / "data" / "lmo"):
+        if (cand / "test" / "000002" / "scene_gt.json").is_file():
+            return cand
+    raise SystemExit("the lmo size needs the LM-O data (models/, test/000002/): pass --lmo DIR")
+
+
+def lmo_tree(src: Path, root: Path, seed: int = 0) -> None:
+    """A BOP tree like LM-O from ``src`` (its 8 models, scene 2's GT of 200 images).
+
+    Generated where the data has none: models_info.json (diameters from the vertices,
+    rounded as BOP's; LM-O's symmetries of eggbox and glue), visibilities (scene_gt_info),
+    scene_camera.json and the BOP19 / BOP24 target lists (every instance).
+    """
+    from u6d_bench.datasets.bop_tables import read_ply_vertices
+    from u6d_bench.geometry.mesh import diameter
+
+    if (root / "test_targets_bop24.json").is_file():
+        return
+    rng = np.random.default_rng(seed)
+    (root / "models").mkdir(parents=True, exist_ok=True)
+    info = {}
+    for ply in sorted((src / "models").glob("obj_*.ply")):
+        oid = int(ply.stem.split("_")[1])
+        (root / "models" / ply.name).write_bytes(ply.read_bytes())
+        v = read_ply_vertices(ply)
+        lo, hi = v.min(0), v.max(0)
+        info[str(oid)] = {"diameter": round(float(diameter(v)), 6),
+                          "min_x": float(lo[0]), "min_y": float(lo[1]), "min_z": float(lo[2]),
+                          "size_x": float(hi[0] - lo[0]), "size_y": float(hi[1] - lo[1]),
+                          "size_z": float(hi[2] - lo[2])}
+        if oid in LMO_SYMMETRIES:
+            info[str(oid)]["symmetries_discrete"] = [LMO_SYMMETRIES[oid]]
+    (root / "models" / "models_info.json").write_text(json.dumps(info))
+    if not (root / "models_eval").exists():
+        (root / "models_eval").symlink_to("models")
+    cam = json.loads((src / "test" / "000002" / "camera.json").read_text())
+    (root / "camera.json").write_text(json.dumps(cam))
+    K = [cam["fx"], 0.0, cam["cx"], 0.0, cam["fy"], cam["cy"], 0.0, 0.0, 1.0]
+    scene = root / "test" / "000002"
+    scene.mkdir(parents=True, exist_ok=True)
+    gt = json.loads((src / "test" / "000002" / "scene_gt.json").read_text())
+    (scene / "scene_gt.json").write_text(json.dumps(gt))
+    gti, scam, t19, t24 = {}, {}, [], []
+    for im in sorted(gt, key=int):
+        vis = np.clip(rng.beta(2.0, 1.2, len(gt[im])), 0.0, 1.0)
+        vis[rng.uniform(size=len(vis)) < 0.05] = rng.uniform(0, 0.1)  # LM-O's occlusions
+        gti[im] = [{"visib_fract": float(v), "px_count_visib": int(4000 * v),
+                    "px_count_all": 4000, "px_count_valid": 4000} for v in vis]
+        scam[im] = {"cam_K": K, "depth_scale": 1.0}
+        t24.append({"scene_id": 2, "im_id": int(im)})
+        for o in sorted({g["obj_id"] for g in gt[im]}):
+            t19.append({"im_id": int(im), "inst_count": 1, "obj_id": o, "scene_id": 2})
+    (scene / "scene_gt_info.json").write_text(json.dumps(gti))
+    (scene / "scene_camera.json").write_text(json.dumps(scam))
+    (root / "test_targets_bop19.json").write_text(json.dumps(t19))
+    (root / "test_targets_bop24.json").write_text(json.dumps(t24))
+
+
+def detector_results(tree: Path, out: Path, seed: int = 0) -> int:
+    """Estimates as a detector + pose estimator writes them (CNOS + MegaPose style).
+
+    Per GT instance: found with probability 0.85 (a pose error of a few degrees and mm,
+    one in ten a gross error), a second, lower-scored detection of it with probability
+    0.15; per image about one false positive of another object; float32 poses written
+    as float32 prints; the image's run time on every row; scores of the detector.
+    """
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    info = json.loads((tree / "models" / "models_info.json").read_text())
+    objs = sorted(int(k) for k in info)
+    lines = ["scene_id,im_id,obj_id,score,R,t,time"]
+
+    def row(s, im, o, score, R, t, tm):
+        f32 = lambda a: " ".join(repr(float(np.float32(x))) for x in np.ravel(a))  # noqa: E731
+        lines.append(f"{s},{im},{o},{score:.6f},{f32(R)},{f32(t)},{tm:.4f}")
+
+    for sdir in sorted(p for p in (tree / "test").iterdir() if p.is_dir()):
+        s = int(sdir.name)
+        gt = json.loads((sdir / "scene_gt.json").read_text())
+        for im, insts in sorted(gt.items(), key=lambda kv: int(kv[0])):
+            tm = float(rng.uniform(0.8, 2.5))
+            for g in insts:
+                R = np.array(g["cam_R_m2c"], float).reshape(3, 3)
+                t = np.array(g["cam_t_m2c"], float)
+                for k, p_det in enumerate((0.85, 0.15)):
+                    if rng.uniform() >= p_det:
+                        continue
+                    gross = rng.uniform() < 0.1
+                    deg = rng.uniform(20, 180) if gross else abs(rng.normal(0, 4))
+                    axis = rng.normal(size=3)
+                    Re = Rotation.from_rotvec(np.radians(deg) * axis / np.linalg.norm(axis)
+                                              ).as_matrix() @ R
+                    te = t + rng.normal(0, 60 if gross else 6, 3) * [1, 1, 2]
+                    score = rng.uniform(0.5, 1.0) * (0.6 if k else 1.0)
+                    row(s, int(im), g["obj_id"], score, Re, te, tm)
+            for _ in range(int(rng.poisson(1.0))):  # a false positive
+                o = int(rng.choice(objs))
+                Re = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
+                te = [rng.uniform(-250, 250), rng.uniform(-200, 200), rng.uniform(700, 1300)]
+                row(s, int(im), o, rng.uniform(0.05, 0.6), Re, np.array(te), tm)
+    Path(out).write_text("\n".join(lines) + "\n")
+    return len(lines) - 1
+
+
+def _tree(size: str, work: Path, lmo_src: Path | None) -> tuple[Path, Path, int, str]:
+    """(tree, result CSV, rows, dataset name) of a size, made once in ``work``."""
     from u6d_bench.datasets.synth import make_synthetic
 
-    preset, scenes, frames, per_gt = SIZES[size]
     name = f"u6d{size}"
     root = work / name
+    csv = work / f"mine_{name}-test.csv"
+    if size == "lmo":
+        lmo_tree(lmo_src or _lmo_source(), root)
+        return root, csv, detector_results(root, csv, seed=3), name
+    preset, scenes, frames, per_gt = SIZES[size]
     if not (root / "test_targets_bop19.json").is_file():
         make_synthetic(root, preset=preset, scenes=scenes, frames=frames, seed=11,
                        workers=1)
@@ -126,88 +280,117 @@ def run_size(size: str, work: Path, toolkit_dir: Path | None, python: str | None
         t19 = json.loads((root / "test_targets_bop19.json").read_text())
         ims = sorted({(t["scene_id"], t["im_id"]) for t in t19})
         t24.write_text(json.dumps([{"scene_id": s, "im_id": i} for s, i in ims]))
-    csv = work / f"mine_{name}-test.csv"
-    n_est = perturbed_results(root, csv, per_gt=per_gt, seed=2)
+    return root, csv, perturbed_results(root, csv, per_gt=per_gt, seed=2), name
+
+
+def run_size(size: str, work: Path, toolkit_dir: Path | None, python: str | None,
+             lmo_src: Path | None = None) -> dict:
+    import warnings
+
+    from u6d_bench.datasets.base import open_dataset
+    from u6d_bench.datasets.build import build_bundle
+
+    root, csv, n_est, name = _tree(size, work, lmo_src)
+    bundle_path = work / f"{name}.u6d"
     t0 = time.perf_counter()
-    bundle = build_bundle(open_dataset("synthetic", root), work / f"{name}.u6d")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        bundle = build_bundle(open_dataset("bop" if size == "lmo" else "synthetic", root),
+                              bundle_path)
     t_build = time.perf_counter() - t0
+    vsd = size != "lmo"
     row = {"size": size, "images": len(bundle.images), "gt": len(bundle.gt),
-           "estimates": n_est, "build_s": t_build,
-           "bundle_mb": (work / f"{name}.u6d").stat().st_size / 1e6}
+           "estimates": n_est, "vsd": vsd, "build_s": t_build,
+           "bundle_mb": bundle_path.stat().st_size / 1e6}
     # Warm-up (untimed): an installation's first run compiles the numba kernels once.
-    _u6d_eval(csv, work / f"{name}.u6d", "--bop19", work / "o19")
-    row["ours_bop19_s"], row["ours_bop19_cpu_s"], ours19 = _u6d_eval(
-        csv, work / f"{name}.u6d", "--bop19", work / "o19")
-    row["ours_bop24_s"], row["ours_bop24_cpu_s"], ours24 = _u6d_eval(
-        csv, work / f"{name}.u6d", "--bop24", work / "o24")
-    row["ours_vsd_s"], row["ours_vsd_cpu_s"], row["vsd_pairs"] = _our_vsd_seconds(
-        csv, work / f"{name}.u6d")
-    row["ours_scores"] = {k: v for k, v in {**ours19["bop19"], **ours24["bop24"]}.items()
+    _u6d_eval(csv, bundle_path, work / f"out_{name}", vsd)
+    (row["ours_s"], row["ours_cpu_s"], rss, ours) = _u6d_eval(csv, bundle_path,
+                                                              work / f"out_{name}", vsd)
+    row["ours_max_rss_gib"] = rss / 2**20
+    row["version_s"], row["version_cpu_s"] = _u6d_version()
+    if vsd:
+        row["ours_vsd_s"], row["ours_vsd_cpu_s"], row["vsd_pairs"] = _our_vsd_seconds(
+            csv, bundle_path)
+    row["ours_scores"] = {k: v for k, v in {**ours["bop19"], **ours["bop24"]}.items()
                           if k.startswith(("bop19_", "bop24_", "bop25_"))}
     if toolkit_dir is not None:
         tk_work = work / f"tk_{name}"
         tk_work.mkdir(exist_ok=True)
-        tk = patched_toolkit(toolkit_dir, tk_work, name, root)
+        tk = patched_toolkit(toolkit_dir, tk_work, name, root, no_vsd=not vsd)
+        row["toolkit_start"] = _uptime()
         c0 = _children_cpu()
-        r19 = run_bop_script(python, tk, tk_work, "eval_bop19_pose.py", csv, timeout=7200)
+        r19 = run_bop_script(python, tk, tk_work, "eval_bop19_pose.py", csv, timeout=4 * 3600)
         c1 = _children_cpu()
-        r24 = run_bop_script(python, tk, tk_work, "eval_bop24_pose.py", csv, timeout=7200)
+        r24 = run_bop_script(python, tk, tk_work, "eval_bop24_pose.py", csv, timeout=4 * 3600)
         c2 = _children_cpu()
+        row["toolkit_s"] = r19.seconds + r24.seconds
+        row["toolkit_cpu_s"] = c2 - c0
         row["toolkit_bop19_s"], row["toolkit_bop24_s"] = r19.seconds, r24.seconds
         row["toolkit_bop19_cpu_s"], row["toolkit_bop24_cpu_s"] = c1 - c0, c2 - c1
-        row["toolkit_vsd_s"] = _toolkit_vsd_seconds(python, tk, tk_work, csv)
-        row["toolkit_vsd_cpu_s"] = _children_cpu() - c2
+        if vsd and size not in SLOW_TOOLKIT:  # eval_bop19_pose.py above already ran VSD
+            row["toolkit_vsd_s"] = _toolkit_vsd_seconds(python, tk, tk_work, csv)
+            row["toolkit_vsd_cpu_s"] = _children_cpu() - c2
         row["toolkit_scores"] = {**r19.scores, **r24.scores}
+        row["toolkit_end"] = _uptime()
     return row
 
 
 def table(rows: list[dict]) -> str:
     """Markdown table: wall seconds (CPU seconds) and the toolkit / ours ratios."""
-    head = ("| size | images | GT | estimates | VSD pairs | what | toolkit s (CPU) | "
+    head = ("| size | images | GT | estimates | VSD | what | toolkit s (CPU) | "
             "u6d-eval s (CPU) | wall x | CPU x |")
     out = [head, "|" + "---|" * 10]
     for r in rows:
-        for what, tk, us in (("BOP19 end to end", "toolkit_bop19", "ours_bop19"),
-                             ("VSD errors only", "toolkit_vsd", "ours_vsd"),
-                             ("BOP24 end to end", "toolkit_bop24", "ours_bop24")):
-            if f"{tk}_s" not in r:
+        for what, tk, us in (("BOP19 + BOP24, whole process", "toolkit", "ours"),
+                             ("VSD errors only", "toolkit_vsd", "ours_vsd")):
+            if f"{us}_s" not in r:
                 continue
-            out.append(
-                f"| {r['size']} | {r['images']} | {r['gt']} | {r['estimates']} | "
-                f"{r['vsd_pairs']} | {what} | {r[f'{tk}_s']:.1f} ({r.get(f'{tk}_cpu_s', 0):.1f})"
-                f" | {r[f'{us}_s']:.2f} ({r.get(f'{us}_cpu_s', 0):.2f}) | "
-                f"{r[f'{tk}_s'] / r[f'{us}_s']:.0f}x | "
-                f"{r.get(f'{tk}_cpu_s', 0) / max(r.get(f'{us}_cpu_s', 0), 1e-9):.0f}x |")
+            t_s, t_c = r.get(f"{tk}_s"), r.get(f"{tk}_cpu_s")
+            u_s, u_c = r[f"{us}_s"], r[f"{us}_cpu_s"]
+            tk_cell = "not run" if t_s is None else f"{t_s:.1f} ({t_c:.1f})"
+            wx = "" if t_s is None else f"{t_s / u_s:.0f}x"
+            cx = "" if t_s is None else f"{t_c / max(u_c, 1e-9):.0f}x"
+            out.append(f"| {r['size']} | {r['images']} | {r['gt']} | {r['estimates']} | "
+                       f"{'on' if r['vsd'] else 'off'} | {what} | {tk_cell} | "
+                       f"{u_s:.2f} ({u_c:.2f}) | {wx} | {cx} |")
     return "\n".join(out)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", default="tiny,large")
+    ap.add_argument("--sizes", default="tiny,lmo,large,xl")
     ap.add_argument("--work", type=Path, default=None)
+    ap.add_argument("--lmo", type=Path, default=None, help="the LM-O data folder")
     ap.add_argument("--skip-toolkit", action="store_true")
+    ap.add_argument("--toolkit-large", action="store_true",
+                    help="also run the toolkit on the large and xl sizes (hours)")
     args = ap.parse_args()
     work = args.work or Path(tempfile.mkdtemp(prefix="bench-bop-"))
     work.mkdir(parents=True, exist_ok=True)
-    toolkit_dir = python = None
+    tk_dir = python = None
     if not args.skip_toolkit:
-        toolkit_dir = Path(os.environ.get("BOP_TOOLKIT_DIR",
-                                          REPO.parent / "shared" / "reference" / "bop_toolkit"))
+        tk_dir = Path(os.environ.get("BOP_TOOLKIT_DIR",
+                                     REPO.parent / "shared" / "reference" / "bop_toolkit"))
         python = os.environ.get("BOP_TOOLKIT_PYTHON", str(REPO / ".venv-bop" / "bin" / "python"))
     print("start:", _uptime(), flush=True)
     rows = []
-    for size in args.sizes.split(","):
-        row = run_size(size.strip(), work, toolkit_dir, python)
+    for size in (x.strip() for x in args.sizes.split(",")):
+        with_tk = tk_dir if (size not in SLOW_TOOLKIT or args.toolkit_large) else None
+        row = run_size(size, work, with_tk, python, args.lmo)
         rows.append(row)
         print(json.dumps(row, indent=1), flush=True)
+        with open(work / "rows.jsonl", "a") as f:  # a cut-off run keeps its finished sizes
+            f.write(json.dumps(row) + "\n")
         print("after", size, ":", _uptime(), flush=True)
     print(table(rows))
     for r in rows:
+        print(f"{r['size']}: u6d-eval peak memory {r['ours_max_rss_gib']:.2f} GiB; "
+              f"u6d-eval --version {r['version_s']:.2f} s ({r['version_cpu_s']:.2f} s CPU)")
         if "toolkit_scores" in r:
             for k, v in r["ours_scores"].items():
                 t = r["toolkit_scores"].get(k)
                 if isinstance(v, float) and isinstance(t, float):
-                    print(f"{r['size']} {k}: ours {v:.12f} toolkit {t:.12f} diff {v - t:.2e}")
+                    print(f"{r['size']} {k}: ours {v!r} toolkit {t!r} equal {v == t}")
     print("end:", _uptime())
 
 

@@ -103,7 +103,12 @@ def toolkit_copy(toolkit_dir: Path, dest: Path, datasets: dict[str, dict]) -> Pa
     shutil.copytree(toolkit_dir, copy, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
     dp = copy / "bop_toolkit_lib" / "dataset_params.py"
     dp.write_text(dp.read_text() + _DATASET_PATCH.format(datasets=json.dumps(datasets)))
-    s19 = copy / "scripts" / "eval_bop19_pose.py"
+    drop_vsd(copy / "scripts" / "eval_bop19_pose.py")
+    return copy
+
+
+def drop_vsd(s19: Path) -> None:
+    """Patch eval_bop19_pose.py: no VSD entry, and VSD out of the final mean."""
     text = s19.read_text()
     vsd_entry = (r'        \{\n            "n_top": -1,\n            "type": "vsd",'
                  r'.*?\n        \},\n')
@@ -114,7 +119,6 @@ def toolkit_copy(toolkit_dir: Path, dest: Path, datasets: dict[str, dict]) -> Pa
     if patched.count('"type": "vsd"') != 0 or patched == text:
         raise RuntimeError("eval_bop19_pose.py changed: the VSD patch no longer applies")
     s19.write_text(patched)
-    return copy
 
 
 def run_script(bop_toolkit, copy: Path, script: str, *, bop_path: Path, results_path: Path,

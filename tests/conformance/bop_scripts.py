@@ -43,8 +43,13 @@ def _tree_facts(tree: Path) -> dict:
             "size": (int(cam["width"]), int(cam["height"]))}
 
 
-def patched_toolkit(toolkit_dir: Path, work: Path, name: str, tree: Path) -> Path:
-    """A copy of the toolkit under ``work`` that knows dataset ``name`` (the tree)."""
+def patched_toolkit(toolkit_dir: Path, work: Path, name: str, tree: Path, *,
+                    no_vsd: bool = False) -> Path:
+    """A copy of the toolkit under ``work`` that knows dataset ``name`` (the tree).
+
+    ``no_vsd``: eval_bop19_pose.py without its VSD entry (a tree without depth), as
+    :func:`tests.conformance.bop_pipeline.toolkit_copy` patches it.
+    """
     facts = _tree_facts(tree)
     dst = work / "bop_toolkit"
     if dst.exists():
@@ -73,6 +78,10 @@ def patched_toolkit(toolkit_dir: Path, work: Path, name: str, tree: Path) -> Pat
             t = re.sub(r'( *)"hope": 15,\n', lambda m: f'{m.group(0)}{m.group(1)}"{name}": 15,\n',
                        t, count=1)
             sp.write_text(t)
+    if no_vsd:
+        from .bop_pipeline import drop_vsd
+
+        drop_vsd(dst / "scripts" / "eval_bop19_pose.py")
     data = work / "bop_data"
     data.mkdir(exist_ok=True)
     link = data / name
