@@ -74,6 +74,14 @@ def _canonical_command(kind, root, opts: dict) -> str:
 @click.option("--objects", "objects_", help="Only these object ids, e.g. 1,5-9.")
 @click.option("--models", default=None, help="bop: model folder (models or models_eval).")
 @click.option(
+    "--dataset",
+    "dataset_name",
+    default=None,
+    help="bop, synthetic: the dataset's name (object names, symmetry_specs/NAME, the "
+    "split name NAME-SPLIT, the BOP toolkit's dataset rules). Default: the tree's folder "
+    "name, said on the first output line.",
+)
+@click.option(
     "--no-xml-check",
     is_flag=True,
     help="graspnet: skip cross-checking annotations/*.xml against meta/*.mat.",
@@ -84,6 +92,14 @@ def _canonical_command(kind, root, opts: dict) -> str:
     default=None,
     help="Store what BOP19's VSD needs (depth of the images with GT, meshes). "
     "Default: on for BOP trees that have depth images.",
+)
+@click.option(
+    "--with-masks/--no-masks",
+    "with_masks",
+    default=None,
+    help="Store the 2D ground truth of u6d-eval --coco (visible masks as RLE, modal and "
+    "amodal boxes). Default: on for BOP trees that have mask_visib/ (or "
+    "scene_gt_coco.json); without it 2D scoring is unavailable.",
 )
 @click.option(
     "--register",
@@ -107,8 +123,10 @@ def build(
     scenes,
     objects_,
     models,
+    dataset_name,
     no_xml_check,
     with_depth,
+    with_masks,
     do_register,
 ):
     """Build a benchmark bundle from a dataset tree.
@@ -125,6 +143,7 @@ def build(
     from u6d_bench.datasets.build import build_bundle
     from u6d_bench.datasets.registry import get_kind, open_dataset
     from u6d_bench.datasets.store import register_bundle
+    from u6d_bench.errors import U6DError
 
     takes = get_kind(kind).options  # a loader-specific flag is ignored by the others
     options = {}
@@ -136,7 +155,19 @@ def build(
         options["models"] = models
     if no_xml_check and "check_annotations" in takes:
         options["check_annotations"] = False
+    if dataset_name and "name" in takes:
+        options["name"] = dataset_name
+    elif dataset_name:
+        raise U6DError(f"--dataset is for BOP-layout trees, not {kind}",
+                       hint="leave it out: the dataset of this kind is fixed.")
     ds = open_dataset(kind, root, split=split, camera=camera, **options)
+    if "name" in takes:
+        from u6d_bench.datasets.build import dataset_name_notes
+
+        first, notes = dataset_name_notes(ds, given=bool(dataset_name))
+        click.echo(first)
+        for note in notes:
+            click.echo(f"warning: {note}", err=True)
     command = _canonical_command(
         kind,
         root,
@@ -153,9 +184,12 @@ def build(
             "--scenes": scenes,
             "--objects": objects_,
             "--models": models,
+            "--dataset": dataset_name,
             "--no-xml-check": no_xml_check,
             "--with-depth": with_depth is True,
             "--no-depth": with_depth is False,
+            "--with-masks": with_masks is True,
+            "--no-masks": with_masks is False,
         },
     )
     bundle = build_bundle(
@@ -169,6 +203,7 @@ def build(
         command=command,
         name=name,
         with_depth=with_depth,
+        with_masks=with_masks,
     )
     c = bundle.manifest["counts"]
     click.echo(
@@ -176,6 +211,10 @@ def build(
         f"{c['images']} images, {c['gt_instances']} GT instances, {c['objects']} objects; "
         f"sha256 {bundle.sha256[:16]}"
     )
+    coco_gt = str(bundle.manifest.get("coco_gt") or "")
+    if coco_gt.startswith("not stored"):
+        click.echo(f"note: 2D ground truth {coco_gt}; 2D scoring (u6d-eval --coco) is "
+                   "unavailable with this bundle", err=True)
     n_dis = bundle.manifest.get("annotation_disagreements")
     if n_dis:
         click.echo(

@@ -16,9 +16,7 @@ dependencies in :mod:`~u6d_bench.leaderboard.web.deps`; what they share is on
 """
 
 import threading
-import time
 from collections import OrderedDict
-from pathlib import Path
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -30,10 +28,11 @@ from u6d_bench import __version__
 from u6d_bench.errors import U6DError
 from u6d_bench.leaderboard import migrate, security
 from u6d_bench.leaderboard.config import Settings
-from u6d_bench.leaderboard.storage import BlobStore, make_engine, make_sessionmaker
+from u6d_bench.leaderboard.overlays import OverlayRenderer
+from u6d_bench.leaderboard.storage import BlobStore, make_engine, make_sessionmaker, spool
 from u6d_bench.leaderboard.web import deps
 from u6d_bench.leaderboard.web.middleware import (
-    BodyLimitMiddleware,
+    FaultMiddleware,
     GateMiddleware,
     SecurityHeadersMiddleware,
 )
@@ -48,8 +47,9 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
     engine = engine or make_engine(settings.database_url)
     if migrate_db:
         migrate.upgrade(engine, lock_dir=settings.data_dir)
-    # an upload takes at most upload_timeout_s: anything older is a crashed request's
-    _clean_spool(settings.tmp_dir, max_age_s=2 * settings.upload_timeout_s + 60)
+    # the spools of dead processes go at once (storage.spool: their owner's lock is
+    # free), a live one's stay; unnamed strays after twice the upload deadline
+    spool.clean_dead(settings.tmp_dir, max_age_s=2 * settings.upload_timeout_s + 60)
 
     app = FastAPI(
         title="u6d-bench leaderboard",
@@ -73,12 +73,18 @@ def create_app(settings: Settings, *, engine=None, migrate_db: bool = True) -> F
     st.templates = make_templates()
     st.chart_cache = OrderedDict()  # (key) -> bytes, at most 256, least recently used out
     st.chart_lock = threading.Lock()
+    st.overlays = OverlayRenderer(settings, exists=lambda sub_id: _exists(st.sessionmaker,
+                                                                          sub_id))
 
-    app.add_middleware(GateMiddleware, gate=lambda *a: deps.gate(st, *a),
-                       anon_gate=lambda *a: deps.anon_gate(st, *a))
+    # the one gate in front of every route: body size, then credentials, then rate and
+    # quota, before a byte of the body is read (deps.POLICIES says what each route needs)
+    app.add_middleware(GateMiddleware, router=app.router, policy_of=deps.policy_of,
+                       max_body=lambda policy: deps.max_body(st, policy),
+                       check=lambda *a: deps.gate(st, *a),
+                       needs_io=lambda *a: deps.needs_io(st, *a))
     app.add_middleware(SecurityHeadersMiddleware)
-    # the multipart overhead is small; allow 1 MB on top of the file limit for form fields
-    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_upload_bytes + (1 << 20))
+    # the outermost: a fault anywhere inside (gate included) answers 503/507, never 500
+    app.add_middleware(FaultMiddleware)
     app.mount("/static", StaticFiles(directory=str(HERE / "static")), name="static")
 
     app.add_exception_handler(StarletteHTTPException, http_error)
@@ -133,15 +139,11 @@ def _problem_str(p: dict) -> dict:
     return out
 
 
-def _clean_spool(tmp_dir: Path, max_age_s: float = 24 * 3600) -> None:
-    """Remove uploads a crashed server left half-received (nothing refers to them)."""
-    now = time.time()
-    for f in [*tmp_dir.glob("*.csv"), *tmp_dir.glob("*.part")]:
-        try:
-            if now - f.stat().st_mtime > max_age_s:
-                f.unlink()
-        except OSError:
-            pass
+def _exists(sessionmaker, sub_id: int) -> bool:
+    from u6d_bench.leaderboard.storage.models import Submission
+
+    with sessionmaker() as s:
+        return s.get(Submission, sub_id) is not None
 
 
 def app_from_env() -> FastAPI:
