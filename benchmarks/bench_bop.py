@@ -283,8 +283,39 @@ def _tree(size: str, work: Path, lmo_src: Path | None) -> tuple[Path, Path, int,
     return root, csv, perturbed_results(root, csv, per_gt=per_gt, seed=2), name
 
 
+def _toolkit_row(size: str, name: str, root: Path, csv: Path, work: Path, toolkit_dir: Path,
+                 python: str, vsd: bool) -> dict:
+    """The toolkit's scripts on one size: seconds, CPU seconds, scores, load before/after."""
+    tk_work = work / f"tk_{name}"
+    tk_work.mkdir(exist_ok=True)
+    tk = patched_toolkit(toolkit_dir, tk_work, name, root, no_vsd=not vsd)
+    row: dict = {"toolkit_start": _uptime()}
+    c0 = _children_cpu()
+    r19 = run_bop_script(python, tk, tk_work, "eval_bop19_pose.py", csv, timeout=6 * 3600)
+    c1 = _children_cpu()
+    r24 = run_bop_script(python, tk, tk_work, "eval_bop24_pose.py", csv, timeout=6 * 3600)
+    c2 = _children_cpu()
+    row["toolkit_s"] = r19.seconds + r24.seconds
+    row["toolkit_cpu_s"] = c2 - c0
+    row["toolkit_bop19_s"], row["toolkit_bop24_s"] = r19.seconds, r24.seconds
+    row["toolkit_bop19_cpu_s"], row["toolkit_bop24_cpu_s"] = c1 - c0, c2 - c1
+    if vsd and size not in SLOW_TOOLKIT:  # eval_bop19_pose.py above already ran VSD
+        row["toolkit_vsd_s"] = _toolkit_vsd_seconds(python, tk, tk_work, csv)
+        row["toolkit_vsd_cpu_s"] = _children_cpu() - c2
+    row["toolkit_scores"] = {**r19.scores, **r24.scores}
+    row["toolkit_end"] = _uptime()
+    return row
+
+
 def run_size(size: str, work: Path, toolkit_dir: Path | None, python: str | None,
-             lmo_src: Path | None = None) -> dict:
+             lmo_src: Path | None = None, *, toolkit_only: bool = False,
+             reuse_toolkit: bool = False) -> dict:
+    """One size: build the bundle, time u6d-eval (after an untimed warm-up) and the toolkit.
+
+    ``toolkit_only``: the toolkit's run alone, saved in ``work/tk_NAME/toolkit_row.json``;
+    ``reuse_toolkit``: take the toolkit's figures from that file when it exists (a run of
+    hours made once; the row then says when it was measured).
+    """
     import warnings
 
     from u6d_bench.datasets.base import open_dataset
@@ -302,6 +333,13 @@ def run_size(size: str, work: Path, toolkit_dir: Path | None, python: str | None
     row = {"size": size, "images": len(bundle.images), "gt": len(bundle.gt),
            "estimates": n_est, "vsd": vsd, "build_s": t_build,
            "bundle_mb": bundle_path.stat().st_size / 1e6}
+    tk_saved = work / f"tk_{name}" / "toolkit_row.json"
+    if toolkit_only:
+        if toolkit_dir is None or python is None:
+            raise SystemExit("--toolkit-only needs the toolkit (no --skip-toolkit)")
+        tk_row = _toolkit_row(size, name, root, csv, work, toolkit_dir, python, vsd)
+        tk_saved.write_text(json.dumps(tk_row))
+        return {**row, **tk_row}
     # Warm-up (untimed): an installation's first run compiles the numba kernels once.
     _u6d_eval(csv, bundle_path, work / f"out_{name}", vsd)
     (row["ours_s"], row["ours_cpu_s"], rss, ours) = _u6d_eval(csv, bundle_path,
@@ -313,25 +351,10 @@ def run_size(size: str, work: Path, toolkit_dir: Path | None, python: str | None
             csv, bundle_path)
     row["ours_scores"] = {k: v for k, v in {**ours["bop19"], **ours["bop24"]}.items()
                           if k.startswith(("bop19_", "bop24_", "bop25_"))}
-    if toolkit_dir is not None:
-        tk_work = work / f"tk_{name}"
-        tk_work.mkdir(exist_ok=True)
-        tk = patched_toolkit(toolkit_dir, tk_work, name, root, no_vsd=not vsd)
-        row["toolkit_start"] = _uptime()
-        c0 = _children_cpu()
-        r19 = run_bop_script(python, tk, tk_work, "eval_bop19_pose.py", csv, timeout=4 * 3600)
-        c1 = _children_cpu()
-        r24 = run_bop_script(python, tk, tk_work, "eval_bop24_pose.py", csv, timeout=4 * 3600)
-        c2 = _children_cpu()
-        row["toolkit_s"] = r19.seconds + r24.seconds
-        row["toolkit_cpu_s"] = c2 - c0
-        row["toolkit_bop19_s"], row["toolkit_bop24_s"] = r19.seconds, r24.seconds
-        row["toolkit_bop19_cpu_s"], row["toolkit_bop24_cpu_s"] = c1 - c0, c2 - c1
-        if vsd and size not in SLOW_TOOLKIT:  # eval_bop19_pose.py above already ran VSD
-            row["toolkit_vsd_s"] = _toolkit_vsd_seconds(python, tk, tk_work, csv)
-            row["toolkit_vsd_cpu_s"] = _children_cpu() - c2
-        row["toolkit_scores"] = {**r19.scores, **r24.scores}
-        row["toolkit_end"] = _uptime()
+    if reuse_toolkit and tk_saved.is_file():
+        row.update(json.loads(tk_saved.read_text()), toolkit_reused=True)
+    elif toolkit_dir is not None and python is not None:
+        row.update(_toolkit_row(size, name, root, csv, work, toolkit_dir, python, vsd))
     return row
 
 
@@ -364,6 +387,10 @@ def main() -> None:
     ap.add_argument("--skip-toolkit", action="store_true")
     ap.add_argument("--toolkit-large", action="store_true",
                     help="also run the toolkit on the large and xl sizes (hours)")
+    ap.add_argument("--toolkit-only", action="store_true",
+                    help="run the toolkit alone and save its row in WORK/tk_NAME/")
+    ap.add_argument("--reuse-toolkit", action="store_true",
+                    help="take the toolkit's figures saved by an earlier --toolkit-only run")
     args = ap.parse_args()
     work = args.work or Path(tempfile.mkdtemp(prefix="bench-bop-"))
     work.mkdir(parents=True, exist_ok=True)
@@ -374,9 +401,15 @@ def main() -> None:
         python = os.environ.get("BOP_TOOLKIT_PYTHON", str(REPO / ".venv-bop" / "bin" / "python"))
     print("start:", _uptime(), flush=True)
     rows = []
+    if args.toolkit_only:
+        print(json.dumps([run_size(size.strip(), work, tk_dir, python, args.lmo,
+                                   toolkit_only=True)
+                          for size in args.sizes.split(",")], indent=1))
+        return
     for size in (x.strip() for x in args.sizes.split(",")):
         with_tk = tk_dir if (size not in SLOW_TOOLKIT or args.toolkit_large) else None
-        row = run_size(size, work, with_tk, python, args.lmo)
+        row = run_size(size, work, with_tk, python, args.lmo,
+                       toolkit_only=args.toolkit_only, reuse_toolkit=args.reuse_toolkit)
         rows.append(row)
         print(json.dumps(row, indent=1), flush=True)
         with open(work / "rows.jsonl", "a") as f:  # a cut-off run keeps its finished sizes

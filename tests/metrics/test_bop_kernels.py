@@ -136,3 +136,22 @@ def test_estimate_behind_the_camera_is_not_a_nan():
     out = mspd_set(R, np.array([[0.0, 0.0, 0.0]]), R, np.array([[0.0, 0.0, 500.0]]), K, pts,
                    np.eye(3)[None], np.zeros((1, 3)))
     assert not np.isnan(out).any()
+
+
+@pytest.mark.parametrize("cloud", ["blob", "cube+faces"])
+def test_hull_candidates_compiled_and_numpy_facet_tests_agree(cloud, monkeypatch):
+    """The compiled facet test keeps the same candidates as the numpy one (each computed
+    afresh: the memo is emptied), and the memo hands out copies."""
+    pytest.importorskip("numba")
+    from u6d_bench.metrics import bop_errors
+
+    pts = _clouds()[cloud]
+    got = {}
+    for mode in ("numpy", "numba"):  # numba: compiled whatever the size
+        monkeypatch.setenv("U6D_KERNELS", mode)
+        bop_errors._HULLS.clear()
+        got[mode] = hull_candidates(pts)
+    np.testing.assert_array_equal(got["numba"], got["numpy"])
+    first = hull_candidates(pts)
+    first[:] = np.nan  # a caller's edit must not reach the memo
+    np.testing.assert_array_equal(hull_candidates(pts), got["numpy"])

@@ -10,7 +10,6 @@ import click
 
 from u6d_bench.cli._common import friendly_errors, version_option
 from u6d_bench.cli._metrics_option import MetricsOption
-from u6d_bench.geometry.jit import missing_numba_hint
 
 #: From this many rows on, `u6d-eval` suggests the compiled kernels when numba is missing.
 LARGE_JOB_ROWS = 10_000
@@ -180,6 +179,8 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
                     elif report.warnings and talk:
                         _echo_warnings(report, path)
                     big = talk and len(report.table) >= LARGE_JOB_ROWS
+                    if big:  # imported here: `--version` and small files need no numpy yet
+                        from u6d_bench.geometry.jit import missing_numba_hint
                     hint = missing_numba_hint() if big else None
                     if hint:
                         click.echo(f"note: {hint}", err=True)

@@ -227,13 +227,10 @@ def plot_accuracy_vs_visibility(scores: dict, path):
     distance bin (right), with the instance count per bin as grey bars."""
     from pathlib import Path
 
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    from u6d_bench.evaluation.figures import new_figure
 
-    fig = Figure(figsize=(10, 3.8))
-    FigureCanvasAgg(fig)
+    fig = new_figure(10, 3.8)
     draw_accuracy_vs_visibility(fig, scores["analysis"])
-    fig.tight_layout()
     fig.savefig(path, dpi=80)
     return Path(path)
 

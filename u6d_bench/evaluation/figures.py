@@ -21,16 +21,23 @@ MIN_WIDTH, MAX_WIDTH, HEIGHT = 6.0, 24.0, 4.5
 
 
 def new_figure(width: float, height: float):
+    """A report figure (inches) on the Agg canvas, laid out once, when it is saved.
+
+    Constrained layout makes room for every label, title and legend (those outside the
+    panels included) in the single draw of ``savefig``: no ``tight_layout`` pass and no
+    ``bbox_inches="tight"`` pass per figure, each of which lays out every text again.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(width, height))
+    fig = Figure(figsize=(width, height), layout="constrained")
     FigureCanvasAgg(fig)
     return fig
 
 
 def legend_outside(ax, **kw) -> None:
-    """A legend right of the panel (never over the curves); save with bbox_inches="tight"."""
+    """A legend right of the panel (never over the curves; the figure's constrained layout
+    makes room for it)."""
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0,
                   fontsize="small", **kw)
@@ -105,5 +112,5 @@ def plot_recall(evaluations: Mapping[str, Evaluation], path) -> Path:
     ax.set_ylim(0, 100)
     ax.grid(alpha=0.3)
     legend_outside(ax)
-    fig.savefig(path, dpi=90, bbox_inches="tight")
+    fig.savefig(path, dpi=90)
     return Path(path)

@@ -106,13 +106,11 @@ def write_report(evaluation: Evaluation, out_dir, plots: bool = True,
 
 
 def _figure(n_panels: int, width: float = 4.2, height: float = 3.6):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    from u6d_bench.evaluation.figures import new_figure
 
     cols = 2 if n_panels == 4 else min(n_panels, 3)
     rows = max(1, math.ceil(n_panels / cols))
-    fig = Figure(figsize=(width * cols, height * rows))
-    FigureCanvasAgg(fig)
+    fig = new_figure(width * cols, height * rows)
     axes = [fig.add_subplot(rows, cols, i + 1) for i in range(n_panels)]
     return fig, axes
 
@@ -139,8 +137,7 @@ def plot_curves(evaluations: Mapping[str, Evaluation], path) -> Path:
         from u6d_bench.evaluation.figures import legend_outside
 
         legend_outside(ax)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90, bbox_inches="tight")
+    fig.savefig(path, dpi=90)
     return Path(path)
 
 
@@ -189,8 +186,7 @@ def plot_per_object(evaluation: Evaluation, path) -> Path:
         ax.grid(axis="y", alpha=0.3)
         if r == 0:
             legend_outside(ax)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90, bbox_inches="tight")
+    fig.savefig(path, dpi=90)
     return Path(path)
 
 
@@ -335,6 +331,5 @@ def plot_bop19_recalls(all_scores: Mapping[str, dict], path) -> Path:
         ax.set_title(f"BOP19 {e.upper()}")
         ax.grid(alpha=0.3)
         ax.legend(loc="lower right", fontsize="small")
-    fig.tight_layout()
     fig.savefig(path, dpi=90)
     return Path(path)

@@ -34,12 +34,21 @@ AUTO_MIN_WORK = 1_000_000
 _numba_ok: bool | None = None
 
 
-def _numba_importable() -> bool:
+def _numba_importable(*, load: bool = True) -> bool:
+    """Whether numba imports. ``load=False``: only whether it is installed, without the
+    import (~0.5 s of start-up), for the hint; a kernel about to run imports it anyway."""
     global _numba_ok
+    if _numba_ok is None and not load:
+        import importlib.util
+
+        try:
+            return importlib.util.find_spec("numba") is not None
+        except (ImportError, ValueError):
+            return False
     if _numba_ok is None:
         try:
             import numba  # noqa: F401
-        except ImportError:
+        except ImportError:  # also a numba built for another numpy
             _numba_ok = False
         else:
             _numba_ok = True
@@ -69,20 +78,20 @@ def use_numba(work: int | None = None) -> bool:
     mode = _mode()
     if mode == "numpy":
         return False
+    if mode == "auto" and work is not None and work < AUTO_MIN_WORK:
+        return False  # decided before looking for numba: a small job never imports it
     ok = _numba_importable()
     if mode == "numba" and not ok:
         raise U6DError(
             f"{ENV_VAR}=numba but numba is not installed",
             hint='pip install "u6d-bench[fast]" (or unset U6D_KERNELS to use numpy).',
         )
-    if mode == "auto" and work is not None and work < AUTO_MIN_WORK:
-        return False
     return ok
 
 
 def missing_numba_hint() -> str | None:
     """A one-line note for large jobs when numba would help but is not installed."""
-    if _mode() == "auto" and not _numba_importable():
+    if _mode() == "auto" and not _numba_importable(load=False):
         return ('scoring with the numpy kernels; `pip install "u6d-bench[fast]"` (numba) '
                 "scores large result files 5-20x faster, with the same values.")
     return None

@@ -141,3 +141,30 @@ def mspd_bb(R_e, t_e, R_g, t_g, K_cam, pts, Rs, ts, out):  # pragma: no cover
             if done and worst < best:
                 best = worst
         out[b] = np.sqrt(best)
+
+
+@njit_cached(parallel=True)
+def facet_margin_keep(pts, eq, tol, keep):  # pragma: no cover
+    """``keep[i] |= max_f (eq[f, :3] . x_i + eq[f, 3]) >= tol`` for every point.
+
+    A point stops at its first facet at or above ``tol`` (the points near or on the hull);
+    the others, inside, visit every facet, without the (points x facets) matrix of numpy.
+
+    Parameters
+    ----------
+    pts : (N, 3) float64
+    eq : (F, 4) float64
+        Qhull's facet equations (outward unit normal, offset).
+    tol : float
+        The margin (negative: inside by at most ``-tol`` counts).
+    keep : (N,) bool
+        Updated in place.
+    """
+    for i in prange(pts.shape[0]):
+        if keep[i]:
+            continue
+        x0, x1, x2 = pts[i, 0], pts[i, 1], pts[i, 2]
+        for f in range(eq.shape[0]):
+            if eq[f, 0] * x0 + eq[f, 1] * x1 + eq[f, 2] * x2 + eq[f, 3] >= tol:
+                keep[i] = True
+                break

@@ -70,6 +70,10 @@ def hull_candidates(pts: np.ndarray) -> np.ndarray:
     could drop a vertex by a rounding margin). Flat, collinear or repeated sets (no 3-D
     hull) keep every distinct point.
 
+    The answer depends only on the points' values: it is computed once per distinct set
+    in a process (an evaluation asks for each object's once per protocol), and a copy is
+    returned.
+
     Parameters
     ----------
     pts : (N, 3) float
@@ -80,6 +84,26 @@ def hull_candidates(pts: np.ndarray) -> np.ndarray:
     (M, 3) float
         M <= N distinct points, ordered by :func:`extremes_first`.
     """
+    import hashlib
+
+    pts = np.ascontiguousarray(pts, dtype=np.float64)
+    key = (pts.shape, hashlib.blake2b(pts.tobytes(), digest_size=16).digest())
+    hit = _HULLS.get(key)
+    if hit is None:
+        hit = _hull_candidates(pts)
+        if len(_HULLS) >= _HULLS_MAX:
+            _HULLS.pop(next(iter(_HULLS)))
+        _HULLS[key] = hit
+    return hit.copy()
+
+
+#: hull_candidates' memo: (shape, digest of the points) -> candidates; a few hundred
+#: models at most in one process.
+_HULLS: dict[tuple, np.ndarray] = {}
+_HULLS_MAX = 512
+
+
+def _hull_candidates(pts: np.ndarray) -> np.ndarray:
     from scipy.spatial import ConvexHull, QhullError
 
     uniq = np.unique(pts, axis=0)
@@ -89,14 +113,24 @@ def hull_candidates(pts: np.ndarray) -> np.ndarray:
         except (QhullError, ValueError):
             hull = None
         if hull is not None:
-            eq = hull.equations
+            eq = np.ascontiguousarray(hull.equations, dtype=np.float64)
             extent = float(np.abs(uniq - uniq.mean(axis=0)).max()) or 1.0
             keep = np.zeros(len(uniq), bool)
             keep[hull.vertices] = True
-            # one matrix product in blocks: (n, F) facet distances
-            for s in range(0, len(uniq), 4096):
-                d = uniq[s:s + 4096] @ eq[:, :3].T + eq[:, 3]
-                keep[s:s + 4096] |= d.max(axis=1) >= -1e-9 * extent
+            # Which points of a borderline margin are kept only adds candidates beyond the
+            # hull's vertices (where the maxima are): the two paths may differ there by an
+            # ulp of a facet distance, never in a maximum.
+            kern = _kernel(len(uniq) * len(eq))
+            if kern is not None:
+                from u6d_bench.geometry.jit import KERNEL_LOCK
+
+                with KERNEL_LOCK:
+                    kern.facet_margin_keep(uniq, eq, -1e-9 * extent, keep)
+            else:
+                # blocks of 256 points: the (points x facets) distances stay in cache
+                for s in range(0, len(uniq), 256):
+                    d = uniq[s:s + 256] @ eq[:, :3].T + eq[:, 3]
+                    keep[s:s + 256] |= d.max(axis=1) >= -1e-9 * extent
             uniq = uniq[keep]
     return extremes_first(uniq)
 
