@@ -103,15 +103,23 @@ def _u6d_eval(csv: Path, bundle: Path, out: Path, vsd: bool = True
     cmd = [sys.executable, "-c", "from u6d_bench.cli.eval import main; main()", str(csv),
            "--bundle", str(bundle), "--bop19", "--bop24", "--out", str(out), "-q"]
     cmd += [] if vsd else ["--no-vsd"]
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    dt, cpu, rss, _ = _timed(cmd, env=env)
+    dt, cpu, rss, _ = _timed(cmd, env=_our_env())
     return dt, cpu, rss, json.loads((out / "scores.json").read_text())
 
 
 def _u6d_version() -> tuple[float, float]:
     cmd = [sys.executable, "-c", "from u6d_bench.cli.eval import main; main()", "--version"]
-    dt, cpu, _, _ = _timed(cmd, env=dict(os.environ, PYTHONPATH=str(REPO)))
+    dt, cpu, _, _ = _timed(cmd, env=_our_env())
     return dt, cpu
+
+
+def _our_env() -> dict:
+    """u6d-eval's environment: this tree first, and byte code written and read as in an
+    installation (pip compiles it; the toolkit's runs drop every PYTHON* variable too):
+    without it a session with PYTHONDONTWRITEBYTECODE=1 recompiles ~70 modules per run."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["PYTHONPATH"] = str(REPO)
+    return env
 
 
 def _our_vsd_seconds(csv: Path, bundle_path: Path) -> tuple[float, int]:

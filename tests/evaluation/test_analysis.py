@@ -130,6 +130,30 @@ def test_matching_from_lines_and_from_scores_agree():
     np.testing.assert_array_equal(by_line, expect)
 
 
+def test_evaluate_hands_its_matching_to_the_analysis(monkeypatch):
+    """evaluate() gives the analysis its own matching (no second join of the results):
+    the analysis equals the one recovered from errors.csv's line columns, and the
+    recovery is not called."""
+    import u6d_bench.evaluation.analysis as analysis
+
+    b = _bundle(sym_every=3)
+    rng = np.random.default_rng(4)
+    rows = np.concatenate([np.arange(len(VISIB)), np.arange(len(VISIB))[::3]])  # doubles
+    t = b.gt.t_m[rows] + rng.normal(0, 0.01, (len(rows), 3))
+    res = _results(b, rows, b.gt.R[rows], t)
+    calls = []
+    real = analysis.matched_estimates
+    monkeypatch.setattr(analysis, "matched_estimates",
+                        lambda *a: calls.append(1) or real(*a))
+    ev = evaluate(b, res, metrics=["ADD", "ADD-S"])
+    assert calls == []
+    rest = {k: v for k, v in ev.scores.items() if k != "analysis"}
+    again = analysis.error_analysis(ev.errors, b, res, rest)
+    assert calls == [1]
+    assert json.dumps(again, sort_keys=True) == json.dumps(ev.scores["analysis"],
+                                                           sort_keys=True)
+
+
 def test_report_writes_the_plot_and_strict_json(tmp_path):
     b = _bundle(sym_every=3)
     rows = np.arange(len(VISIB))[1:]

@@ -124,7 +124,8 @@ def _binned(values, edges, errors, keys, kind, thresholds, max_thr, recalled, ob
     return rows
 
 
-def error_analysis(errors, bundle, results, scores: dict) -> dict:
+def error_analysis(errors, bundle, results, scores: dict, *,
+                   matched: np.ndarray | None = None) -> dict:
     """The ``analysis`` section of ``scores.json``.
 
     Parameters
@@ -136,6 +137,10 @@ def error_analysis(errors, bundle, results, scores: dict) -> dict:
         The estimates that were scored.
     scores : dict
         The rest of ``scores.json`` (options, per-object thresholds and AUCs).
+    matched : (G,) int, optional
+        The matched estimate's row per GT instance (-1: missing), as ``evaluate()``'s
+        matching made it (its first metric's); without it, recovered from the errors
+        table's ``*_line`` columns (:func:`matched_estimates`).
 
     Returns
     -------
@@ -157,7 +162,8 @@ def error_analysis(errors, bundle, results, scores: dict) -> dict:
             if m["unit"] == "m" and f"{m['key']}_m" in errors}
     obj = errors["obj_id"].to_numpy(dtype=np.int64)
     G = len(errors)
-    matched = matched_estimates(errors, results)
+    if matched is None:
+        matched = matched_estimates(errors, results)
     adds = _add_or_adds(errors, bundle, results, matched)
     diam = _per_object(obj, bundle, lambda o: o.diameter_m)
     recalled = adds < RECALL_FRACTION * diam

@@ -123,6 +123,9 @@ class _ErrorTable(NamedTuple):
     #: Per metric key, the matched error per GT instance in the metric's unit
     #: (``inf`` missing, NaN where the metric skips the object).
     per_gt: dict[str, np.ndarray]
+    #: The first metric's matched estimate (row of the result table) per GT instance, -1
+    #: missing: the error analysis reads it here instead of joining the results again.
+    first_match: np.ndarray
 
 
 class _Counts(NamedTuple):
@@ -233,8 +236,11 @@ def _error_table(bundle, results: ResultTable, paired: _Paired, keys: Sequence[s
         "visib_fract": gt.visib_fract,
     }
     per_gt = {}
-    for k in keys:
+    first_match = np.full(G, -1, dtype=np.int64)
+    for i, k in enumerate(keys):
         gt_err, gt_est = assign(paired.cand, paired.errors[k], G)
+        if i == 0:
+            first_match = np.asarray(gt_est, dtype=np.int64)
         gt_err[np.isin(gt.obj_id, list(paired.excluded[k]))] = np.nan
         per_gt[k] = gt_err
         unit = _unit(k)
@@ -246,7 +252,7 @@ def _error_table(bundle, results: ResultTable, paired: _Paired, keys: Sequence[s
         line = np.zeros(G, dtype=np.int64)
         line[gt_est >= 0] = results.line[gt_est[gt_est >= 0]]
         table[f"{k}_line"] = line
-    return _ErrorTable(pd.DataFrame(table), per_gt)
+    return _ErrorTable(pd.DataFrame(table), per_gt, first_match)
 
 
 def _counts(bundle, results: ResultTable, cand: Candidates) -> _Counts:
@@ -433,7 +439,8 @@ def evaluate(
         "per_object": per_object,
         "metrics": metric_scores,
     }
-    scores["analysis"] = error_analysis(table.errors, bundle, results, scores)
+    scores["analysis"] = error_analysis(table.errors, bundle, results, scores,
+                                        matched=table.first_match if keys else None)
     per_gt_extra: dict = {}
     if bop19 or bop24:
         from u6d_bench.evaluation.bop import protocol_scores
