@@ -96,13 +96,14 @@ def _timed(cmd: list[str], env: dict | None = None, cwd: str | None = None,
     return dt, cpu, rss, proc.stdout
 
 
-def _u6d_eval(csv: Path, bundle: Path, out: Path, vsd: bool = True
+def _u6d_eval(csv: Path, bundle: Path, out: Path, vsd: bool = True,
+              protocols: tuple[str, ...] = ("bop19", "bop24"),
               ) -> tuple[float, float, int, dict]:
     """``u6d-eval CSV --bundle B --bop19 --bop24 --out DIR``, plots included
-    (``--no-vsd`` for a tree without depth)."""
+    (``--no-vsd`` for a tree without depth; ``protocols``: one of the two alone)."""
     cmd = [sys.executable, "-c", "from u6d_bench.cli.eval import main; main()", str(csv),
-           "--bundle", str(bundle), "--bop19", "--bop24", "--out", str(out), "-q"]
-    cmd += [] if vsd else ["--no-vsd"]
+           "--bundle", str(bundle), *(f"--{p}" for p in protocols), "--out", str(out), "-q"]
+    cmd += [] if vsd or "bop19" not in protocols else ["--no-vsd"]
     dt, cpu, rss, _ = _timed(cmd, env=_our_env())
     return dt, cpu, rss, json.loads((out / "scores.json").read_text())
 
@@ -350,9 +351,16 @@ def run_size(size: str, work: Path, toolkit_dir: Path | None, python: str | None
         return {**row, **tk_row}
     # Warm-up (untimed): an installation's first run compiles the numba kernels once.
     _u6d_eval(csv, bundle_path, work / f"out_{name}", vsd)
+    row["ours_start"] = _uptime()
     (row["ours_s"], row["ours_cpu_s"], rss, ours) = _u6d_eval(csv, bundle_path,
                                                               work / f"out_{name}", vsd)
     row["ours_max_rss_gib"] = rss / 2**20
+    # Each protocol alone, against its script alone (the default metrics and the plots,
+    # which the toolkit does not make, are in both of ours).
+    for proto in ("bop19", "bop24"):
+        dt, cpu, _, _ = _u6d_eval(csv, bundle_path, work / f"out_{name}_{proto}", vsd,
+                                  (proto,))
+        row[f"ours_{proto}_s"], row[f"ours_{proto}_cpu_s"] = dt, cpu
     row["version_s"], row["version_cpu_s"] = _u6d_version()
     if vsd:
         row["ours_vsd_s"], row["ours_vsd_cpu_s"], row["vsd_pairs"] = _our_vsd_seconds(
@@ -366,24 +374,34 @@ def run_size(size: str, work: Path, toolkit_dir: Path | None, python: str | None
     return row
 
 
+def _load(uptime: str | None) -> str:
+    """The 1-minute load average of an ``uptime`` line."""
+    return "" if not uptime else uptime.rsplit("load average:", 1)[-1].split(",")[0].strip()
+
+
 def table(rows: list[dict]) -> str:
-    """Markdown table: wall seconds (CPU seconds) and the toolkit / ours ratios."""
+    """Markdown table: wall seconds (CPU seconds), the toolkit / ours ratios, the load."""
     head = ("| size | images | GT | estimates | VSD | what | toolkit s (CPU) | "
-            "u6d-eval s (CPU) | wall x | CPU x |")
-    out = [head, "|" + "---|" * 10]
+            "u6d-eval s (CPU) | wall x | CPU x | load ours / toolkit |")
+    out = [head, "|" + "---|" * 11]
     for r in rows:
         for what, tk, us in (("BOP19 + BOP24, whole process", "toolkit", "ours"),
+                             ("BOP19 alone", "toolkit_bop19", "ours_bop19"),
+                             ("BOP24 alone", "toolkit_bop24", "ours_bop24"),
                              ("VSD errors only", "toolkit_vsd", "ours_vsd")):
             if f"{us}_s" not in r:
                 continue
             t_s, t_c = r.get(f"{tk}_s"), r.get(f"{tk}_cpu_s")
             u_s, u_c = r[f"{us}_s"], r[f"{us}_cpu_s"]
             tk_cell = "not run" if t_s is None else f"{t_s:.1f} ({t_c:.1f})"
+            if t_s is not None and r.get("toolkit_reused"):
+                tk_cell += f" [run at {r['toolkit_start'].split()[0]}]"
             wx = "" if t_s is None else f"{t_s / u_s:.0f}x"
             cx = "" if t_s is None else f"{t_c / max(u_c, 1e-9):.0f}x"
+            load = f"{_load(r.get('ours_start'))} / {_load(r.get('toolkit_start')) or '-'}"
             out.append(f"| {r['size']} | {r['images']} | {r['gt']} | {r['estimates']} | "
                        f"{'on' if r['vsd'] else 'off'} | {what} | {tk_cell} | "
-                       f"{u_s:.2f} ({u_c:.2f}) | {wx} | {cx} |")
+                       f"{u_s:.2f} ({u_c:.2f}) | {wx} | {cx} | {load} |")
     return "\n".join(out)
 
 

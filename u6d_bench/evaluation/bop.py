@@ -53,6 +53,11 @@ MSSD_THRESHOLDS = tuple(float(x) for x in np.arange(0.05, 0.51, 0.05))
 MSPD_THRESHOLDS = tuple(float(x) for x in np.arange(5, 51, 5))
 MSSD_MM_THRESHOLDS = tuple(float(x) for x in range(2, 21, 2))
 MAX_SYM_DISC_STEP = 0.01
+#: MSSD searches the convex hull's vertices only (where a maximum of a distance is) when
+#: a call has at least this much work (pairs x symmetry elements x vertices); below it,
+#: every vertex costs less than the hull (Qhull, and scipy.spatial's import: ~0.1 s per
+#: model, ~0.5 s once). Either way the maximum is the brute force's.
+HULL_MIN_WORK = 20_000_000
 BOP24_VISIB_MIN = 0.1
 BOP24_MAX_PER_IMAGE = {"xyzibd": 200}
 BOP24_MAX_PER_IMAGE_DEFAULT = 100
@@ -328,7 +333,12 @@ def pair_errors(tables, results, pairs: Pairs, error: str) -> np.ndarray:
     the centre-distance shortcut, every threshold of BOP19 and BOP24 (normalised and mm),
     the choice between two GT instances of nearly equal error, and non-finite values.
     """
-    from u6d_bench.metrics.bop_errors import hull_candidates, mspd_set, mssd_set
+    from u6d_bench.metrics.bop_errors import (
+        extremes_first,
+        hull_candidates,
+        mspd_set,
+        mssd_set,
+    )
     from u6d_bench.metrics.bop_toolkit_order import band, center_distance
     from u6d_bench.symmetry.formats import bop_symmetry_transformations
 
@@ -366,8 +376,10 @@ def pair_errors(tables, results, pairs: Pairs, error: str) -> np.ndarray:
             near &= finite[sel]
             s = sel[near]
             if len(s):
+                big = len(s) * len(Rs) * len(pts) >= HULL_MIN_WORK
+                cand = hull_candidates(pts) if big else extremes_first(pts)
                 vals[near] = mssd_set(R_e[s], t_e[s], R_g[s], t_g[s], pts, Rs, ts,
-                                      candidates=hull_candidates(pts))
+                                      candidates=cand)
             out[sel] = vals
             raw_th = np.array([th * diam for th in MSSD_THRESHOLDS] + list(MSSD_MM_THRESHOLDS))
             recompute[sel] = _near_any(vals, raw_th[None, :])
