@@ -333,11 +333,17 @@ def run_size(size: str, work: Path, toolkit_dir: Path | None, python: str | None
     root, csv, n_est, name = _tree(size, work, lmo_src)
     bundle_path = work / f"{name}.u6d"
     t0 = time.perf_counter()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        bundle = build_bundle(open_dataset("bop" if size == "lmo" else "synthetic", root),
-                              bundle_path)
-    t_build = time.perf_counter() - t0
+    t_build: float | None = None
+    if bundle_path.is_file():  # made by an earlier run in this folder (xl: ~2 minutes)
+        from u6d_bench.datasets.bundle import load_bundle
+
+        bundle = load_bundle(bundle_path)
+    else:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            bundle = build_bundle(open_dataset("bop" if size == "lmo" else "synthetic",
+                                               root), bundle_path)
+        t_build = time.perf_counter() - t0
     vsd = size != "lmo"
     row = {"size": size, "images": len(bundle.images), "gt": len(bundle.gt),
            "estimates": n_est, "vsd": vsd, "build_s": t_build,
