@@ -28,10 +28,13 @@ For each size:
 
 Wall and CPU seconds (user + sys of the child processes: the machine is shared, CPU is
 the fairer comparison). The toolkit runs of ``large`` and ``xl`` take up to hours: they
-run only with ``--toolkit-large``.
+run only with ``--toolkit-large``, or once with ``--toolkit-only`` (saved in the work
+folder) and then taken into a later run by ``--reuse-toolkit`` (the table says when the
+toolkit ran). Each protocol is also timed alone (``u6d-eval --bop19`` against
+``eval_bop19_pose.py``, ``--bop24`` against ``eval_bop24_pose.py``).
 
-    nice python benchmarks/bench_bop.py [--sizes tiny,lmo,large,xl] [--work DIR]
-        [--skip-toolkit] [--toolkit-large]
+    python benchmarks/bench_bop.py [--sizes tiny,lmo,large,xl] [--work DIR] [--lmo DIR]
+        [--skip-toolkit] [--toolkit-large] [--toolkit-only] [--reuse-toolkit]
 
 Prints the table (and the ARs / APs of both, which must agree) with ``uptime``.
 """
