@@ -364,9 +364,8 @@ def coco_gt_or_reason(dataset, tables, *, required: bool = False
     """
     import warnings
 
-    from u6d_bench.errors import U6DWarning
-
     from u6d_bench.datasets.bop import BopDataset
+    from u6d_bench.errors import U6DWarning
 
     # GraspNet, YCB-V's own layout: label images, no per-instance BOP masks (GraspNet
     # trees have scene folders too, so the layout is told by the class, not by attributes)

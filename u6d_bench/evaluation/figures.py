@@ -37,6 +37,12 @@ LEGEND_PT = 8.0
 
 
 def new_figure(width: float, height: float):
+    """A report figure (inches) on the Agg canvas, without pyplot's global state.
+
+    No layout engine: the callers place their panels in inches (:func:`panel_grid`,
+    ``subplots_adjust``), so no ``tight_layout`` or constrained-layout pass runs per
+    figure; :func:`save_figure` trims the margins.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
