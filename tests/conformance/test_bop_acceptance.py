@@ -69,6 +69,32 @@ def _gt_rows(root: Path):
     return out
 
 
+def _set_score(line: str, score: str) -> str:
+    f = line.split(",")
+    f[3] = score
+    return ",".join(f)
+
+
+def _nan_scores(body: list[str], gts, first_time) -> list[str]:
+    """NaN scores first in the file, in the middle, tied with real scores, several per
+    image and per object (targets of several instances too), and in the image over
+    BOP24's cap of 100 (the base's image (2, 0))."""
+    rows = [_set_score(r, "nan") if k == 0 or k % 9 == 4 or k % 13 == 7 else r
+            for k, r in enumerate(body)]
+    # near-GT estimates with a NaN score: they match if the sort ranks them first
+    near = [_row(s, im, o, "nan", R, t + 1.0, first_time[(str(s), str(im))])
+            for s, im, o, R, t in gts[:24:3]]
+    far = [_row(s, im, o, "nan", R, t + 40.0, first_time[(str(s), str(im))])
+           for s, im, o, R, t in gts[1:24:4]]
+    # ties with real scores next to NaN ones
+    tie = [_row(s, im, o, "0.5", R, t + 3.0, first_time[(str(s), str(im))])
+           for s, im, o, R, t in gts[:24:3]]
+    cap = [_row(2, 0, o, ("nan", "0.3", "nan", "0.9")[k % 4], R, t + k + 0.25,
+                first_time[("2", "0")])
+           for k, (s, im, o, R, t) in enumerate(g for g in gts if g[:2] == (2, 0))]
+    return near[:4] + rows[:40] + tie + cap + rows[40:] + far + near[4:]
+
+
 def _cases(root: Path, base: list[str]) -> tuple[dict[str, str], dict[str, str]]:
     """(files the toolkit scores, files its check rejects): name -> text."""
     rng = np.random.default_rng(7)
@@ -110,6 +136,7 @@ def _cases(root: Path, base: list[str]) -> tuple[dict[str, str], dict[str, str]]
             tt = np.array([np.nan, 0, 0]) if k % 4 == 1 else np.array([np.inf, 0, 1])
         nf.append(_row(s, im, o, score, R, tt, tm))
     scored["nonfinite"] = text(body + nf)
+    scored["nanscore"] = text(_nan_scores(body, gts, first_time))
     # placeholder rotations: all-zero, reflected, badly scaled (2x and 1.02x)
     br = []
     for k, (s, im, o, R, t) in enumerate(gts[1:13]):
@@ -223,8 +250,8 @@ def _same(a, b):
     return (math.isnan(a) and math.isnan(b)) or abs(a - b) <= 1e-12
 
 
-SCORED = ["base", "allframes", "extraobj", "dup", "nonfinite", "badrot", "times", "header",
-          "negscore", "shuffled", "sorted", "empty"]
+SCORED = ["base", "allframes", "extraobj", "dup", "nonfinite", "nanscore", "badrot", "times",
+          "header", "negscore", "shuffled", "sorted", "empty"]
 
 
 @pytest.mark.parametrize("name", SCORED)
@@ -317,17 +344,38 @@ def test_files_the_toolkit_rejects_are_named(acc, name):
     assert rep.ok  # u6d-bench still reads it (and says why the toolkit would not)
 
 
-def test_nan_scores_are_refused_in_the_bop_modes_naming_the_flag(acc):
-    """NaN scores: the toolkit's rank of them is an accident of Python's sort; refused."""
-    path = acc["paths"]["base"].with_name(f"nanscore_{DATASET}-test.csv")
-    body = acc["scored"]["base"].splitlines()
-    f = body[5].split(",")
-    f[3] = "nan"
-    body[5] = ",".join(f)
-    path.write_text("\n".join(body) + "\n")
+def test_nan_scores_are_said_once_with_their_count(acc):
+    """NaN scores: scored as the toolkit (test_scored_with_the_toolkits_figures), said
+    once with the count; the default rules refuse them."""
+    path = acc["paths"]["nanscore"]
+    n_nan = sum(r.split(",")[3] == "nan" for r in acc["scored"]["nanscore"].splitlines()[1:])
+    assert n_nan > 30
     rep = validate_file(path, bundle=acc["bundle"], bop=True)
-    assert [q.kind for q in rep.errors] == ["score_nan"]
-    assert "--skip-invalid-rows" in rep.errors[0].fix
+    assert rep.ok, rep.format()
+    hit = [w for w in rep.warnings if w.kind == "score_nan"]
+    assert len(hit) == 1 and hit[0].message.startswith(f"{n_nan} rows with NaN scores")
+    assert "Python's sort" in hit[0].message
+    d = validate_file(path, bundle=acc["bundle"])
+    assert not d.ok and {q.kind for q in d.errors} == {"score"}
+    assert _ours(acc, "nanscore")["results"]["rows_not_in_default_metrics"] == n_nan
+
+
+def test_the_nan_case_depends_on_the_replayed_sort(acc, tmp_path):
+    """Guards the NaN case: ranking NaN last (as -inf) or dropping those rows gives other
+    figures than the toolkit's, so the equality above tests the replay of Python's sort."""
+    tk = acc["tk"]["nanscore"]
+    body = acc["scored"]["nanscore"].splitlines()
+    variants = {"last": [body[0]] + [_set_score(r, "-inf") if r.split(",")[3] == "nan" else r
+                                     for r in body[1:]],
+                "dropped": [r for r in body if r.split(",")[3] != "nan"]}
+    for name, lines in variants.items():
+        path = tmp_path / f"{name}_{DATASET}-test.csv"
+        path.write_text("\n".join(lines) + "\n")
+        acc["paths"][name] = path
+        ours = _ours(acc, name)
+        differs = [k for k in BOP19_KEYS if not _same(ours["bop19"][k], tk[k])]
+        differs += [k for k in BOP24_KEYS if not _same(ours["bop24"][k], tk[k])]
+        assert differs, name
 
 
 def test_the_cases_are_not_trivial(acc):

@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from u6d_bench.errors import U6DError
+from u6d_bench.evaluation.toolkit_sort import group_lists, nan_groups, toolkit_sorted
 from u6d_bench.keys import key_codes
 
 #: The toolkit commit these functions were checked against (tests/conformance).
@@ -541,9 +542,32 @@ def localization(tables, results) -> Localization:
     kept = rows[erank < inst_count[ek_code[rows]]]
     kept_rank = np.zeros(E, np.int64)
     kept_rank[rows] = erank
+    if np.isnan(score[rows]).any():
+        kept = _nan_localization(ek_code, rows, score, line, inst_count, kept, kept_rank)
     gt_rows = np.flatnonzero(gt_target)
     pairs = _pairs(gt_key, ekey, kept, kept_rank[kept], gt_rows)
     return Localization(pairs=pairs, valid=valid, n_targets=int(valid.sum()))
+
+
+def _nan_localization(ek_code, rows, score, line, inst_count, kept, kept_rank):
+    """Kept rows and matching ranks of the targets that hold a NaN score, replayed.
+
+    The toolkit keeps ``sorted(file-order list)[:inst_count]`` (eval_calc_errors.py) and
+    matches in ``sorted(that)`` order (pose_matching.match_poses); with NaN keys the two
+    sorts may disagree, so both are Python's own (:mod:`toolkit_sort`). ``kept_rank`` is
+    updated in place: the matching position of each kept row of those targets.
+    """
+    code = ek_code[rows]
+    groups = nan_groups(code, score[rows])
+    file_order = np.lexsort((rows, line[rows]))
+    lists = group_lists(code[file_order], rows[file_order], groups)
+    keep = [kept[~np.isin(ek_code[kept], groups)]]
+    for g, lst in lists.items():
+        top = toolkit_sorted(lst, score)[:int(inst_count[g])]  # eval_calc_errors.py
+        match_order = toolkit_sorted(top, score)  # pose_matching.match_poses
+        kept_rank[match_order] = np.arange(len(match_order))
+        keep.append(match_order)
+    return np.sort(np.concatenate(keep))
 
 
 def recall_at(loc: Localization, err_norm: np.ndarray, threshold: float) -> tuple[int, int]:

@@ -31,6 +31,7 @@ from u6d_bench.evaluation.bop import (
     pair_errors,
     tables_of,
 )
+from u6d_bench.evaluation.toolkit_sort import group_lists, nan_groups, toolkit_sorted
 from u6d_bench.keys import key_codes
 
 
@@ -67,12 +68,23 @@ class Detection:
         BOP-GT rows of the target images.
     est_obj : (E',) int
         The object of each row of ``est_order``.
+    processed : (E',) int
+        The same rows in the toolkit's processing order (its ``estimates`` list).
+    nan_score : (E,) float or None
+        The scores, where an evaluated one is NaN: the per-object orders of
+        :func:`detection_ap` are then Python's own sorts (:mod:`toolkit_sort`) for the
+        objects that hold a NaN score.
+    nan_obj : (E,) int or None
+        With ``nan_score``: the object of every result row.
     """
 
     pairs: Pairs
     est_order: np.ndarray
     gt_rows: np.ndarray
     est_obj: np.ndarray
+    processed: np.ndarray | None = None
+    nan_score: np.ndarray | None = None
+    nan_obj: np.ndarray | None = None
 
 
 def detection(tables, results) -> Detection:
@@ -86,8 +98,7 @@ def detection(tables, results) -> Detection:
     ekey = np.stack([results.scene_id, results.im_id, results.obj_id], 1).astype(np.int64)
     # 1. cap: per image the `cap` highest scores (file order on ties).
     img_code, = _codes(eimg)
-    _, rank_img = _rank_in_group(img_code, -score, line, np.arange(E))
-    capped = rank_img < cap
+    capped, pos_img = _image_cap(score, line, img_code, cap)
     # 2. target images in file order (first appearance); the toolkit's scene order is the
     #    first appearance of each scene, then of each image within it.
     t_img = np.stack([t24["scene_id"], t24["im_id"]], 1)
@@ -115,15 +126,55 @@ def detection(tables, results) -> Detection:
     s_rank = np.array([scene_first[int(s)] for s in results.scene_id[rows]], np.int64)
     i_rank = np.array([im_first[(int(s), int(i))] for s, i in eimg[rows].tolist()], np.int64)
     o_rank = np.array([obj_first[tuple(k)] for k in ekey[rows].tolist()], np.int64)
-    proc = np.lexsort((rows, line[rows], -score[rows], o_rank, i_rank, s_rank)) \
-        if len(rows) else np.zeros(0, np.int64)
+    # within each (image, object): score, file order on ties (eval_calc_errors.py's sort)
+    _, within = _rank_in_group(ek_code[rows], -score[rows], line[rows], rows)
+    nan_img = nan_groups(img_code[rows], score[rows]) if len(rows) else np.zeros(0, np.int64)
+    match_lists: list[np.ndarray] = []
+    if len(nan_img):
+        # images holding a NaN score: every (image, object) list replayed, from the order
+        # load_bop_results left it in (eval_calc_errors.py sorts it, match_poses sorts
+        # that again)
+        in_nan = np.isin(img_code[rows], nan_img)
+        a_order = np.lexsort((pos_img[rows], img_code[rows]))
+        grp_rows = rows[a_order][in_nan[a_order]]
+        at = np.zeros(E, np.int64)
+        at[rows] = np.arange(len(rows))
+        for lst in group_lists(ek_code[grp_rows], grp_rows,
+                               np.unique(ek_code[grp_rows])).values():
+            b = toolkit_sorted(lst, score)
+            within[at[b]] = np.arange(len(b))
+            match_lists.append(toolkit_sorted(b, score))
+    proc = np.lexsort((within, o_rank, i_rank, s_rank)) if len(rows) else np.zeros(0, np.int64)
     processed = rows[proc]
     final = processed[np.lexsort((np.arange(len(processed)), -score[processed]))] \
         if len(processed) else processed
     rank_key = np.zeros(E, np.int64)
     rank_key[processed] = np.arange(len(processed))
+    for m in match_lists:  # pose_matching.match_poses' order within the group
+        rank_key[m] = np.sort(rank_key[m])
     pairs = _pairs(gt_key, ekey, processed, rank_key[processed], gt_rows)
-    return Detection(pairs=pairs, est_order=final, gt_rows=gt_rows, est_obj=ekey[final, 2])
+    has_nan = bool(np.isnan(score[processed]).any())
+    return Detection(pairs=pairs, est_order=final, gt_rows=gt_rows, est_obj=ekey[final, 2],
+                     processed=processed, nan_score=score if has_nan else None,
+                     nan_obj=ekey[:, 2] if has_nan else None)
+
+
+def _image_cap(score: np.ndarray, line: np.ndarray, img_code: np.ndarray,
+               cap: int) -> tuple[np.ndarray, np.ndarray]:
+    """load_bop_results' cap: (kept, position in the image's sorted list) per row.
+
+    Score descending, file order on ties; in an image holding a NaN score the position
+    is Python's own sort of the image's file-order list (:mod:`toolkit_sort`).
+    """
+    E = len(score)
+    _, pos = _rank_in_group(img_code, -score, line, np.arange(E))
+    groups = nan_groups(img_code, score)
+    if len(groups):
+        fo = np.lexsort((np.arange(E), line))
+        for lst in group_lists(img_code[fo], fo, groups).values():
+            a = toolkit_sorted(lst, score)
+            pos[a] = np.arange(len(a))
+    return pos < cap, pos
 
 
 def detection_ap(tables, det: Detection, err_norm: np.ndarray, threshold: float,
@@ -141,14 +192,39 @@ def detection_ap(tables, det: Detection, err_norm: np.ndarray, threshold: float,
     aps, counts = {}, {}
     obj_e = gt["obj_id"][det.gt_rows]
     est_obj = det.est_obj
+    replay = _nan_objects(det, est_gt, visible)
     for oid in tables.obj_ids:
         n = int((visible[det.gt_rows] & (obj_e == oid)).sum())
         counts[oid] = n
+        if oid in replay:  # an object holding a NaN score: Python's own sort
+            aps[oid] = calc_ap(replay[oid], n) if n > 0 else 0.0
+            continue
         sel = (est_obj == oid) & ~ignored
         aps[oid] = calc_ap(tp[sel], n) if n > 0 else 0.0
     if _sink is not None:  # what the bootstrap needs to redo the APs on resampled images
         _sink.append({"tp": tp, "kept": ~ignored})
     return aps, counts
+
+
+def _nan_objects(det: Detection, est_gt: np.ndarray, visible: np.ndarray
+                 ) -> dict[int, np.ndarray]:
+    """Per object holding a NaN score: its TP flags in calc_pose_detection_scores' order.
+
+    That order is ``sorted(obj_ests)`` of the object's estimates in the toolkit's
+    ``estimates`` order (:attr:`Detection.processed`) less those matched to a GT under
+    ``BOP24_VISIB_MIN`` (which differ per threshold), sorted by Python itself.
+    """
+    if det.nan_score is None or det.processed is None or det.nan_obj is None:
+        return {}
+    score, proc = det.nan_score, det.processed
+    m = est_gt[proc]
+    kept = proc[~((m >= 0) & ~visible[np.maximum(m, 0)])]
+    obj = np.asarray(det.nan_obj, np.int64)[kept]
+    out = {}
+    for oid in np.unique(obj[np.isnan(score[kept])]).tolist():
+        order = toolkit_sorted(kept[obj == oid], score)
+        out[int(oid)] = est_gt[order] >= 0
+    return out
 
 
 def mean_ap(tables, det: Detection, err_norm: np.ndarray, thresholds, n_est: int,
@@ -221,9 +297,10 @@ def _capped_order(results, cap: int) -> np.ndarray:
     if E == 0:
         return np.zeros(0, np.int64)
     score = np.asarray(results.score, np.float64)
+    line = np.asarray(results.line, np.int64)
     img = np.stack([results.scene_id, results.im_id], 1).astype(np.int64)
     (code,), first = key_codes(img, return_index=True)
     img_rank = np.argsort(np.argsort(first, kind="stable"), kind="stable")[code]
-    order = np.lexsort((np.arange(E), -score, img_rank))
-    _, rank = _rank_in_group(code, -score, np.arange(E))
-    return order[rank[order] < cap]
+    kept, pos = _image_cap(score, line, code, cap)
+    order = np.lexsort((pos, img_rank))
+    return order[kept[order]]

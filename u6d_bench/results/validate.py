@@ -161,13 +161,14 @@ def check_rows(parsed: Parsed, bundle=None, *, bop: bool = False
     score = v["score"]
     bad = ~np.isfinite(score)
     if bop:
-        # +-inf ranks as the toolkit's sorted() ranks it; NaN has no rank: the toolkit's
-        # order then depends on Python's sort internals and the rows around it.
+        # +-inf ranks as the toolkit's sorted() ranks it. NaN compares False with
+        # everything: the toolkit's order then follows Python's sort (timsort) on its lists,
+        # which the BOP modes replay stage by stage (u6d_bench.evaluation.toolkit_sort).
         nan = np.isnan(score)
-        _rows(p, nan, line, "score", score, "score is NaN: the toolkit ranks NaN scores "
-              "by the accidents of Python's sort (not reproduced here)",
-              "write a finite score (-1 for a placeholder row), or pass --skip-invalid-rows "
-              "to drop these rows.", "score_nan")
+        _rows(p, nan, line, "score", score, "score is NaN",
+              "write a finite score (-1 for a placeholder row); the BOP modes order NaN "
+              "scores as the toolkit's Python sort does, the default metrics leave them out.",
+              "score_nan")
         bad &= ~nan
         valid &= ~nan
     _rows(p, bad, line, "score", score, "score is NaN or infinite",
@@ -314,6 +315,7 @@ def check_rows(parsed: Parsed, bundle=None, *, bop: bool = False
 #: them as one warning per kind and leave those rows out of the default metrics only).
 TOOLKIT_SCORES = {
     "score": "infinite scores",
+    "score_nan": "NaN scores (ranked as Python's sort ranks them in the toolkit, stage by stage)",
     "not_finite": "NaN or inf in R or t",
     "not_rotation": "R not a rotation (all-zero or badly scaled placeholders?)",
     "reflection": "R a reflection (det < 0)",
