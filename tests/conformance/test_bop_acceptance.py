@@ -385,3 +385,21 @@ def test_the_cases_are_not_trivial(acc):
     assert tk["times"]["bop19_average_time_per_image"] == -1.0
     assert tk["badrot"]["bop19_average_recall_mssd"] != tk["base"]["bop19_average_recall_mssd"]
     assert tk["metres"]["bop19_average_recall_mssd"] == 0.0
+
+
+@pytest.mark.parametrize("name", ["nanscore", "base"])
+def test_the_bootstrap_at_unit_weights_gives_the_toolkits_maps(acc, name):
+    """--ci's BOP24 resampling ranks each object's detections as the toolkit did (NaN
+    scores: the replayed order, per threshold), so unit draw counts give its mAPs."""
+    from u6d_bench.evaluation.bootstrap_ap import resampled_maps
+    from u6d_bench.evaluation.bop24 import bop24
+    from u6d_bench.keys import key_codes
+
+    rep = validate_file(acc["paths"][name], bundle=acc["bundle"], bop=True)
+    d = bop24(acc["bundle"], rep.bop_table, dataset=DATASET)["_per_det"]
+    ei, gi = key_codes(np.stack([d["est_scene"], d["est_im"]], 1),
+                       np.stack([d["gt_scene"], d["gt_im"]], 1))
+    n_img = int(max(ei.max(initial=-1), gi.max(initial=-1))) + 1
+    maps = resampled_maps(d, ei, gi, np.ones((1, n_img)))
+    for key in BOP24_KEYS:
+        assert abs(maps[key][0] / 100.0 - acc["tk"][name][key]) <= 1e-12, key

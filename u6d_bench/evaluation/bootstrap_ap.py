@@ -60,6 +60,11 @@ def weighted_ap(tp: np.ndarray, w_det: np.ndarray, n_gt: np.ndarray) -> np.ndarr
     return out
 
 
+def _ranked(sel: np.ndarray, order) -> np.ndarray:
+    """Positions of one object's detections in its ranking (``order``: slot -> position)."""
+    return sel if order is None else np.asarray(order)[sel]
+
+
 def resampled_maps(det: dict, det_image: np.ndarray, gt_image: np.ndarray,
                    counts: np.ndarray) -> dict[str, np.ndarray]:
     """BOP24's mAPs (percent) under image draw counts.
@@ -68,7 +73,8 @@ def resampled_maps(det: dict, det_image: np.ndarray, gt_image: np.ndarray,
     ----------
     det : dict
         ``bop24``'s per-detection block: ``obj_ids``, ``est_obj``, ``gt_obj`` and per error
-        (``mssd``, ``mssd_mm``, ``mspd``) one ``{"tp", "kept"}`` per threshold.
+        (``mssd``, ``mssd_mm``, ``mspd``) one ``{"tp", "kept"}`` per threshold (and
+        ``order`` where an object holds NaN scores: slot -> position, its ranking).
     det_image, gt_image : (D,), (G,) int
         The resampling's image index of each detection and visible GT instance.
     counts : (B, I) float
@@ -89,9 +95,11 @@ def resampled_maps(det: dict, det_image: np.ndarray, gt_image: np.ndarray,
         per_obj = []
         for oid in det["obj_ids"]:
             n_gt = counts[:, gt_image[gt_obj == oid]].sum(axis=1)
+            # "order" (NaN scores): per object, the slots' positions in the toolkit's order
             aps = [weighted_ap(np.asarray(c["tp"])[sel], w_all[:, sel], n_gt)
                    for c in cells
-                   for sel in [np.flatnonzero((est_obj == oid) & np.asarray(c["kept"]))]]
+                   for sel in [_ranked(np.flatnonzero((est_obj == oid) & np.asarray(c["kept"])),
+                                       c.get("order"))]]
             ap = np.mean(aps, axis=0) if aps else np.full(len(counts), np.nan)
             per_obj.append(np.where(n_gt > 0, ap, np.nan))
         with warnings.catch_warnings():

@@ -193,22 +193,29 @@ def detection_ap(tables, det: Detection, err_norm: np.ndarray, threshold: float,
     obj_e = gt["obj_id"][det.gt_rows]
     est_obj = det.est_obj
     replay = _nan_objects(det, est_gt, visible)
+    # slot -> position in ``order``: the objects of ``replay`` take their replayed order in
+    # the slots of their kept estimates (what the bootstrap ranks, per object)
+    slots = np.arange(len(order))
+    if replay:
+        at = np.zeros(n_est, np.int64)
+        at[order] = np.arange(len(order))
     for oid in tables.obj_ids:
         n = int((visible[det.gt_rows] & (obj_e == oid)).sum())
         counts[oid] = n
-        if oid in replay:  # an object holding a NaN score: Python's own sort
-            aps[oid] = calc_ap(replay[oid], n) if n > 0 else 0.0
-            continue
         sel = (est_obj == oid) & ~ignored
+        if oid in replay:  # an object holding a NaN score: Python's own sort
+            slots[np.flatnonzero(sel)] = at[replay[oid]]
+            aps[oid] = calc_ap(est_gt[replay[oid]] >= 0, n) if n > 0 else 0.0
+            continue
         aps[oid] = calc_ap(tp[sel], n) if n > 0 else 0.0
     if _sink is not None:  # what the bootstrap needs to redo the APs on resampled images
-        _sink.append({"tp": tp, "kept": ~ignored})
+        _sink.append({"tp": tp, "kept": ~ignored, **({"order": slots} if replay else {})})
     return aps, counts
 
 
 def _nan_objects(det: Detection, est_gt: np.ndarray, visible: np.ndarray
                  ) -> dict[int, np.ndarray]:
-    """Per object holding a NaN score: its TP flags in calc_pose_detection_scores' order.
+    """Per object holding a NaN score: its scored rows in calc_pose_detection_scores' order.
 
     That order is ``sorted(obj_ests)`` of the object's estimates in the toolkit's
     ``estimates`` order (:attr:`Detection.processed`) less those matched to a GT under
@@ -222,8 +229,7 @@ def _nan_objects(det: Detection, est_gt: np.ndarray, visible: np.ndarray
     obj = np.asarray(det.nan_obj, np.int64)[kept]
     out = {}
     for oid in np.unique(obj[np.isnan(score[kept])]).tolist():
-        order = toolkit_sorted(kept[obj == oid], score)
-        out[int(oid)] = est_gt[order] >= 0
+        out[int(oid)] = toolkit_sorted(kept[obj == oid], score)
     return out
 
 
