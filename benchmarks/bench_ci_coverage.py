@@ -10,7 +10,8 @@ matrices); the share of intervals that contain the true value is the coverage
   per-frame effect ``u_t = rho u_(t-1) + sqrt(1 - rho^2) e_t`` (stationary N(0, 1)); an
   instance is a hit when ``a + u_t + n > 0`` with ``n`` N(0, 1) noise, so the true recall
   is ``Phi(a / sqrt(2))``. Neighbouring frames are correlated: the image bootstrap should
-  under-cover and the block bootstrap (``--ci-unit block:N``) should not.
+  under-cover and the block bootstrap (``--ci-unit block:N``, and ``block:auto`` with
+  each scene's length chosen from the data as ``u6d-eval`` does) should not.
 
     python benchmarks/bench_ci_coverage.py [--sims 1000] [--resamples 1000]
     python benchmarks/bench_ci_coverage.py --model independent --images 60 300
@@ -24,7 +25,14 @@ import math
 
 import numpy as np
 
-from u6d_bench.evaluation.bootstrap import Statistic, evaluate_statistics, resample_images
+from u6d_bench.evaluation.block_length import linearised_series, scene_block_lengths
+from u6d_bench.evaluation.bootstrap import (
+    Statistic,
+    auto_lengths_why,
+    evaluate_statistics,
+    resample_images,
+    with_block_lengths,
+)
 
 #: The AR(1) generator's hit threshold offset a (true recall Phi(a / sqrt 2) = 58.4 %).
 OFFSET = 0.3
@@ -58,29 +66,45 @@ def independent_benchmark(rng, n_img: int):
 
 
 def coverage(make, units, n_sim: int, n_resamples: int, seed: int) -> dict:
-    """Per unit (coverage, mean interval width in points) over ``n_sim`` benchmarks."""
+    """Per unit (coverage, mean interval width in points) over ``n_sim`` benchmarks;
+    ``block:auto`` also gets the mean of its chosen lengths (frames), under "length"."""
     rng = np.random.default_rng(seed)
     hits = {u: 0 for u in units}
     width = {u: 0.0 for u in units}
+    chosen: list[float] = []
     for s in range(n_sim):
         scene_id, im_id, image, x, true = make(rng)
         stat = {"m": Statistic(x, np.ones(len(x)))}
         for u in units:
             res = resample_images(scene_id, im_id, n_resamples, s, unit=u)
+            if res.pending:  # as resolve_block_lengths, on the per-frame hits
+                n = res.n_images
+                z = linearised_series(np.bincount(image, x, n),
+                                      np.bincount(image, np.ones(len(x)), n))
+                lengths = scene_block_lengths(z, res._scene_images())
+                res = with_block_lengths(res, lengths, auto_lengths_why(lengths))
+                chosen.append(float(np.mean(lengths)))
             # one (scene_id, im_id) per image, in (scene, im_id) order: codes = indices
             reps = evaluate_statistics(stat, image, res.n_images, res.counts)["m"] / 100
             lo, hi = np.percentile(reps, [2.5, 97.5])
             hits[u] += lo <= true <= hi
             width[u] += 100 * (hi - lo) / n_sim
-    return {u: (hits[u] / n_sim, width[u]) for u in units}
+    out = {u: (hits[u] / n_sim, width[u]) for u in units}
+    if chosen:
+        out["length"] = (float(np.mean(chosen)), float(np.min(chosen)), float(np.max(chosen)))
+    return out
 
 
 def _report(title: str, result: dict, n_sim: int, n_resamples: int) -> None:
     print(title)
+    length = result.pop("length", None)
     for u, (c, w) in result.items():
         se = np.sqrt(c * (1 - c) / n_sim)
-        print(f"  {u:9s} simulations {n_sim}, resamples {n_resamples}: coverage "
+        print(f"  {u:10s} simulations {n_sim}, resamples {n_resamples}: coverage "
               f"{100 * c:.1f} % (binomial SE {100 * se:.1f}), mean width {w:.2f} points")
+    if length is not None:
+        print(f"  block:auto chose {length[0]:.1f} frames on average (per benchmark's mean "
+              f"over scenes: {length[1]:.1f}-{length[2]:.1f})")
 
 
 def main() -> None:
@@ -107,7 +131,8 @@ def main() -> None:
     if args.model in ("ar1", "both"):
         for n_sc, n_fr in zip(args.scenes, args.frames):
             for rho in args.rho:
-                units = ["image", f"block:{args.block}"] + (["scene"] if n_sc > 1 else [])
+                units = (["image", f"block:{args.block}", "block:auto"]
+                         + (["scene"] if n_sc > 1 else []))
                 r = coverage(lambda rng, a=n_sc, b=n_fr, c=rho: ar1_benchmark(rng, a, b, c),
                              units, args.sims, args.resamples, args.seed)
                 _report(f"ar1: {n_sc} scene(s) x {n_fr} frames, rho {rho:g}", r,

@@ -80,7 +80,7 @@ def evaluate(results, bundle, *, metrics: Sequence[str] | None = None,
     ci, ci_unit, ci_resamples, seed
         As ``u6d-eval --ci --ci-unit --ci-resamples --seed``: 95 % bootstrap intervals
         (the same numbers), in ``scores.to_json()["confidence_intervals"]``; ``ci_unit``
-        ``image``, ``scene`` or ``block:N``, None for the split's default.
+        ``image``, ``scene``, ``block:N`` or ``block:auto``, None for the split's default.
     **options
         As for :func:`u6d_bench.evaluation.evaluate`: ``auc``, ``max_threshold_m``,
         ``threshold``, ``factor``, ``bop19``, ``continuous_steps``.
@@ -133,9 +133,9 @@ def evaluate(results, bundle, *, metrics: Sequence[str] | None = None,
     def scored(path):
         ev = evaluate_file(path, bundle, **kw)
         if resampling is not None:
-            from u6d_bench.evaluation.bootstrap import attach_intervals
+            from u6d_bench.evaluation.bootstrap import attach_intervals, resolve_block_lengths
 
-            attach_intervals(ev, resampling)
+            attach_intervals(ev, resolve_block_lengths(resampling, ev))
         return ev.scores
 
     if isinstance(results, (str, os.PathLike)):

@@ -78,10 +78,12 @@ def _stem(path: Path) -> str:
 @click.option("--ci", is_flag=True,
               help="95 % bootstrap intervals for every AUC, recall, AR and AP; with several "
                    "files also a paired test of each against the first (Holm-adjusted).")
-@click.option("--ci-unit", default=None, metavar="image|scene|block:N",
+@click.option("--ci-unit", default=None, metavar="image|scene|block:N|block:auto",
               help="What --ci resamples: images, whole scenes, or blocks of N consecutive "
-                   "frames within each scene (circular block bootstrap). Default: per "
-                   "split (block:N for video-like test sets such as LM-O and YCB-V, scene "
+                   "frames within each scene (circular block bootstrap; block:auto, or "
+                   "block, chooses each scene's length from the data, Politis-White). "
+                   "Default: per split (block:auto for video-like test sets such as LM-O "
+                   "and YCB-V, scene "
                    "for GraspNet or many scenes, image when every image is its own "
                    "scene); the unit and its reason are printed with the intervals.")
 @click.option("--ci-resamples", type=click.IntRange(min=10), default=1000, show_default=True,
@@ -227,8 +229,11 @@ def main(results, split, bundle, metrics, auc_kind, max_threshold, threshold_kin
             invalid[path] = "invalid"
             continue
         if resampling is not None:
-            from u6d_bench.evaluation.bootstrap import attach_intervals
+            from u6d_bench.evaluation.bootstrap import attach_intervals, resolve_block_lengths
 
+            # block:auto: lengths from the first file scored, kept for the others (paired
+            # tests need the same resamples)
+            resampling = resolve_block_lengths(resampling, ev)
             replicas[label] = attach_intervals(ev, resampling)
         if out_dir is None:
             out = path.parent / f"{_stem(path)}_eval"

@@ -24,7 +24,7 @@ same hard images). See ``docs/evaluation.md``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -77,7 +77,9 @@ class Resampling:
       images (a cluster bootstrap);
     * ``block:N``: within each scene, a circular block bootstrap over its frames (in
       ``im_id`` order): ``ceil(n / N)`` blocks of N consecutive frames with uniformly
-      drawn starts, wrapping around the scene's end, cut to the scene's n frames.
+      drawn starts, wrapping around the scene's end, cut to the scene's n frames;
+    * ``block:auto``: the same with each scene's own length, chosen from the data
+      (:func:`resolve_block_lengths`: Politis & White 2004, Patton et al. 2009).
 
     Attributes
     ----------
@@ -92,6 +94,8 @@ class Resampling:
         Each image's scene index 0..S-1 (images ordered by (scene, im_id)).
     reason : str
         Why this unit (the default's reason, or "asked for").
+    lengths : tuple of int or None
+        ``block:auto``: each scene's block length (frames), once resolved.
     """
 
     image: np.ndarray
@@ -101,11 +105,18 @@ class Resampling:
     unit: str = "image"
     scene: np.ndarray | None = None
     reason: str = ""
+    lengths: tuple[int, ...] | None = None
 
     @property
     def block_length(self) -> int | None:
-        """N of ``block:N``, else None."""
-        return int(self.unit.split(":")[1]) if self.unit.startswith("block:") else None
+        """N of ``block:N``, else None (``block:auto``: see :attr:`lengths`)."""
+        tail = self.unit.split(":")[1] if self.unit.startswith("block:") else ""
+        return int(tail) if tail.isdigit() else None
+
+    @property
+    def pending(self) -> bool:
+        """``block:auto`` whose lengths are not chosen yet (:func:`resolve_block_lengths`)."""
+        return self.unit == "block:auto" and self.lengths is None
 
     @property
     def n_scenes(self) -> int:
@@ -120,9 +131,14 @@ class Resampling:
 
     def blocks(self):
         """Yield the count matrix by blocks of rows: (b, I) float."""
+        if self.pending:
+            raise U6DError("--ci-unit block:auto: the block lengths are not chosen yet",
+                           hint="call resolve_block_lengths(resampling, evaluation) first.")
         rng = np.random.default_rng(self.seed)
         n = self.n_images
         scenes = self._scene_images() if self.unit != "image" else []
+        lengths = (list(self.lengths) if self.lengths is not None
+                   else [self.block_length or 1] * len(scenes))
         for start in range(0, self.n_resamples, BLOCK):
             b = min(BLOCK, self.n_resamples - start)
             if self.unit == "image":
@@ -131,7 +147,7 @@ class Resampling:
                 per_scene = _multinomial_counts(rng, b, len(scenes))
                 yield per_scene[:, self.scene].astype(np.float32)
             else:
-                yield _block_counts(rng, b, n, scenes, self.block_length or 1)
+                yield _block_counts(rng, b, n, scenes, lengths)
 
     @property
     def counts(self) -> np.ndarray:
@@ -146,11 +162,13 @@ def _multinomial_counts(rng, b: int, n: int) -> np.ndarray:
     return np.bincount(draws.ravel(), minlength=b * n).reshape(b, n)
 
 
-def _block_counts(rng, b: int, n: int, scenes: list[np.ndarray], length: int) -> np.ndarray:
-    """(b, n) float32 counts of a circular block bootstrap within each scene."""
+def _block_counts(rng, b: int, n: int, scenes: list[np.ndarray],
+                  lengths: list[int]) -> np.ndarray:
+    """(b, n) float32 counts of a circular block bootstrap within each scene (each scene's
+    block length from ``lengths``)."""
     out = np.zeros((b, n), np.float32)
     rows = np.arange(b, dtype=np.int64)[:, None]
-    for frames in scenes:
+    for frames, length in zip(scenes, lengths):
         m = len(frames)
         L = min(length, m)
         k = -(-m // L)
@@ -188,16 +206,20 @@ SCENES_FOR_SCENE_UNIT = 30
 
 
 def parse_ci_unit(text: str) -> str:
-    """``image``, ``scene`` or ``block:N`` (N >= 1 frames), normalised; U6DError if not."""
+    """``image``, ``scene``, ``block:N`` (N >= 1 frames) or ``block:auto`` (also written
+    ``block``), normalised; U6DError if not."""
     t = str(text).strip().lower()
-    if t in ("image", "scene"):
+    if t in ("image", "scene", "block:auto"):
         return t
+    if t == "block":
+        return "block:auto"
     if t.startswith("block:"):
         n = t.split(":", 1)[1]
         if n.isdigit() and int(n) >= 1:
             return f"block:{int(n)}"
     raise U6DError(f"--ci-unit {text!r} is not a resampling unit",
-                   hint="use image, scene or block:N (N consecutive frames, e.g. block:20).")
+                   hint="use image, scene, block:N (N consecutive frames, e.g. block:20) "
+                        "or block:auto (the length chosen from the data).")
 
 
 def default_ci_unit(scene_of_image: np.ndarray, kind: str = "") -> tuple[str, str]:
@@ -223,10 +245,9 @@ def default_ci_unit(scene_of_image: np.ndarray, kind: str = "") -> tuple[str, st
         why = ("GraspNet scenes are 256 views of one static layout" if kind == "graspnet"
                else f"{n_scenes} scenes of several frames each")
         return "scene", f"{why}: frames of a scene are not independent, scenes are"
-    n = int(min(DEFAULT_BLOCK, max(2, np.median(per_scene) // 5)))
     frames = (f"1 scene of {int(per_scene[0])} frames" if n_scenes == 1 else
               f"{n_scenes} scenes of {int(np.median(per_scene))} frames (median)")
-    return f"block:{n}", (f"{frames}: video-like sequences whose neighbouring frames are "
+    return "block:auto", (f"{frames}: video-like sequences whose neighbouring frames are "
                           "correlated, too few scenes to resample whole ones")
 
 
@@ -244,7 +265,9 @@ def resample_images(scene_id, im_id, n_resamples: int = DEFAULT_RESAMPLES,
     seed : int
         numpy ``default_rng`` seed: the same seed, split, unit and B give the same resamples.
     unit : str
-        ``image``, ``scene`` or ``block:N`` (:class:`Resampling`).
+        ``image``, ``scene``, ``block:N`` or ``block:auto`` (:class:`Resampling`; the
+        last needs :func:`resolve_block_lengths` or :func:`with_block_lengths` before
+        drawing).
     reason : str
         Why this unit, stored with the intervals.
     """
@@ -262,7 +285,7 @@ def resample_images(scene_id, im_id, n_resamples: int = DEFAULT_RESAMPLES,
         raise U6DError("--ci-unit scene needs at least 2 scenes; the split has 1",
                        hint="use block:N (consecutive frames) for one video sequence.")
     L = res.block_length
-    if L is not None and max(len(f) for f in res._scene_images()) <= L:
+    if L is not None and unit != "block:auto" and max(len(f) for f in res._scene_images()) <= L:
         raise U6DError(f"--ci-unit {unit}: no scene has more than {L} frames, so the "
                        "blocks would resample nothing",
                        hint="use a shorter block, or --ci-unit scene.")
@@ -283,6 +306,54 @@ def resampling_for(bundle, n_resamples: int = DEFAULT_RESAMPLES, seed: int = DEF
     else:
         reason = "asked for (--ci-unit)"
     return resample_images(gt.scene_id, gt.im_id, n_resamples, seed, unit=unit, reason=reason)
+
+
+def with_block_lengths(resampling: Resampling, lengths, why: str) -> Resampling:
+    """``resampling`` (``block:auto``) with each scene's block length fixed, ``why`` added
+    to its reason."""
+    lengths = tuple(int(v) for v in lengths)
+    if len(lengths) != len(resampling._scene_images()) or min(lengths, default=1) < 1:
+        raise U6DError(f"{len(lengths)} block lengths for {resampling.n_scenes} scenes",
+                       hint="give one length (>= 1 frame) per scene.")
+    return replace(resampling, lengths=lengths,
+                   reason=f"{resampling.reason}; {why}" if resampling.reason else why)
+
+
+def auto_lengths_why(lengths) -> str:
+    """The chosen lengths and the rule, in words (the reason printed with the interval)."""
+    v = np.asarray(lengths)
+    chosen = (f"{int(v[0])} frames" if len(v) == 1 else
+              f"{int(v.min())}-{int(v.max())} frames per scene (median "
+              f"{float(np.median(v)):g})")
+    return (f"block length {chosen}, chosen from the data: Politis & White (2004) with "
+            "Patton, Politis & White (2009)'s circular-bootstrap correction, per scene on "
+            "the per-frame series of each pooled score (the largest kept)")
+
+
+def resolve_block_lengths(resampling: Resampling, ev) -> Resampling:
+    """Choose ``block:auto``'s per-scene lengths from an evaluation's per-frame series
+    (every other unit is returned as it is).
+
+    The series are the linearised per-frame values ``v_t - R c_t`` of every pooled score of
+    ``ev`` (:func:`score_statistics`; BOP's and per-object scores are not used); per scene
+    the largest Politis-White length over them (:mod:`~u6d_bench.evaluation.block_length`).
+    The CLI resolves on the first file scored and keeps the lengths for the other files,
+    so that paired tests share the resamples.
+    """
+    from u6d_bench.evaluation.block_length import linearised_series, scene_block_lengths
+
+    if not resampling.pending:
+        return resampling
+    if len(ev.errors) != len(resampling.image):
+        raise U6DError("the resamples were drawn for another split",
+                       hint="draw them from this evaluation's GT (resample_images).")
+    n = resampling.n_images
+    cols = [linearised_series(np.bincount(resampling.image, weights=s.value, minlength=n),
+                              np.bincount(resampling.image, weights=s.counted, minlength=n))
+            for s in score_statistics(ev).values() if s.obj is None]
+    series = np.stack(cols, 1) if cols else np.zeros((n, 1))
+    lengths = scene_block_lengths(series, resampling._scene_images())
+    return with_block_lengths(resampling, lengths, auto_lengths_why(lengths))
 
 
 def _per_image(x: np.ndarray, image: np.ndarray, n: int, obj_idx=None, n_obj: int = 1):
@@ -523,6 +594,12 @@ def unit_words(resampling: Resampling) -> str:
         return f"{resampling.n_images} images"
     if resampling.unit == "scene":
         return f"{resampling.n_scenes} scenes"
+    if resampling.lengths is not None:
+        v = resampling.lengths
+        size = str(v[0]) if len(set(v)) == 1 else f"{min(v)}-{max(v)}"
+        return (f"blocks of {size} consecutive frames (chosen per scene) within each of "
+                f"{resampling.n_scenes} scene{'s' if resampling.n_scenes > 1 else ''} "
+                f"({resampling.n_images} images)")
     return (f"blocks of {resampling.block_length} consecutive frames within each of "
             f"{resampling.n_scenes} scene{'s' if resampling.n_scenes > 1 else ''} "
             f"({resampling.n_images} images)")
@@ -543,6 +620,8 @@ def method_info(resampling: Resampling, level: float = LEVEL) -> dict:
         "resamples": resampling.n_resamples,
         "seed": resampling.seed,
         "level": level,
+        **({"block_lengths": list(resampling.lengths)} if resampling.lengths is not None
+           else {}),
     }
 
 

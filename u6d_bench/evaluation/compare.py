@@ -176,9 +176,13 @@ def unit_line(block: dict) -> str:
 
     unit = parse_ci_unit(block.get("unit", "image"))
     n_sc = block.get("scenes")
+    size = unit[6:]
+    if unit == "block:auto" and block.get("block_lengths"):
+        v = block["block_lengths"]
+        size = str(v[0]) if len(set(v)) == 1 else f"{min(v)}-{max(v)} (per scene)"
     what = {"image": f"{block['images']} images resampled",
             "scene": f"{n_sc} scenes resampled, each with all its images"}.get(
-        unit, f"blocks of {unit[6:]} consecutive frames resampled within each of {n_sc} "
+        unit, f"blocks of {size} consecutive frames resampled within each of {n_sc} "
               f"scene{'s' if n_sc != 1 else ''} ({block['images']} images)")
     why = block.get("unit_reason")
     return textwrap.fill(f"unit {unit}: {what}" + (f"; {why}" if why else ""), WIDTH,
