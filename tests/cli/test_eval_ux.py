@@ -154,8 +154,13 @@ def test_ci_intervals_are_reproducible_and_paired(files, lmo_bundle):
     doc = json.loads((out / "comparison.json").read_text())
     ci = doc["cosypose~wrefine"]["confidence_intervals"]
     # LM-O is one video sequence: the default unit is blocks of consecutive frames
-    assert ci["resamples"] == 200 and ci["seed"] == 3 and ci["unit"] == "block:20"
-    assert ci["unit_reason"].startswith("default: 1 scene of")
+    assert ci["resamples"] == 200 and ci["seed"] == 3 and ci["unit"] == "block:auto"
+    assert len(ci["block_lengths"]) == 1 and 1 <= ci["block_lengths"][0] <= 63  # n / 3
+    assert ci["unit_reason"].startswith("default: 1 scene of") and "Politis" in ci["unit_reason"]
+    # the lengths are chosen on the first file and kept for the other: the same resamples
+    chosen = {tuple(v["confidence_intervals"]["block_lengths"]) for v in doc.values()
+              if isinstance(v, dict) and "confidence_intervals" in v}
+    assert chosen == {tuple(ci["block_lengths"])}
     add = ci["intervals"]["ADD"]["auc_pooled"]
     assert add["low"] < add["estimate"] < add["high"]
     assert add["estimate"] == pytest.approx(doc["cosypose~wrefine"]["metrics"]["ADD"]["auc_pooled"])

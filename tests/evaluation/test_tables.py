@@ -67,7 +67,7 @@ def test_latex_markdown_csv_render_the_same_cells(scored):
     assert r"\begin{tabular}{lrr}" in tex and r"\toprule" in tex
     assert r"their\_method" in tex and r"\%" not in tex.split(r"\caption")[0]
     assert first.text() in tex
-    assert "unit block:20" in tex  # the caption names the resampling unit
+    assert "unit block:auto (" in tex and "-frame blocks)" in tex  # the unit, its length
     md = headline_table(scored, "markdown")
     assert md.splitlines()[0] == "| score | ours | their_method |"
     assert md.splitlines()[1] == "|---|---:|---:|"
@@ -128,4 +128,4 @@ def test_cli_writes_the_tables_and_prints_the_per_object_table(lmo_bundle, tmp_p
     assert header == "score,ours,ours low,ours high,theirs,theirs low,theirs high"
     assert (two / "ours" / "per_object_table.csv").is_file()
     doc = json.loads((two / "comparison.json").read_text())
-    assert doc["ours"]["confidence_intervals"]["unit"] == "block:20"
+    assert doc["ours"]["confidence_intervals"]["unit"] == "block:auto"

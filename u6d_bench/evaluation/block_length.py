@@ -13,6 +13,11 @@ kernel (1 up to 1/2, then linearly to 0 at 1) and ``M = 2 m`` where ``m`` is the
 after which ``K = max(5, log10 n)`` autocorrelations in a row are below ``2 sqrt(log10 n /
 n)`` (the correlogram looks negligible); ``b`` is capped at ``min(3 sqrt n, n / 3)``.
 
+With several scenes the correlogram and autocovariances are pooled over them (lags within
+a scene), each scene's length scaled by its own ``n^(1/3)``: short scenes (YCB-V's 12 of
+~75 frames) would each estimate the dependence poorly (the coverage simulation of
+docs/evaluation.md section 8 chose 6 frames per scene at rho 0.9 that way).
+
 The series is what the bootstrap resamples: per frame, the linearised ratio score ``z_t =
 v_t - R c_t`` (numerator minus the score times the denominator; its mean's variance is
 the ratio's, to first order).
@@ -66,28 +71,48 @@ def circular_block_length(x) -> int:
     A constant series, or one of fewer than 4 frames, gets 1: there is no dependence to
     estimate (and no block longer than a third of the series).
     """
-    x = np.asarray(x, np.float64).reshape(-1)
-    n = len(x)
-    b_max = max(1, math.ceil(min(3.0 * math.sqrt(n), n / 3.0))) if n else 1
-    if n < 4:
-        return 1
-    eps = x - x.mean()
-    r0 = float(eps @ eps) / n
-    if not r0 > 1e-12 * max(1.0, float(np.max(np.abs(x)))) ** 2:
-        return 1  # constant (to rounding): nothing resampled varies
-    kn = max(5, math.ceil(math.log10(n)))
-    m_max = min(n - 1, math.ceil(math.sqrt(n)) + kn)
-    acv = np.array([float(eps[k:] @ eps[: n - k]) / n for k in range(m_max + 1)])
-    rho = np.abs(acv / r0)
-    small = rho < C_THRESHOLD * math.sqrt(math.log10(n) / n)
+    return pooled_block_lengths([x])[0]
+
+
+def _cap(n: int) -> int:
+    """Politis-White's largest block: ceil(min(3 sqrt n, n / 3)), at least 1."""
+    return max(1, math.ceil(min(3.0 * math.sqrt(n), n / 3.0))) if n else 1
+
+
+def pooled_block_lengths(series: list) -> list[int]:
+    """One block length per scene from the scenes' series pooled (frames, each >= 1).
+
+    The correlogram and the autocovariances are estimated over every scene at once (lag
+    products within a scene only, each scene centred on its own mean, as the bootstrap
+    resamples within scenes), so short scenes share one estimate of the dependence; each
+    scene's length is then ``(2 G^2 / D)^(1/3) n_s^(1/3)`` with its own ``n_s`` and cap.
+    With one scene this is Politis-White on that series. Scenes of fewer than 4 frames,
+    and every scene when the pooled series is constant, get 1.
+    """
+    xs = [np.asarray(x, np.float64).reshape(-1) for x in series]
+    sizes = [len(x) for x in xs]
+    total = sum(sizes)
+    eps = [x - x.mean() for x in xs if len(x)]
+    if total < 4 or not eps:
+        return [1] * len(xs)
+    r0 = sum(float(e @ e) for e in eps) / total
+    scale = max(1.0, max(float(np.max(np.abs(x))) for x in xs if len(x)))
+    if not r0 > 1e-12 * scale * scale:
+        return [1] * len(xs)  # constant (to rounding) within every scene
+    kn = max(5, math.ceil(math.log10(total)))
+    m_max = max(1, min(max(sizes) - 1, math.ceil(math.sqrt(total)) + kn))
+    acv = np.array([sum(float(e[k:] @ e[: len(e) - k]) for e in eps if len(e) > k) / total
+                    for k in range(m_max + 1)])
+    small = np.abs(acv / r0) < C_THRESHOLD * math.sqrt(math.log10(total) / total)
     m_hat = None
     for m in range(0, m_max - kn + 1):  # the first lag followed by kn negligible ones
         if small[m + 1 : m + 1 + kn].all():
             m_hat = m
             break
     band = m_max if m_hat is None else min(2 * max(m_hat, 1), m_max)
-    b = length_from_autocovariances(acv, band, n)
-    return int(min(b_max, max(1, math.ceil(b))))
+    per_frame = length_from_autocovariances(acv, band, 1)  # times n_s^(1/3) per scene
+    return [1 if n < 4 else int(min(_cap(n), max(1, math.ceil(per_frame * n ** (1 / 3)))))
+            for n in sizes]
 
 
 def linearised_series(value: np.ndarray, counted: np.ndarray) -> np.ndarray:
@@ -98,7 +123,7 @@ def linearised_series(value: np.ndarray, counted: np.ndarray) -> np.ndarray:
 
 
 def scene_block_lengths(series: np.ndarray, scenes: list[np.ndarray]) -> list[int]:
-    """Per scene the largest :func:`circular_block_length` over the columns of ``series``.
+    """Per scene the largest :func:`pooled_block_lengths` over the columns of ``series``.
 
     Parameters
     ----------
@@ -110,5 +135,5 @@ def scene_block_lengths(series: np.ndarray, scenes: list[np.ndarray]) -> list[in
     s = np.asarray(series, np.float64)
     if s.ndim == 1:
         s = s[:, None]
-    return [max([circular_block_length(s[f, j]) for j in range(s.shape[1])] or [1])
-            for f in scenes]
+    per_column = [pooled_block_lengths([s[f, j] for f in scenes]) for j in range(s.shape[1])]
+    return [max([c[i] for c in per_column] or [1]) for i in range(len(scenes))]

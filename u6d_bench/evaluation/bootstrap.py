@@ -89,7 +89,7 @@ class Resampling:
     n_resamples : int
     seed : int
     unit : str
-        ``image``, ``scene`` or ``block:N``.
+        ``image``, ``scene``, ``block:N`` or ``block:auto``.
     scene : (I,) int or None
         Each image's scene index 0..S-1 (images ordered by (scene, im_id)).
     reason : str
@@ -199,9 +199,8 @@ def _scene_of_image(scene_id, image: np.ndarray, n: int) -> np.ndarray:
     return scene
 
 
-#: The default block length (frames), and from how many scenes on the default resamples
-#: whole scenes instead of blocks.
-DEFAULT_BLOCK = 20
+#: From how many scenes on the default resamples whole scenes instead of blocks (below,
+#: blocks of a length chosen from the data: ``block:auto``).
 SCENES_FOR_SCENE_UNIT = 30
 
 
@@ -327,7 +326,8 @@ def auto_lengths_why(lengths) -> str:
               f"{float(np.median(v)):g})")
     return (f"block length {chosen}, chosen from the data: Politis & White (2004) with "
             "Patton, Politis & White (2009)'s circular-bootstrap correction, per scene on "
-            "the per-frame series of each pooled score (the largest kept)")
+            "the per-frame series of each pooled score, the correlogram pooled over scenes "
+            "(the largest length kept)")
 
 
 def resolve_block_lengths(resampling: Resampling, ev) -> Resampling:
