@@ -12,7 +12,11 @@ from click.testing import CliRunner
 from tests.evaluation.test_figures import _noisy
 from u6d_bench.cli.eval import main
 from u6d_bench.evaluation import evaluate
-from u6d_bench.evaluation.bootstrap import attach_intervals, resampling_for
+from u6d_bench.evaluation.bootstrap import (
+    attach_intervals,
+    resampling_for,
+    resolve_block_lengths,
+)
 from u6d_bench.evaluation.compare import score_label
 from u6d_bench.evaluation.tables import (
     format_per_object,
@@ -32,6 +36,7 @@ def scored(lmo_bundle):
     out = {}
     for label, sigma, seed in (("ours", 0.008, 0), ("their_method", 0.012, 1)):
         ev = evaluate(lmo_bundle, _noisy(lmo_bundle, sigma, seed), **kw)
+        rs = resolve_block_lengths(rs, ev)  # block:auto: on the first file, as the CLI
         attach_intervals(ev, rs)
         out[label] = ev.scores
     return out
