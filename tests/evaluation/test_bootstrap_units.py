@@ -101,19 +101,26 @@ def test_image_bootstrap_under_covers_correlated_frames_and_blocks_recover_most(
     # at 50 %, 3.3 at 80 %. The image bootstrap ignores the correlation and covers about
     # half the time; blocks of 20 frames recover most of it (a little short of 95 %: at
     # rho 0.9 the correlation reaches over ~20 frames).
-    res = coverage(lambda rng: ar1_benchmark(rng, 1, 200, 0.9), ["image", "block:20"],
-                   150, 200, 7)
+    # block:auto (the default, Politis-White per scene) does about as well (recorded:
+    # 76.5 %): still short of 95 %, as every block length is here (block:40: 79.5 %).
+    res = coverage(lambda rng: ar1_benchmark(rng, 1, 200, 0.9),
+                   ["image", "block:20", "block:auto"], 150, 200, 7)
     (c_img, w_img), (c_blk, w_blk) = res["image"], res["block:20"]
     assert c_img < 0.75, res
     assert c_blk > 0.70 and c_blk - c_img > 0.15, res
     assert w_blk > 1.5 * w_img, res  # the honest interval is wider
+    c_auto, w_auto = res["block:auto"]
+    assert c_auto > 0.65 and c_auto - c_img > 0.15 and w_auto > 1.5 * w_img, res
+    assert res["length"][0] > 8, res  # mean chosen length (frames): well above 1
 
 
 def test_without_correlation_every_unit_covers():
     # rho 0: the image bootstrap is right, blocks lose a few points (the recorded run:
     # 94.5 % and 88.5 %); band 95 - 6 -+ 3.5 SE of 150 simulations, capped at 99.5 %
-    res = coverage(lambda rng: ar1_benchmark(rng, 1, 200, 0.0), ["image", "block:20"],
-                   150, 200, 7)
+    # block:auto chooses short blocks here (recorded: 2 frames on average, 94 %)
+    res = coverage(lambda rng: ar1_benchmark(rng, 1, 200, 0.0),
+                   ["image", "block:20", "block:auto"], 150, 200, 7)
+    assert res.pop("length")[0] < 4, res
     for c, _ in res.values():
         assert 0.80 <= c <= 0.995, res
 
