@@ -1,4 +1,4 @@
-"""--ci-unit: image, scene and block:N resamples, the default per split and its reason,
+"""--ci-unit: image, scene, block:N and block:auto resamples, the default per split and its reason,
 coverage under correlated frames (AR(1)), Holm's adjustment and 'almost identical'."""
 
 import dataclasses
@@ -21,6 +21,7 @@ from u6d_bench.evaluation.bootstrap import (
     replicates,
     resample_images,
     resampling_for,
+    resolve_block_lengths,
 )
 from u6d_bench.results import write_results
 
@@ -30,14 +31,16 @@ def _ids(n_scenes, n_frames):
 
 
 @pytest.mark.parametrize("text, unit", [("image", "image"), (" Scene ", "scene"),
-                                        ("block:20", "block:20"), ("BLOCK:007", "block:7")])
+                                        ("block:20", "block:20"), ("BLOCK:007", "block:7"),
+                                        ("block", "block:auto"), ("Block:Auto", "block:auto")])
 def test_units_parse(text, unit):
     assert parse_ci_unit(text) == unit
 
 
-@pytest.mark.parametrize("text", ["images", "block", "block:0", "block:-3", "block:x"])
+@pytest.mark.parametrize("text", ["images", "blocks", "block:0", "block:-3", "block:x",
+                                  "block:autox"])
 def test_bad_units_name_the_choices(text):
-    with pytest.raises(U6DError, match="image, scene or block:N"):
+    with pytest.raises(U6DError, match="image, scene, block:N .* or block:auto"):
         parse_ci_unit(text)
 
 
@@ -46,9 +49,9 @@ def test_defaults_per_split_structure_with_reasons():
     assert default_ci_unit(one)[0] == "image"
     video = np.zeros(190, int)  # LM-O: one sequence
     unit, why = default_ci_unit(video)
-    assert unit == "block:20" and "1 scene of 190 frames" in why and "correlated" in why
-    short = np.zeros(40, int)  # blocks a fifth of the sequence, at least 2 frames
-    assert default_ci_unit(short)[0] == "block:8"
+    assert unit == "block:auto" and "1 scene of 190 frames" in why and "correlated" in why
+    short = np.zeros(40, int)  # the length is chosen from the data, whatever the frames
+    assert default_ci_unit(short)[0] == "block:auto"
     graspnet = np.repeat(np.arange(3), 256)
     unit, why = default_ci_unit(graspnet, "graspnet")
     assert unit == "scene" and "256 views of one static layout" in why
@@ -98,19 +101,26 @@ def test_image_bootstrap_under_covers_correlated_frames_and_blocks_recover_most(
     # at 50 %, 3.3 at 80 %. The image bootstrap ignores the correlation and covers about
     # half the time; blocks of 20 frames recover most of it (a little short of 95 %: at
     # rho 0.9 the correlation reaches over ~20 frames).
-    res = coverage(lambda rng: ar1_benchmark(rng, 1, 200, 0.9), ["image", "block:20"],
-                   150, 200, 7)
+    # block:auto (the default, Politis-White per scene) does about as well (recorded:
+    # 76.5 %): still short of 95 %, as every block length is here (block:40: 79.5 %).
+    res = coverage(lambda rng: ar1_benchmark(rng, 1, 200, 0.9),
+                   ["image", "block:20", "block:auto"], 150, 200, 7)
     (c_img, w_img), (c_blk, w_blk) = res["image"], res["block:20"]
     assert c_img < 0.75, res
     assert c_blk > 0.70 and c_blk - c_img > 0.15, res
     assert w_blk > 1.5 * w_img, res  # the honest interval is wider
+    c_auto, w_auto = res["block:auto"]
+    assert c_auto > 0.65 and c_auto - c_img > 0.15 and w_auto > 1.5 * w_img, res
+    assert res["length"][0] > 8, res  # mean chosen length (frames): well above 1
 
 
 def test_without_correlation_every_unit_covers():
     # rho 0: the image bootstrap is right, blocks lose a few points (the recorded run:
     # 94.5 % and 88.5 %); band 95 - 6 -+ 3.5 SE of 150 simulations, capped at 99.5 %
-    res = coverage(lambda rng: ar1_benchmark(rng, 1, 200, 0.0), ["image", "block:20"],
-                   150, 200, 7)
+    # block:auto chooses short blocks here (recorded: 2 frames on average, 94 %)
+    res = coverage(lambda rng: ar1_benchmark(rng, 1, 200, 0.0),
+                   ["image", "block:20", "block:auto"], 150, 200, 7)
+    assert res.pop("length")[0] < 4, res
     for c, _ in res.values():
         assert 0.80 <= c <= 0.995, res
 
@@ -141,7 +151,8 @@ def test_almost_identical_files_get_no_verdict_and_holm_counts_the_rest(lmo_bund
     # two rows changed: most block resamples miss both, the difference is 0 there
     near = evaluate(lmo_bundle, _noisy(lmo_bundle, 0.05, 1, rows=[3, 4]), metrics=["ADD"])
     far = evaluate(lmo_bundle, _noisy(lmo_bundle, 0.01, 2), metrics=["ADD"])
-    res = resampling_for(lmo_bundle, 200, 0)
+    res = resolve_block_lengths(resampling_for(lmo_bundle, 200, 0), base)
+    assert res.unit == "block:auto" and res.lengths is not None
     r0, r1, r2 = (replicates(ev, res) for ev in (base, near, far))
     tests = adjust_paired({"near - base": paired_test(r1, r0, res),
                            "far - base": paired_test(r2, r0, res)})
@@ -170,6 +181,13 @@ def test_cli_prints_the_unit_and_refuses_a_unit_without_ci(lmo_bundle, tmp_path)
     assert r.exit_code == 0, r.output
     assert "unit image" in r.output and "asked for (--ci-unit)" in r.output
     r = CliRunner().invoke(main, base + ["--ci", "--ci-resamples", "50"])
-    assert "unit block:20" in r.output and "default: 1 scene of 190 frames" in r.output
+    assert "unit block:auto" in r.output and "default: 1 scene of 190 frames" in r.output
+    # the chosen length and why, printed with the interval
+    assert "consecutive frames resampled" in " ".join(r.output.split())
+    assert "chosen from the data: Politis & White (2004)" in " ".join(r.output.split())
+    r = CliRunner().invoke(main, base + ["--ci", "--ci-resamples", "50", "--ci-unit",
+                                         "block:5"])  # block:N still as asked
+    assert r.exit_code == 0 and "unit block:5" in r.output, r.output
+    assert "blocks of 5 consecutive frames" in " ".join(r.output.split())
     r = CliRunner().invoke(main, base + ["--ci", "--ci-unit", "scene"])
     assert r.exit_code == 2 and "at least 2 scenes" in r.output

@@ -12,7 +12,11 @@ from click.testing import CliRunner
 from tests.evaluation.test_figures import _noisy
 from u6d_bench.cli.eval import main
 from u6d_bench.evaluation import evaluate
-from u6d_bench.evaluation.bootstrap import attach_intervals, resampling_for
+from u6d_bench.evaluation.bootstrap import (
+    attach_intervals,
+    resampling_for,
+    resolve_block_lengths,
+)
 from u6d_bench.evaluation.compare import score_label
 from u6d_bench.evaluation.tables import (
     format_per_object,
@@ -32,6 +36,7 @@ def scored(lmo_bundle):
     out = {}
     for label, sigma, seed in (("ours", 0.008, 0), ("their_method", 0.012, 1)):
         ev = evaluate(lmo_bundle, _noisy(lmo_bundle, sigma, seed), **kw)
+        rs = resolve_block_lengths(rs, ev)  # block:auto: on the first file, as the CLI
         attach_intervals(ev, rs)
         out[label] = ev.scores
     return out
@@ -67,7 +72,7 @@ def test_latex_markdown_csv_render_the_same_cells(scored):
     assert r"\begin{tabular}{lrr}" in tex and r"\toprule" in tex
     assert r"their\_method" in tex and r"\%" not in tex.split(r"\caption")[0]
     assert first.text() in tex
-    assert "unit block:20" in tex  # the caption names the resampling unit
+    assert "unit block:auto (" in tex and "-frame blocks)" in tex  # the unit, its length
     md = headline_table(scored, "markdown")
     assert md.splitlines()[0] == "| score | ours | their_method |"
     assert md.splitlines()[1] == "|---|---:|---:|"
@@ -128,4 +133,4 @@ def test_cli_writes_the_tables_and_prints_the_per_object_table(lmo_bundle, tmp_p
     assert header == "score,ours,ours low,ours high,theirs,theirs low,theirs high"
     assert (two / "ours" / "per_object_table.csv").is_file()
     doc = json.loads((two / "comparison.json").read_text())
-    assert doc["ours"]["confidence_intervals"]["unit"] == "block:20"
+    assert doc["ours"]["confidence_intervals"]["unit"] == "block:auto"
