@@ -277,3 +277,21 @@ def app_routes(app) -> list[tuple[str, object]]:
         out.append((rc.path or getattr(route, "path", ""), route))
     assert len(out) > 5, f"the route table looks empty: {out}"
     return out
+
+
+# ---------------------------------------------------------- hidden-GT probes (issue 23, H1)
+def probe_csv(path: Path, key, R, t_mm) -> Path:
+    """A one-row result CSV: estimate (R, t_mm) for GT instance ``key`` (scene, im, obj)."""
+    s_, i_, o_ = key
+    r = " ".join(f"{v:.12f}" for v in np.asarray(R).reshape(-1))
+    path.write_text("scene_id,im_id,obj_id,score,R,t,time\n"
+                    f"{s_},{i_},{o_},0.9,{r},{' '.join(f'{v:.6f}' for v in t_mm)},0.1\n")
+    return path
+
+
+def trilaterate(centres: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """The point at distances ``dist`` from 4 ``centres`` (linear least squares)."""
+    a = 2 * (centres[1:] - centres[0])
+    b = (dist[0] ** 2 - dist[1:] ** 2 + (centres[1:] ** 2).sum(1)
+         - (centres[0] ** 2).sum())
+    return np.linalg.lstsq(a, b, rcond=None)[0]

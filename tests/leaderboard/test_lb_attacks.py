@@ -317,22 +317,6 @@ def test_4_delete_racing_upload_keeps_acknowledged_files(stack, settings, tmp_pa
 
 
 # ---------------------------------------------------------- 5. hidden GT
-def _probe_csv(path: Path, key, R, t_mm) -> Path:
-    s_, i_, o_ = key
-    r = " ".join(f"{v:.12f}" for v in np.asarray(R).reshape(-1))
-    path.write_text(HEADER + f"{s_},{i_},{o_},0.9,{r},{' '.join(f'{v:.6f}' for v in t_mm)},"
-                    "0.1\n")
-    return path
-
-
-def _trilaterate(centres: np.ndarray, dist: np.ndarray) -> np.ndarray:
-    """The point at distances ``dist`` from 4 ``centres`` (linear least squares)."""
-    a = 2 * (centres[1:] - centres[0])
-    b = (dist[0] ** 2 - dist[1:] ** 2 + (centres[1:] ** 2).sum(1)
-         - (centres[0] ** 2).sum())
-    return np.linalg.lstsq(a, b, rcond=None)[0]
-
-
 def test_5_trilateration_of_hidden_gt_fails_and_quota(client, make_team, bundle, tmp_path,
                                                      stack):
     """Four one-row private probes around a coarse guess (10 cm off), the GT rotation
@@ -358,7 +342,7 @@ def test_5_trilateration_of_hidden_gt_fails_and_quota(client, make_team, bundle,
     for j, c in enumerate(centres):
         r = client.post("/api/v1/submissions", headers=h,
                         data={"split": "tiny", "method": f"p{j}", "public": "false"},
-                        files={"file": ("p.csv", _probe_csv(tmp_path / f"p{j}.csv", key,
+                        files={"file": ("p.csv", lb_helpers.probe_csv(tmp_path / f"p{j}.csv", key,
                                                             bundle.gt.R[k], c).read_bytes(),
                                         "text/csv")})
         assert r.status_code == 202, r.text
@@ -380,13 +364,13 @@ def test_5_trilateration_of_hidden_gt_fails_and_quota(client, make_team, bundle,
             frac = auc / 100.0 * obj["gt"]
             dist.append(thr_mm * (1 - frac) if frac > 0 else np.nan)
     dist = np.asarray(dist)
-    guess = prior if np.isnan(dist).any() else _trilaterate(centres, dist)
+    guess = prior if np.isnan(dist).any() else lb_helpers.trilaterate(centres, dist)
     assert np.linalg.norm(guess - t_gt) > 10.0, "a GT translation recovered within 1 cm"
     # the quota: 5 per 24 h per split (private ones included); deleting gives none back
     client.delete(f"/api/v1/submissions/{ids[0]}", headers=h)
-    fifth = _probe_csv(tmp_path / "p5.csv", key, bundle.gt.R[k], prior)
+    fifth = lb_helpers.probe_csv(tmp_path / "p5.csv", key, bundle.gt.R[k], prior)
     assert _upload(client, h, fifth, method="p5").status_code == 202
-    sixth = _probe_csv(tmp_path / "p6.csv", key, bundle.gt.R[k], prior + 1.0)
+    sixth = lb_helpers.probe_csv(tmp_path / "p6.csv", key, bundle.gt.R[k], prior + 1.0)
     r = _upload(client, h, sixth, method="p6")
     assert r.status_code == 429 and "5 submissions per 24 h" in r.json()["detail"]
     assert int(r.headers["retry-after"]) > 3600

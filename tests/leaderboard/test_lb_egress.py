@@ -22,22 +22,6 @@ lb_stack.require_stack()
 HEADER = "scene_id,im_id,obj_id,score,R,t,time\n"
 
 
-def _probe_csv(path: Path, key, R, t_mm) -> Path:
-    s_, i_, o_ = key
-    r = " ".join(f"{v:.12f}" for v in np.asarray(R).reshape(-1))
-    path.write_text(HEADER + f"{s_},{i_},{o_},0.9,{r},{' '.join(f'{v:.6f}' for v in t_mm)},"
-                    "0.1\n")
-    return path
-
-
-def _trilaterate(centres: np.ndarray, dist: np.ndarray) -> np.ndarray:
-    """The point at distances ``dist`` from 4 ``centres`` (linear least squares)."""
-    a = 2 * (centres[1:] - centres[0])
-    b = (dist[0] ** 2 - dist[1:] ** 2 + (centres[1:] ** 2).sum(1)
-         - (centres[0] ** 2).sum())
-    return np.linalg.lstsq(a, b, rcond=None)[0]
-
-
 _PATH = re.compile(rb'<path d="M ([-\d.]+) ([-\d.]+) \nL ([-\d.]+) [-\d.]+ \n'
                    rb'L [-\d.]+ [-\d.]+ \nL [-\d.]+ [-\d.]+ \nz\n" (?:clip-path="[^"]*" )?'
                    rb'style="fill: (#[0-9a-f]{6})"')
@@ -74,7 +58,7 @@ def probe_attack(client, headers, bundle, tmp_path, read_auc, run_worker, k: int
     centres = prior + offsets
     ids = []
     for j, c in enumerate(centres):
-        r = _upload(client, headers, _probe_csv(tmp_path / f"probe{j}.csv", key,
+        r = _upload(client, headers, lb_helpers.probe_csv(tmp_path / f"probe{j}.csv", key,
                                                  bundle.gt.R[k], c),
                     public=False, method=f"probe{j}")
         assert r.status_code == 202, r.text
@@ -88,7 +72,7 @@ def probe_attack(client, headers, bundle, tmp_path, read_auc, run_worker, k: int
         auc = read_auc(sid, key[2])
         dist.append(thr_mm * (1.0 - auc / 100.0 * n_gt))
     dist = np.asarray(dist)
-    guess = _trilaterate(centres, dist)
+    guess = lb_helpers.trilaterate(centres, dist)
     true = np.linalg.norm(centres - t_gt, axis=1)
     return float(np.linalg.norm(guess - t_gt)), dist, true
 
