@@ -51,13 +51,39 @@ def weighted_ap(tp: np.ndarray, w_det: np.ndarray, n_gt: np.ndarray) -> np.ndarr
     with np.errstate(divide="ignore", invalid="ignore"):
         rec = ctp / np.asarray(n_gt, np.float64)[:, None]
         pre = np.where(ctp + cfp > 0, ctp / (ctp + cfp), 0.0)
+    out[ok] = interpolated_ap(rec, pre, RECALL_POINTS)[ok]
+    return out
+
+
+def interpolated_ap(rec: np.ndarray, pre: np.ndarray, rec_points: np.ndarray) -> np.ndarray:
+    """COCO's interpolated AP of each row: the mean over ``rec_points`` of the best
+    precision at a recall reaching the point (0 where none does).
+
+    Parameters
+    ----------
+    rec, pre : (B, D) float
+        Recall (non-decreasing along a row, in [0, 1]; non-finite rows give 0) and
+        precision after each detection in score order. The precision formula is the
+        caller's: COCOeval's and BOP24's differ in the last ulp.
+    rec_points : (R,) float
+        The recall points, in [0, 1] (COCO: 101 from 0 to 1).
+
+    Returns
+    -------
+    (B,) float
+    """
+    B, D = pre.shape
     suffix = np.maximum.accumulate(pre[:, ::-1], axis=1)[:, ::-1]
-    # first detection whose recall reaches each point (recall is non-decreasing)
-    first = (rec[:, :, None] < RECALL_POINTS[None, None, :]).sum(axis=1)  # (B, 101)
+    # np.searchsorted(rec, points, side="left") row by row, as one flat search: recalls
+    # clipped to 1 (>= every point either way) and rows offset by 2 never reach the next
+    # row's points
+    rows = 2.0 * np.arange(B)[:, None]
+    flat = np.clip(np.where(np.isfinite(rec), rec, 0.0), 0.0, 1.0) + rows
+    first = np.searchsorted(flat.ravel(), (rec_points[None, :] + rows).ravel(), side="left")
+    first = first.reshape(B, -1) - (np.arange(B) * D)[:, None]
     vals = np.where(first < D, np.take_along_axis(suffix, np.minimum(first, D - 1), axis=1),
                     0.0)
-    out[ok] = vals.mean(axis=1)[ok]
-    return out
+    return vals.mean(axis=1)
 
 
 def _ranked(sel: np.ndarray, order) -> np.ndarray:

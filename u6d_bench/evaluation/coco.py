@@ -248,6 +248,8 @@ def score_coco(records: list[dict], gt, task: str, bbox_type: str = "amodal",
 def _weighted_ap(tp: np.ndarray, w: np.ndarray, n_gt: np.ndarray, rec_thrs: np.ndarray
                  ) -> np.ndarray:
     """COCOeval's interpolated AP of detections in score order under weights (B, D)."""
+    from u6d_bench.evaluation.bootstrap_ap import interpolated_ap
+
     B, D = w.shape
     out = np.full(B, np.nan)
     ok = n_gt > 0
@@ -259,14 +261,7 @@ def _weighted_ap(tp: np.ndarray, w: np.ndarray, n_gt: np.ndarray, rec_thrs: np.n
     with np.errstate(divide="ignore", invalid="ignore"):
         rc = ctp / n_gt[:, None]
         pr = ctp / (ctp + cfp + np.spacing(1))
-    pr = np.maximum.accumulate(pr[:, ::-1], axis=1)[:, ::-1]
-    # np.searchsorted(rc, recThrs, side="left") row by row, as one flat search (rc <= 1)
-    rows = 2.0 * np.arange(B)[:, None]
-    flat = np.where(np.isfinite(rc), rc, 0.0) + rows
-    idx = np.searchsorted(flat.ravel(), (rec_thrs[None, :] + rows).ravel(), side="left")
-    idx = idx.reshape(B, -1) - (np.arange(B) * D)[:, None]
-    q = np.where(idx < D, np.take_along_axis(pr, np.minimum(idx, D - 1), axis=1), 0.0)
-    out[ok] = q.mean(axis=1)[ok]
+    out[ok] = interpolated_ap(rc, pr, rec_thrs)[ok]
     return out
 
 
