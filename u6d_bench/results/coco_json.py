@@ -25,7 +25,6 @@ import gzip
 import json
 import math
 import zlib
-from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,7 +32,7 @@ import numpy as np
 
 from u6d_bench.errors import U6DError
 from u6d_bench.geometry.rle import MAX_GROUPS, check_counts, counts_to_string, decode_strings
-from u6d_bench.results.problems import ERROR, WARNING, Problem, shorten
+from u6d_bench.results.problems import ERROR, WARNING, Problem, format_findings, shorten
 
 TASKS = ("segm", "bbox")
 #: default bound on the (decompressed) text of a COCO result file
@@ -84,21 +83,11 @@ class CocoReport:
 
     def format(self, max_per_kind: int | None = 20) -> str:
         """Every finding (``PATH: record N: error [field]: ...``), then a summary."""
-        out: list[str] = []
-        shown: Counter[str] = Counter()
-        hidden: Counter[str] = Counter()
-        for p in sorted(self.errors + self.warnings, key=lambda p: (p.line, p.severity)):
-            if max_per_kind is not None and shown[p.kind] >= max_per_kind:
-                hidden[p.kind] += 1
-                continue
-            shown[p.kind] += 1
-            where = f"{self.path}: record {p.line}" if p.line else f"{self.path}"
-            col = f" [{p.column}]" if p.column else ""
-            val = f" (value: {p.value!r})" if p.value != "" else ""
-            fix = f" Fix: {p.fix}" if p.fix else ""
-            out.append(f"{where}: {p.severity}{col}: {p.message}{val}.{fix}")
-        for kind, n in sorted(hidden.items()):
-            out.append(f"... and {n} more '{kind}' findings")
+        out = format_findings(
+            self.errors + self.warnings,
+            lambda p: p.format(where=f"{self.path}: record {p.line}" if p.line
+                               else str(self.path)),
+            max_per_kind)
         out.append(self.summary())
         return "\n".join(out)
 

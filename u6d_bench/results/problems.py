@@ -44,8 +44,11 @@ class Problem:
     severity: str = ERROR
     kind: str = ""
 
-    def format(self, path: str | Path | None = None) -> str:
-        where = f"{path}:{self.line}" if path is not None else f"line {self.line}"
+    def format(self, path: str | Path | None = None, where: str | None = None) -> str:
+        """``WHERE: severity [column]: message (value: ...). Fix: ...``; ``where``
+        defaults to ``PATH:LINE`` (or ``line N``)."""
+        if where is None:
+            where = f"{path}:{self.line}" if path is not None else f"line {self.line}"
         col = f" [{self.column}]" if self.column else ""
         val = f" (value: {self.value!r})" if self.value != "" else ""
         fix = f" Fix: {self.fix}" if self.fix else ""
@@ -61,6 +64,25 @@ class Problem:
             "severity": self.severity,
             "kind": self.kind,
         }
+
+
+def format_findings(problems: Iterable[Problem], render, max_per_kind: int | None = 20,
+                    more: str = "") -> list[str]:
+    """Findings in line order (errors before warnings on a line), each as ``render(p)``,
+    at most ``max_per_kind`` of one kind (None: all); then one line per kind cut short,
+    with its count and ``more`` (how to see them)."""
+    out: list[str] = []
+    shown: Counter[str] = Counter()
+    hidden: Counter[str] = Counter()
+    for p in sorted(problems, key=lambda p: (p.line, p.severity)):
+        if max_per_kind is not None and shown[p.kind] >= max_per_kind:
+            hidden[p.kind] += 1
+            continue
+        shown[p.kind] += 1
+        out.append(render(p))
+    for kind, n in sorted(hidden.items()):
+        out.append(f"... and {n} more '{kind}' findings{more}")
+    return out
 
 
 class ProblemList(list["Problem"]):
@@ -184,17 +206,8 @@ class ValidationReport:
             Show at most this many findings of one kind (the summary still counts all);
             None shows everything.
         """
-        out: list[str] = []
-        shown: Counter[str] = Counter()
-        hidden: Counter[str] = Counter()
-        for p in sorted(self.errors + self.warnings, key=lambda p: (p.line, p.severity)):
-            if max_per_kind is not None and shown[p.kind] >= max_per_kind:
-                hidden[p.kind] += 1
-                continue
-            shown[p.kind] += 1
-            out.append(p.format(self.path))
-        for kind, n in sorted(hidden.items()):
-            out.append(f"... and {n} more '{kind}' findings (use --all to list them)")
+        out = format_findings(self.errors + self.warnings, lambda p: p.format(self.path),
+                              max_per_kind, more=" (use --all to list them)")
         n_omitted = self.n_errors + self.n_warnings - len(self.errors) - len(self.warnings)
         if n_omitted:
             out.append(f"... and {n_omitted} more findings not kept (only the first "
