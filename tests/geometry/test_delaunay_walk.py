@@ -149,6 +149,51 @@ def test_kernel_switch(monkeypatch):
     assert not jit.use_numba()
 
 
+def test_a_large_job_runs_its_small_calls_compiled(monkeypatch):
+    """The start-up is paid per process: inside a declared large job (an evaluation of
+    many estimates), calls below the threshold use the kernels too; the declaration
+    nests and ends with its block."""
+    monkeypatch.setenv(jit.ENV_VAR, "auto")
+    small = jit.AUTO_MIN_WORK - 1
+    with jit.kernel_job(10):
+        assert not jit.use_numba(small)
+    with jit.kernel_job(jit.AUTO_MIN_WORK):
+        assert jit.use_numba(1)
+        with jit.kernel_job(10):  # an inner small job keeps the outer one's size
+            assert jit.use_numba(1)
+        assert jit.use_numba(1)
+    assert not jit.use_numba(small)
+    with pytest.raises(ValueError), jit.kernel_job(jit.AUTO_MIN_WORK):
+        raise ValueError
+    assert not jit.use_numba(small)  # restored after an error too
+    monkeypatch.setenv(jit.ENV_VAR, "numpy")
+    with jit.kernel_job(jit.AUTO_MIN_WORK):
+        assert not jit.use_numba(1)
+
+
+def test_evaluate_declares_its_job(monkeypatch, lmo_bundle):
+    """evaluate() declares estimates x points, so a 1,700-row file runs compiled
+    while a 10-row file stays on numpy (tests/cli/test_eval_startup.py)."""
+    import importlib
+
+    from tests.evaluation.lmo import gt_results
+
+    ev_mod = importlib.import_module("u6d_bench.evaluation.evaluate")
+
+    seen = []
+    real = jit.kernel_job
+
+    def spy(work):
+        seen.append(work)
+        return real(work)
+
+    monkeypatch.setattr(ev_mod, "kernel_job", spy)
+    res = gt_results(lmo_bundle)
+    ev_mod.evaluate(lmo_bundle, res, metrics=["ADD"])
+    n_points = max(len(o.points) for o in lmo_bundle.objects.values())
+    assert seen == [len(res) * n_points]
+
+
 def test_kernels_compile_without_a_writable_cache(monkeypatch):
     import numba
 

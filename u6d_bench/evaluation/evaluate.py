@@ -45,6 +45,7 @@ from u6d_bench.evaluation.summary import (
     relative_thresholds,
 )
 from u6d_bench.files import sha256_file
+from u6d_bench.geometry.jit import kernel_job
 from u6d_bench.keys import key_codes
 
 # The metric catalogue is the one description of every metric; ALIASES, DISPLAY,
@@ -144,6 +145,14 @@ def _check_options(auc: str, max_threshold_m: float) -> None:
     if not (math.isfinite(max_threshold_m) and max_threshold_m > 0):
         raise U6DError(f"max threshold must be a positive number of metres, got "
                        f"{max_threshold_m}")
+
+
+def _kernel_work(bundle, results: ResultTable) -> int:
+    """The evaluation's kernel work for :func:`~u6d_bench.geometry.jit.kernel_job`:
+    estimates x the most evaluation points of an object (each metric moves every point
+    of each estimate)."""
+    points = max((len(o.points) for o in bundle.objects.values()), default=0)
+    return len(results) * points
 
 
 def _check_arguments(bundle, results) -> None:
@@ -406,53 +415,54 @@ def evaluate(
 
     _check_arguments(bundle, results)
     _check_options(auc, max_threshold_m)
-    options = AUCOptions(auc, max_threshold_m, threshold, factor)
-    keys = _metric_keys(metrics)
-    names = _object_names(bundle)
-    gt = bundle.gt
-    timings: dict[str, float] = {}
-    t_start = time.perf_counter()
-    paired = _pair(bundle, results, keys, continuous_steps=continuous_steps,
-                   progress=progress, timings=timings, t_start=t_start)
-    t_match = time.perf_counter()
-    table = _error_table(bundle, results, paired, keys, names)
-    timings["matching"] = time.perf_counter() - t_match
+    with kernel_job(_kernel_work(bundle, results)):
+        options = AUCOptions(auc, max_threshold_m, threshold, factor)
+        keys = _metric_keys(metrics)
+        names = _object_names(bundle)
+        gt = bundle.gt
+        timings: dict[str, float] = {}
+        t_start = time.perf_counter()
+        paired = _pair(bundle, results, keys, continuous_steps=continuous_steps,
+                       progress=progress, timings=timings, t_start=t_start)
+        t_match = time.perf_counter()
+        table = _error_table(bundle, results, paired, keys, names)
+        timings["matching"] = time.perf_counter() - t_match
 
-    counted = _counts(bundle, results, paired.cand)
-    obj_ids = sorted({int(o) for o in np.unique(gt.obj_id)})
-    thresholds = relative_thresholds(bundle, obj_ids, options)
-    per_object = object_summaries(
-        bundle, obj_ids, gt.obj_id, matched_gt(paired.cand, table.per_gt, keys, len(gt)),
-        results.obj_id[paired.cand.extra], names, thresholds)
-    metric_scores, aucs = metric_summaries(keys, table.per_gt, gt.obj_id, paired.excluded,
-                                           names, options, thresholds)
-    scores = {
-        "format": FORMAT,
-        "format_version": FORMAT_VERSION,
-        "package_version": __version__,
-        "results": dict(results_info or {}),
-        "bundle": _bundle_entry(bundle),
-        "options": _options_entry(keys, options, bop19=bop19, bop24=bop24,
-                                  continuous_steps=continuous_steps),
-        "counts": counted.counts,
-        "mean_time_per_image_s": _mean_time_per_image(results, counted.image_first),
-        "per_object": per_object,
-        "metrics": metric_scores,
-    }
-    scores["analysis"] = error_analysis(table.errors, bundle, results, scores,
-                                        matched=table.first_match if keys else None)
-    per_gt_extra: dict = {}
-    if bop19 or bop24:
-        from u6d_bench.evaluation.bop import protocol_scores
+        counted = _counts(bundle, results, paired.cand)
+        obj_ids = sorted({int(o) for o in np.unique(gt.obj_id)})
+        thresholds = relative_thresholds(bundle, obj_ids, options)
+        per_object = object_summaries(
+            bundle, obj_ids, gt.obj_id, matched_gt(paired.cand, table.per_gt, keys, len(gt)),
+            results.obj_id[paired.cand.extra], names, thresholds)
+        metric_scores, aucs = metric_summaries(keys, table.per_gt, gt.obj_id, paired.excluded,
+                                               names, options, thresholds)
+        scores = {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "package_version": __version__,
+            "results": dict(results_info or {}),
+            "bundle": _bundle_entry(bundle),
+            "options": _options_entry(keys, options, bop19=bop19, bop24=bop24,
+                                      continuous_steps=continuous_steps),
+            "counts": counted.counts,
+            "mean_time_per_image_s": _mean_time_per_image(results, counted.image_first),
+            "per_object": per_object,
+            "metrics": metric_scores,
+        }
+        scores["analysis"] = error_analysis(table.errors, bundle, results, scores,
+                                            matched=table.first_match if keys else None)
+        per_gt_extra: dict = {}
+        if bop19 or bop24:
+            from u6d_bench.evaluation.bop import protocol_scores
 
-        entries, per_gt_extra = protocol_scores(
-            bundle, results if bop_results is None else bop_results, bop19=bop19,
-            bop24=bop24, vsd=vsd, data_root=data_root, timings=timings, rules=bop_rules)
-        scores.update(entries)
-    add_statistics(scores, table.errors)  # recall at 0.1 d, ADD(-S), error statistics
-    timings["total"] = time.perf_counter() - t_start
-    return Evaluation(errors=table.errors, scores=scores, aucs=aucs, timings=timings,
-                      per_gt=per_gt_extra)
+            entries, per_gt_extra = protocol_scores(
+                bundle, results if bop_results is None else bop_results, bop19=bop19,
+                bop24=bop24, vsd=vsd, data_root=data_root, timings=timings, rules=bop_rules)
+            scores.update(entries)
+        add_statistics(scores, table.errors)  # recall at 0.1 d, ADD(-S), error statistics
+        timings["total"] = time.perf_counter() - t_start
+        return Evaluation(errors=table.errors, scores=scores, aucs=aucs, timings=timings,
+                          per_gt=per_gt_extra)
 
 
 #: The lower-level call's public name: a bundle and a ResultTable in, the whole

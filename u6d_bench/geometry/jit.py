@@ -5,8 +5,9 @@ numba implementation, installed by the ``fast`` extra, and a pure-numpy one that
 always there. Both compute the same exact values (to floating-point rounding); the
 compiled one is ~5-20x faster on the test-set sizes of the benchmark.
 
-``U6D_KERNELS`` chooses: ``auto`` (default: numba when it imports and the call is large
-enough, see :data:`AUTO_MIN_WORK`), ``numba`` (always; an error when it is missing) or
+``U6D_KERNELS`` chooses: ``auto`` (default: numba when it imports and the call, or the
+job it is part of, is large enough, see :data:`AUTO_MIN_WORK` and :func:`kernel_job`),
+``numba`` (always; an error when it is missing) or
 ``numpy`` (never compile; e.g. to cross-check).
 
 The compiled code is cached on disk (numba's ``cache=True``: beside the package, or in
@@ -18,6 +19,8 @@ from __future__ import annotations
 
 import os
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 from u6d_bench.errors import U6DError
 
@@ -32,6 +35,28 @@ KERNEL_LOCK = threading.Lock()
 AUTO_MIN_WORK = 1_000_000
 
 _numba_ok: bool | None = None
+#: The work (pose, point pairs) of the job now running, declared by :func:`kernel_job`.
+_job_work: int = 0
+
+
+@contextmanager
+def kernel_job(work: int) -> Iterator[None]:
+    """Declare the size of a job of many kernel calls (an evaluation), in (pose, point)
+    pairs, for ``auto``'s choice.
+
+    Loading numba and its cached kernels is paid once per process (~1 s), so what
+    decides is the job's size, not one call's: an evaluation of 1,700 estimates makes
+    dozens of calls, each below :data:`AUTO_MIN_WORK`, whose numpy paths together cost
+    more than the start-up. Inside the block a call is judged by the larger of its own
+    work and the job's. Only the speed changes: both implementations are exact.
+    """
+    global _job_work
+    before = _job_work
+    _job_work = max(before, int(work))
+    try:
+        yield
+    finally:
+        _job_work = before
 
 
 def _numba_importable(*, load: bool = True) -> bool:
@@ -73,12 +98,13 @@ def use_numba(work: int | None = None) -> bool:
     ----------
     work : int, optional
         The call's size in (pose, point) pairs; in ``auto`` mode a call below
-        :data:`AUTO_MIN_WORK` runs on numpy. None: size not considered.
+        :data:`AUTO_MIN_WORK` runs on numpy, unless it is part of a larger job
+        (:func:`kernel_job`). None: size not considered.
     """
     mode = _mode()
     if mode == "numpy":
         return False
-    if mode == "auto" and work is not None and work < AUTO_MIN_WORK:
+    if mode == "auto" and work is not None and max(work, _job_work) < AUTO_MIN_WORK:
         return False  # decided before looking for numba: a small job never imports it
     ok = _numba_importable()
     if mode == "numba" and not ok:
