@@ -11,7 +11,10 @@ matrices); the share of intervals that contain the true value is the coverage
   instance is a hit when ``a + u_t + n > 0`` with ``n`` N(0, 1) noise, so the true recall
   is ``Phi(a / sqrt(2))``. Neighbouring frames are correlated: the image bootstrap should
   under-cover and the block bootstrap (``--ci-unit block:N``, and ``block:auto`` with
-  each scene's length chosen from the data as ``u6d-eval`` does) should not.
+  each scene's length chosen from the data as ``u6d-eval`` does) should not; under
+  strong correlation in short sequences it still does (its few blocks underestimate the
+  variance), which the self-normalized intervals (``sn``, the default for video-like
+  splits) do not.
 
     python benchmarks/bench_ci_coverage.py [--sims 1000] [--resamples 1000]
     python benchmarks/bench_ci_coverage.py --model independent --images 60 300
@@ -32,6 +35,12 @@ from u6d_bench.evaluation.bootstrap import (
     evaluate_statistics,
     resample_images,
     with_block_lengths,
+)
+from u6d_bench.evaluation.self_normalized import (
+    half_width,
+    normaliser,
+    prefix_lengths,
+    prefix_weights,
 )
 
 #: The AR(1) generator's hit threshold offset a (true recall Phi(a / sqrt 2) = 58.4 %).
@@ -84,9 +93,18 @@ def coverage(make, units, n_sim: int, n_resamples: int, seed: int) -> dict:
                 lengths = scene_block_lengths(z, res._scene_images())
                 res = with_block_lengths(res, lengths, auto_lengths_why(lengths))
                 chosen.append(float(np.mean(lengths)))
-            # one (scene_id, im_id) per image, in (scene, im_id) order: codes = indices
-            reps = evaluate_statistics(stat, image, res.n_images, res.counts)["m"] / 100
-            lo, hi = np.percentile(reps, [2.5, 97.5])
+            if u == "sn":  # self-normalized, as confidence_intervals does
+                n = res.n_images
+                est = evaluate_statistics(stat, image, n)["m"]
+                t = prefix_lengths(n)
+                rec = np.concatenate([evaluate_statistics(stat, image, n, W)["m"]
+                                      for W in prefix_weights(n, t)])
+                h = half_width(normaliser(rec, t, n, est), n, 0.95)
+                lo, hi = max(0.0, est - h) / 100, min(100.0, est + h) / 100
+            else:
+                # one (scene_id, im_id) per image, in (scene, im_id) order: codes = indices
+                reps = evaluate_statistics(stat, image, res.n_images, res.counts)["m"] / 100
+                lo, hi = np.percentile(reps, [2.5, 97.5])
             hits[u] += lo <= true <= hi
             width[u] += 100 * (hi - lo) / n_sim
     out = {u: (hits[u] / n_sim, width[u]) for u in units}
@@ -116,7 +134,7 @@ def main() -> None:
                     help="ar1 model: scenes per benchmark (each --frames long)")
     ap.add_argument("--frames", type=int, nargs="+", default=[200, 75],
                     help="ar1 model: frames per scene, one per --scenes entry")
-    ap.add_argument("--rho", type=float, nargs="+", default=[0.9, 0.0],
+    ap.add_argument("--rho", type=float, nargs="+", default=[0.9, 0.7, 0.4, 0.0],
                     help="ar1 model: lag-1 correlation of the per-frame effect")
     ap.add_argument("--block", type=int, default=20)
     ap.add_argument("--sims", type=int, default=1000)
@@ -131,7 +149,7 @@ def main() -> None:
     if args.model in ("ar1", "both"):
         for n_sc, n_fr in zip(args.scenes, args.frames):
             for rho in args.rho:
-                units = (["image", f"block:{args.block}", "block:auto"]
+                units = (["image", f"block:{args.block}", "block:auto", "sn"]
                          + (["scene"] if n_sc > 1 else []))
                 r = coverage(lambda rng, a=n_sc, b=n_fr, c=rho: ar1_benchmark(rng, a, b, c),
                              units, args.sims, args.resamples, args.seed)

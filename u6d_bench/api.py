@@ -80,7 +80,8 @@ def evaluate(results, bundle, *, metrics: Sequence[str] | None = None,
     ci, ci_unit, ci_resamples, seed
         As ``u6d-eval --ci --ci-unit --ci-resamples --seed``: 95 % bootstrap intervals
         (the same numbers), in ``scores.to_json()["confidence_intervals"]``; ``ci_unit``
-        ``image``, ``scene``, ``block:N`` or ``block:auto``, None for the split's default.
+        ``image``, ``scene``, ``block:N``, ``block:auto`` or ``sn``, None for the split's
+        default.
     **options
         As for :func:`u6d_bench.evaluation.evaluate`: ``auc``, ``max_threshold_m``,
         ``threshold``, ``factor``, ``bop19``, ``continuous_steps``.

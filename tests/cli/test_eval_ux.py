@@ -153,8 +153,10 @@ def test_ci_intervals_are_reproducible_and_paired(files, lmo_bundle):
     assert r.exit_code == 0, r.output
     doc = json.loads((out / "comparison.json").read_text())
     ci = doc["cosypose~wrefine"]["confidence_intervals"]
-    # LM-O is one video sequence: the default unit is blocks of consecutive frames
-    assert ci["resamples"] == 200 and ci["seed"] == 3 and ci["unit"] == "block:auto"
+    # LM-O is one video sequence: the default is self-normalized over its frames (with
+    # block:auto's resamples for what is not a ratio score)
+    assert ci["resamples"] == 200 and ci["seed"] == 3 and ci["unit"] == "sn"
+    assert ci["intervals"]["ADD"]["auc_pooled"]["interval"] == "self-normalized"
     assert len(ci["block_lengths"]) == 1 and 1 <= ci["block_lengths"][0] <= 63  # n / 3
     assert ci["unit_reason"].startswith("default: 1 scene of") and "Politis" in ci["unit_reason"]
     # the lengths are chosen on the first file and kept for the other: the same resamples

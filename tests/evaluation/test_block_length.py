@@ -152,7 +152,7 @@ def test_resolve_on_an_evaluation_chooses_from_its_frames(lmo_bundle):
     shift = np.random.default_rng(5).normal(size=r.t_m.shape) * 0.01  # metres
     ev = evaluate(lmo_bundle, dataclasses.replace(r, t_m=r.t_m + shift), metrics=["ADD"])
     pending = resampling_for(lmo_bundle, 50, 0)
-    assert pending.unit == "block:auto" and pending.pending
+    assert pending.unit == "sn" and pending.pending  # the default: its mAP blocks
     res = resolve_block_lengths(pending, ev)
     assert res.lengths is not None and len(res.lengths) == res.n_scenes == 1
     assert 1 <= res.lengths[0] <= math.ceil(res.n_images / 3)

@@ -32,7 +32,8 @@ def _ids(n_scenes, n_frames):
 
 @pytest.mark.parametrize("text, unit", [("image", "image"), (" Scene ", "scene"),
                                         ("block:20", "block:20"), ("BLOCK:007", "block:7"),
-                                        ("block", "block:auto"), ("Block:Auto", "block:auto")])
+                                        ("block", "block:auto"), ("Block:Auto", "block:auto"),
+                                        ("sn", "sn"), ("Self-Normalized", "sn")])
 def test_units_parse(text, unit):
     assert parse_ci_unit(text) == unit
 
@@ -40,7 +41,7 @@ def test_units_parse(text, unit):
 @pytest.mark.parametrize("text", ["images", "blocks", "block:0", "block:-3", "block:x",
                                   "block:autox"])
 def test_bad_units_name_the_choices(text):
-    with pytest.raises(U6DError, match="image, scene, block:N .* or block:auto"):
+    with pytest.raises(U6DError, match="image, scene, block:N .*block:auto .* or sn"):
         parse_ci_unit(text)
 
 
@@ -49,9 +50,10 @@ def test_defaults_per_split_structure_with_reasons():
     assert default_ci_unit(one)[0] == "image"
     video = np.zeros(190, int)  # LM-O: one sequence
     unit, why = default_ci_unit(video)
-    assert unit == "block:auto" and "1 scene of 190 frames" in why and "correlated" in why
-    short = np.zeros(40, int)  # the length is chosen from the data, whatever the frames
-    assert default_ci_unit(short)[0] == "block:auto"
+    assert unit == "sn" and "1 scene of 190 frames" in why and "correlated" in why
+    assert "self-normalized" in why
+    short = np.zeros(40, int)  # nothing to choose, whatever the frames
+    assert default_ci_unit(short)[0] == "sn"
     graspnet = np.repeat(np.arange(3), 256)
     unit, why = default_ci_unit(graspnet, "graspnet")
     assert unit == "scene" and "256 views of one static layout" in why
@@ -151,7 +153,7 @@ def test_almost_identical_files_get_no_verdict_and_holm_counts_the_rest(lmo_bund
     # two rows changed: most block resamples miss both, the difference is 0 there
     near = evaluate(lmo_bundle, _noisy(lmo_bundle, 0.05, 1, rows=[3, 4]), metrics=["ADD"])
     far = evaluate(lmo_bundle, _noisy(lmo_bundle, 0.01, 2), metrics=["ADD"])
-    res = resolve_block_lengths(resampling_for(lmo_bundle, 200, 0), base)
+    res = resolve_block_lengths(resampling_for(lmo_bundle, 200, 0, "block:auto"), base)
     assert res.unit == "block:auto" and res.lengths is not None
     r0, r1, r2 = (replicates(ev, res) for ev in (base, near, far))
     tests = adjust_paired({"near - base": paired_test(r1, r0, res),
@@ -181,7 +183,13 @@ def test_cli_prints_the_unit_and_refuses_a_unit_without_ci(lmo_bundle, tmp_path)
     assert r.exit_code == 0, r.output
     assert "unit image" in r.output and "asked for (--ci-unit)" in r.output
     r = CliRunner().invoke(main, base + ["--ci", "--ci-resamples", "50"])
-    assert "unit block:auto" in r.output and "default: 1 scene of 190 frames" in r.output
+    flat = " ".join(r.output.split())
+    assert "unit sn" in flat and "default: 1 scene of 190 frames" in flat
+    assert "self-normalized over the frames of 1 scene" in " ".join(r.output.split())
+    r = CliRunner().invoke(main, base + ["--ci", "--ci-resamples", "50", "--ci-unit",
+                                         "block:auto"])
+    assert "unit block:auto" in r.output and "asked for (--ci-unit)" in " ".join(
+        r.output.split())
     # the chosen length and why, printed with the interval
     assert "consecutive frames resampled" in " ".join(r.output.split())
     assert "chosen from the data: Politis & White (2004)" in " ".join(r.output.split())

@@ -32,7 +32,7 @@ from u6d_bench.results import write_results
 def scored(lmo_bundle):
     """Two files on LM-O with BOP19 (no VSD) and block-bootstrap intervals."""
     kw = dict(metrics=["ADD", "IADD"], bop19=True, vsd=False)
-    rs = resampling_for(lmo_bundle, 30, 0, None)
+    rs = resampling_for(lmo_bundle, 30, 0, "block:auto")
     out = {}
     for label, sigma, seed in (("ours", 0.008, 0), ("their_method", 0.012, 1)):
         ev = evaluate(lmo_bundle, _noisy(lmo_bundle, sigma, seed), **kw)
@@ -133,4 +133,4 @@ def test_cli_writes_the_tables_and_prints_the_per_object_table(lmo_bundle, tmp_p
     assert header == "score,ours,ours low,ours high,theirs,theirs low,theirs high"
     assert (two / "ours" / "per_object_table.csv").is_file()
     doc = json.loads((two / "comparison.json").read_text())
-    assert doc["ours"]["confidence_intervals"]["unit"] == "block:auto"
+    assert doc["ours"]["confidence_intervals"]["unit"] == "sn"  # LM-O's default

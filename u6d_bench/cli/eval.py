@@ -78,12 +78,14 @@ def _stem(path: Path) -> str:
 @click.option("--ci", is_flag=True,
               help="95 % bootstrap intervals for every AUC, recall, AR and AP; with several "
                    "files also a paired test of each against the first (Holm-adjusted).")
-@click.option("--ci-unit", default=None, metavar="image|scene|block:N|block:auto",
+@click.option("--ci-unit", default=None, metavar="image|scene|block:N|block:auto|sn",
               help="What --ci resamples: images, whole scenes, or blocks of N consecutive "
                    "frames within each scene (circular block bootstrap; block:auto, or "
-                   "block, chooses each scene's length from the data, Politis-White). "
-                   "Default: per split (block:auto for video-like test sets such as LM-O "
-                   "and YCB-V, scene "
+                   "block, chooses each scene's length from the data, Politis-White); sn: "
+                   "self-normalized intervals over the frames in order, which keep their "
+                   "coverage under strong frame-to-frame correlation (docs/evaluation.md "
+                   "section 8). Default: per split (sn for video-like test sets such as "
+                   "LM-O and YCB-V, scene "
                    "for GraspNet or many scenes, image when every image is its own "
                    "scene); the unit and its reason are printed with the intervals.")
 @click.option("--ci-resamples", type=click.IntRange(min=10), default=1000, show_default=True,

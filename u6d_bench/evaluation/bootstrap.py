@@ -25,6 +25,7 @@ same hard images). See ``docs/evaluation.md``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -278,6 +279,25 @@ def _bop_images(ev, resampling, scene_id, im_id) -> np.ndarray | None:
 
 def replicates(ev, resampling: Resampling) -> tuple[dict, dict]:
     """Point estimates and (B,) resampled values of every score of ``ev``."""
+    point, reps = _replicates(ev, resampling)[:2]
+    return point, reps
+
+
+class Replicates(NamedTuple):
+    """What :func:`attach_intervals` returns for paired tests: the point estimates, the
+    (B,) resampled values, and (unit ``sn``) every score's recursive estimates on the
+    first t frames for the prefix lengths ``prefixes``
+    (:mod:`~u6d_bench.evaluation.self_normalized`)."""
+
+    point: dict
+    reps: dict
+    recursive: dict
+    prefixes: np.ndarray | None = None
+
+
+def _replicates(ev, resampling: Resampling) -> Replicates:
+    from u6d_bench.evaluation import self_normalized as sn
+
     stats = score_statistics(ev)
     if len(ev.errors) != len(resampling.image):
         raise U6DError("the resamples were drawn for another split",
@@ -288,13 +308,18 @@ def replicates(ev, resampling: Resampling) -> tuple[dict, dict]:
         image = _bop_images(ev, resampling, scene, im)
         if image is not None:  # else a BOP target image has no bundle GT: no BOP intervals
             groups.append((bop, image))
-    point, reps = {}, {}
+    n = resampling.n_images
+    prefixes = sn.prefix_lengths(n) if resampling.unit == "sn" else None
+    point, reps, recursive = {}, {}, {}
     for group, image in groups:
-        prep = prepare_statistics(group, image, resampling.n_images)
+        prep = prepare_statistics(group, image, n)
         point.update({k: float(v[0]) for k, v in apply_weights(
-            prep, np.ones((1, resampling.n_images)), exact=True).items()})
+            prep, np.ones((1, n)), exact=True).items()})
         parts = [apply_weights(prep, block) for block in resampling.blocks()]
         reps.update({k: np.concatenate([p[k] for p in parts]) for k in group})
+        if prefixes is not None:
+            parts = [apply_weights(prep, W, exact=True) for W in sn.prefix_weights(n, prefixes)]
+            recursive.update({k: np.concatenate([p[k] for p in parts]) for k in group})
     det = (getattr(ev, "per_gt", {}) or {}).get("bop24")
     if det:
         from u6d_bench.evaluation.bootstrap_ap import resampled_maps
@@ -310,7 +335,12 @@ def replicates(ev, resampling: Resampling) -> tuple[dict, dict]:
             parts = [resampled_maps(det, det_image, gt_image, b) for b in resampling.blocks()]
             for k in parts[0] if parts else {}:
                 reps[("bop24", k)] = np.concatenate([p[k] for p in parts])
-    return point, reps
+            if prefixes is not None:
+                parts = [resampled_maps(det, det_image, gt_image, W)
+                         for W in sn.prefix_weights(n, prefixes)]
+                for k in parts[0] if parts else {}:
+                    recursive[("bop24", k)] = np.concatenate([p[k] for p in parts])
+    return Replicates(point, reps, recursive, prefixes)
 
 
 def _interval(x: np.ndarray, level: float) -> tuple[float | None, float | None]:
@@ -340,6 +370,9 @@ def unit_words(resampling: Resampling) -> str:
         return f"{resampling.n_images} images"
     if resampling.unit == "scene":
         return f"{resampling.n_scenes} scenes"
+    scenes = f"{resampling.n_scenes} scene{'s' if resampling.n_scenes > 1 else ''}"
+    if resampling.unit == "sn":
+        return f"the frames of {scenes} in order ({resampling.n_images} images)"
     if resampling.lengths is not None:
         v = resampling.lengths
         size = str(v[0]) if len(set(v)) == 1 else f"{min(v)}-{max(v)}"
@@ -351,10 +384,16 @@ def unit_words(resampling: Resampling) -> str:
             f"({resampling.n_images} images)")
 
 
+#: The method of unit ``sn`` in scores.json.
+SN_METHOD = ("self-normalized intervals from the recursive estimates over the frames of "
+             "each scene in im_id order, scenes one after another (Lobato 2001; Shao "
+             "2010); block:auto's resamples only for the paired tests' zero_share")
+
+
 def method_info(resampling: Resampling, level: float = LEVEL) -> dict:
     kind = {"image": "percentile bootstrap over images (with replacement)",
             "scene": "percentile bootstrap over scenes (with replacement), each with all "
-                     "its images"}.get(resampling.unit,
+                     "its images", "sn": SN_METHOD}.get(resampling.unit,
                                        "percentile circular block bootstrap over the frames "
                                        "of each scene (im_id order)")
     return {
@@ -371,17 +410,22 @@ def method_info(resampling: Resampling, level: float = LEVEL) -> dict:
     }
 
 
-def attach_intervals(ev, resampling: Resampling, level: float = LEVEL) -> tuple[dict, dict]:
+def attach_intervals(ev, resampling: Resampling, level: float = LEVEL) -> Replicates:
     """Set ``ev.scores["confidence_intervals"]`` and return the replicates (for paired
     tests): what ``u6d-eval --ci`` and ``u6d_bench.evaluate(..., ci=True)`` both do."""
-    reps = replicates(ev, resampling)
+    reps = _replicates(ev, resampling)
     ev.scores["confidence_intervals"] = confidence_intervals(ev, resampling, level, reps=reps)
     return reps
 
 
 def confidence_intervals(ev, resampling: Resampling, level: float = LEVEL,
-                         reps: tuple[dict, dict] | None = None) -> dict:
+                         reps: tuple | None = None) -> dict:
     """The ``confidence_intervals`` block of scores.json for one evaluation.
+
+    Unit ``sn``: self-normalized intervals (estimate +- ``sqrt(q D / n)`` from the
+    recursive estimates, :mod:`~u6d_bench.evaluation.self_normalized`, within 0-100)
+    instead of the percentiles (each such interval has ``"interval":
+    "self-normalized"``).
 
     Returns
     -------
@@ -389,21 +433,37 @@ def confidence_intervals(ev, resampling: Resampling, level: float = LEVEL,
         The method (resamples, seed, level, images) and ``intervals``: group -> field ->
         {"estimate", "low", "high"} (percent).
     """
-    point, rep = reps or replicates(ev, resampling)
+    from u6d_bench.evaluation import self_normalized as sn
+
+    if reps is None or (resampling.unit == "sn" and len(reps) < 3):
+        reps = _replicates(ev, resampling)
+    point, rep = reps[0], reps[1]
+    recursive = reps[2] if len(reps) > 2 else {}
+    n = resampling.n_images
     flat = {}
     for k, v in rep.items():
+        if k in recursive:
+            h = sn.half_width(sn.normaliser(recursive[k], reps[3], n, point[k]), n, level)
+            flat[k] = {"estimate": point[k], "low": max(0.0, point[k] - h),
+                       "high": min(100.0, point[k] + h), "interval": "self-normalized"}
+            continue
         lo, hi = _interval(v, level)
         flat[k] = {"estimate": point[k], "low": lo, "high": hi}
     return {**method_info(resampling, level), "intervals": _nest(flat)}
 
 
-def paired_test(reps_a: tuple[dict, dict], reps_b: tuple[dict, dict],
-                resampling: Resampling, level: float = LEVEL) -> dict:
+def paired_test(reps_a: tuple, reps_b: tuple, resampling: Resampling,
+                level: float = LEVEL) -> dict:
     """Paired bootstrap of A - B per score over the same resamples (the same unit).
 
     Parameters
     ----------
-    reps_a, reps_b : the :func:`replicates` of two evaluations of the same split.
+    reps_a, reps_b : the :func:`replicates` (or :func:`attach_intervals`) of two
+        evaluations of the same split. Unit ``sn`` with :func:`attach_intervals`'
+        replicates: the differences get self-normalized intervals and p-values (the
+        limit's tail beyond their ``U``, at least
+        :data:`~u6d_bench.evaluation.self_normalized.MIN_P`) from the differences of the
+        two files' recursive estimates; ``zero_share`` still counts the block resamples.
 
     Returns
     -------
@@ -418,7 +478,13 @@ def paired_test(reps_a: tuple[dict, dict], reps_b: tuple[dict, dict],
         difference is never "significant")}. :func:`adjust_paired` adds Holm-adjusted
         p-values.
     """
-    (pa, ra), (pb, rb) = reps_a, reps_b
+    from u6d_bench.evaluation import self_normalized as sn
+
+    pa, ra = reps_a[0], reps_a[1]
+    pb, rb = reps_b[0], reps_b[1]
+    sa: dict = reps_a[2] if len(reps_a) > 2 else {}
+    sb: dict = reps_b[2] if len(reps_b) > 2 else {}
+    n = resampling.n_images
     flat = {}
     for k in ra:
         if k not in rb:
@@ -427,13 +493,24 @@ def paired_test(reps_a: tuple[dict, dict], reps_b: tuple[dict, dict],
         fin = d[np.isfinite(d)]
         zero = float(np.mean(np.abs(fin) <= ZERO_DIFFERENCE)) if len(fin) else 0.0
         same = zero >= (1.0 - level) / 2.0
-        lo, hi = _interval(d, level)
-        p = (min(1.0, 2.0 * min(float(np.mean(fin <= 0)), float(np.mean(fin >= 0))))
-             if len(fin) else None)
+        lo: float | None
+        hi: float | None
+        p: float | None
+        if k in sa and k in sb and len(sa[k]) == len(sb[k]):
+            diff = pa[k] - pb[k]
+            norm = sn.normaliser(sa[k] - sb[k], reps_a[3], n, diff)
+            h = sn.half_width(norm, n, level)
+            lo, hi = diff - h, diff + h
+            p = sn.p_value(sn.statistic(diff, norm, n))
+        else:
+            lo, hi = _interval(d, level)
+            p = (min(1.0, 2.0 * min(float(np.mean(fin <= 0)), float(np.mean(fin >= 0))))
+                 if len(fin) else None)
         flat[k] = {"difference": pa[k] - pb[k], "low": lo, "high": hi,
                    "significant": bool(not same and lo is not None and hi is not None
                                        and (lo > 0 or hi < 0)),
-                   "p_value": p, "zero_share": zero, "almost_identical": same}
+                   "p_value": p, "zero_share": zero, "almost_identical": same,
+                   **({"interval": "self-normalized"} if k in sa and k in sb else {})}
     return {**method_info(resampling, level), "differences": _nest(flat)}
 
 

@@ -181,7 +181,9 @@ def unit_line(block: dict) -> str:
         v = block["block_lengths"]
         size = str(v[0]) if len(set(v)) == 1 else f"{min(v)}-{max(v)} (per scene)"
     what = {"image": f"{block['images']} images resampled",
-            "scene": f"{n_sc} scenes resampled, each with all its images"}.get(
+            "scene": f"{n_sc} scenes resampled, each with all its images",
+            "sn": f"self-normalized over the frames of {n_sc} scene{'s' if n_sc != 1 else ''}"
+                  f" in order ({block['images']} images)"}.get(
         unit, f"blocks of {size} consecutive frames resampled within each of {n_sc} "
               f"scene{'s' if n_sc != 1 else ''} ({block['images']} images)")
     why = block.get("unit_reason")
@@ -190,6 +192,9 @@ def unit_line(block: dict) -> str:
 
 
 def _method_line(block: dict, what: str) -> str:
+    if block.get("unit") == "sn":
+        return (f"{what} ({block['level']:.0%} self-normalized, Lobato 2001 / Shao 2010, "
+                "unit sn):")
     return (f"{what} ({block['level']:.0%} percentile bootstrap, {block['resamples']} "
             f"resamples, seed {block['seed']}, unit {block.get('unit', 'image')}):")
 
@@ -218,6 +223,10 @@ def _paired_cells(v: dict, block: dict) -> list[str]:
         return [f"{v['difference']:+.2f}", f"0 in {share}", "-", "-", verdict]
 
     def p_text(p):
+        from u6d_bench.evaluation.self_normalized import MIN_P
+
+        if p is not None and block.get("unit") == "sn" and p <= MIN_P:
+            return f"<={MIN_P:.0g}"  # the end of the limit's table
         return "-" if p is None else (f"<{1 / block['resamples']:.0g}" if p == 0
                                       else f"{p:.3f}")
 

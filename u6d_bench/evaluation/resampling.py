@@ -1,6 +1,8 @@
 """The resamples of a split's images for the bootstrap (``--ci-unit``): images, whole
 scenes, or circular blocks of consecutive frames within each scene (fixed or chosen from
-the data), as count matrices (resamples x images) drawn in blocks with a fixed seed.
+the data), as count matrices (resamples x images) drawn in blocks with a fixed seed; and
+the unit ``sn``, whose intervals are self-normalized over the frames
+(:mod:`~u6d_bench.evaluation.self_normalized`).
 
 :mod:`~u6d_bench.evaluation.bootstrap` turns them into intervals and paired tests.
 """
@@ -38,7 +40,11 @@ class Resampling:
       ``im_id`` order): ``ceil(n / N)`` blocks of N consecutive frames with uniformly
       drawn starts, wrapping around the scene's end, cut to the scene's n frames;
     * ``block:auto``: the same with each scene's own length, chosen from the data
-      (:func:`resolve_block_lengths`: Politis & White 2004, Patton et al. 2009).
+      (:func:`resolve_block_lengths`: Politis & White 2004, Patton et al. 2009);
+    * ``sn``: self-normalized intervals over the frames in order
+      (:mod:`~u6d_bench.evaluation.self_normalized`) for every ratio score; the
+      resamples drawn are ``block:auto``'s, for the scores that are not ratios (BOP24's
+      mAPs) and the paired tests' share of identical resamples.
 
     Attributes
     ----------
@@ -48,13 +54,13 @@ class Resampling:
     n_resamples : int
     seed : int
     unit : str
-        ``image``, ``scene``, ``block:N`` or ``block:auto``.
+        ``image``, ``scene``, ``block:N``, ``block:auto`` or ``sn``.
     scene : (I,) int or None
         Each image's scene index 0..S-1 (images ordered by (scene, im_id)).
     reason : str
         Why this unit (the default's reason, or "asked for").
     lengths : tuple of int or None
-        ``block:auto``: each scene's block length (frames), once resolved.
+        ``block:auto`` and ``sn``: each scene's block length (frames), once resolved.
     """
 
     image: np.ndarray
@@ -74,8 +80,9 @@ class Resampling:
 
     @property
     def pending(self) -> bool:
-        """``block:auto`` whose lengths are not chosen yet (:func:`resolve_block_lengths`)."""
-        return self.unit == "block:auto" and self.lengths is None
+        """``block:auto`` (or ``sn``) whose lengths are not chosen yet
+        (:func:`resolve_block_lengths`)."""
+        return self.unit in ("block:auto", "sn") and self.lengths is None
 
     @property
     def n_scenes(self) -> int:
@@ -91,7 +98,7 @@ class Resampling:
     def blocks(self):
         """Yield the count matrix by blocks of rows: (b, I) float."""
         if self.pending:
-            raise U6DError("--ci-unit block:auto: the block lengths are not chosen yet",
+            raise U6DError(f"--ci-unit {self.unit}: the block lengths are not chosen yet",
                            hint="call resolve_block_lengths(resampling, evaluation) first.")
         rng = np.random.default_rng(self.seed)
         n = self.n_images
@@ -158,17 +165,19 @@ def _scene_of_image(scene_id, image: np.ndarray, n: int) -> np.ndarray:
     return scene
 
 
-#: From how many scenes on the default resamples whole scenes instead of blocks (below,
-#: blocks of a length chosen from the data: ``block:auto``).
+#: From how many scenes on the default resamples whole scenes (below, with scenes of several
+#: frames: self-normalized intervals over the frames, ``sn``).
 SCENES_FOR_SCENE_UNIT = 30
 
 
 def parse_ci_unit(text: str) -> str:
-    """``image``, ``scene``, ``block:N`` (N >= 1 frames) or ``block:auto`` (also written
-    ``block``), normalised; U6DError if not."""
+    """``image``, ``scene``, ``block:N`` (N >= 1 frames), ``block:auto`` (also written
+    ``block``) or ``sn`` (also ``self-normalized``), normalised; U6DError if not."""
     t = str(text).strip().lower()
-    if t in ("image", "scene", "block:auto"):
+    if t in ("image", "scene", "block:auto", "sn"):
         return t
+    if t in ("self-normalized", "self-normalised", "self_normalized"):
+        return "sn"
     if t == "block":
         return "block:auto"
     if t.startswith("block:"):
@@ -176,8 +185,9 @@ def parse_ci_unit(text: str) -> str:
         if n.isdigit() and int(n) >= 1:
             return f"block:{int(n)}"
     raise U6DError(f"--ci-unit {text!r} is not a resampling unit",
-                   hint="use image, scene, block:N (N consecutive frames, e.g. block:20) "
-                        "or block:auto (the length chosen from the data).")
+                   hint="use image, scene, block:N (N consecutive frames, e.g. block:20), "
+                        "block:auto (the length chosen from the data) or sn "
+                        "(self-normalized over the frames in order).")
 
 
 def default_ci_unit(scene_of_image: np.ndarray, kind: str = "") -> tuple[str, str]:
@@ -205,8 +215,10 @@ def default_ci_unit(scene_of_image: np.ndarray, kind: str = "") -> tuple[str, st
         return "scene", f"{why}: frames of a scene are not independent, scenes are"
     frames = (f"1 scene of {int(per_scene[0])} frames" if n_scenes == 1 else
               f"{n_scenes} scenes of {int(np.median(per_scene))} frames (median)")
-    return "block:auto", (f"{frames}: video-like sequences whose neighbouring frames are "
-                          "correlated, too few scenes to resample whole ones")
+    return "sn", (f"{frames}: video-like sequences whose neighbouring frames are "
+                  "correlated, too few scenes to resample whole ones; self-normalized "
+                  "intervals keep their coverage where the few blocks of a block bootstrap "
+                  "do not (docs/evaluation.md, section 8)")
 
 
 def resample_images(scene_id, im_id, n_resamples: int = DEFAULT_RESAMPLES,
@@ -223,9 +235,9 @@ def resample_images(scene_id, im_id, n_resamples: int = DEFAULT_RESAMPLES,
     seed : int
         numpy ``default_rng`` seed: the same seed, split, unit and B give the same resamples.
     unit : str
-        ``image``, ``scene``, ``block:N`` or ``block:auto`` (:class:`Resampling`; the
-        last needs :func:`resolve_block_lengths` or :func:`with_block_lengths` before
-        drawing).
+        ``image``, ``scene``, ``block:N``, ``block:auto`` or ``sn`` (:class:`Resampling`;
+        the last two need :func:`resolve_block_lengths` or :func:`with_block_lengths`
+        before drawing).
     reason : str
         Why this unit, stored with the intervals.
     """
@@ -243,7 +255,7 @@ def resample_images(scene_id, im_id, n_resamples: int = DEFAULT_RESAMPLES,
         raise U6DError("--ci-unit scene needs at least 2 scenes; the split has 1",
                        hint="use block:N (consecutive frames) for one video sequence.")
     L = res.block_length
-    if L is not None and unit != "block:auto" and max(len(f) for f in res._scene_images()) <= L:
+    if L is not None and max(len(f) for f in res._scene_images()) <= L:
         raise U6DError(f"--ci-unit {unit}: no scene has more than {L} frames, so the "
                        "blocks would resample nothing",
                        hint="use a shorter block, or --ci-unit scene.")
@@ -267,7 +279,7 @@ def resampling_for(bundle, n_resamples: int = DEFAULT_RESAMPLES, seed: int = DEF
 
 
 def with_block_lengths(resampling: Resampling, lengths, why: str) -> Resampling:
-    """``resampling`` (``block:auto``) with each scene's block length fixed, ``why`` added
+    """``resampling`` (``block:auto`` or ``sn``) with each scene's block length fixed, ``why`` added
     to its reason."""
     lengths = tuple(int(v) for v in lengths)
     if len(lengths) != len(resampling._scene_images()) or min(lengths, default=1) < 1:

@@ -201,9 +201,12 @@ def headline_caption(all_scores: Mapping[str, dict]) -> str:
            f"absolute AUC (VOCap, max {o['max_threshold_m']:g} m)")
     ci = s.get("confidence_intervals")
     lengths = (ci or {}).get("block_lengths")
+    kind = "bootstrap"
+    if ci and ci["unit"] == "sn":  # the lengths are those of the mAPs' blocks only
+        lengths, kind = None, "self-normalized"
     size = ("" if not lengths else f" ({lengths[0]}-frame blocks)" if len(set(lengths)) == 1
             else f" ({min(lengths)}-{max(lengths)}-frame blocks)")
-    ci_text = (f"; [low, high]: {ci['level']:.0%} bootstrap interval, unit {ci['unit']}{size}"
+    ci_text = (f"; [low, high]: {ci['level']:.0%} {kind} interval, unit {ci['unit']}{size}"
                if ci else "")
     return (f"Scores on {s['bundle']['split']}, percent ({thr}; <0.1d: recall at error "
             f"< 0.1 x diameter; mean/obj: mean of per-object AUCs{ci_text}).")
