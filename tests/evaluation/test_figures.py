@@ -120,6 +120,14 @@ def test_a_file_compared_with_itself_is_marked_in_every_panel(evaluations):
         assert texts[1].endswith("= a (coincide)"), texts
 
 
+def test_rounding_gaps_are_labelled_identical():
+    from u6d_bench.evaluation.figures import coincide_label
+
+    assert coincide_label("IADD", "ADD", 1.4e-14) == "IADD = ADD (coincide)"
+    assert coincide_label("IADD", "ADD", 0.0) == "IADD = ADD (coincide)"
+    assert coincide_label("IADD", "ADD", 0.29) == "IADD ≈ ADD (coincide within 0.29)"
+
+
 def test_coinciding_is_exact_or_within_the_tolerance_and_ignores_empty_curves():
     a = np.array([0.0, 1.0, 2.0])
     assert coinciding([a, a + 0.5, a.copy()]) == {2: (0, 0.0)}

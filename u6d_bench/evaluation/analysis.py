@@ -252,8 +252,9 @@ def accuracy_vs_visibility_figure(scores: dict, title: str = ""):
 def draw_accuracy_vs_visibility(fig, an: dict, axes=None, legend: str = "inside") -> None:
     """Draw the two panels of an ``analysis`` dict onto a matplotlib Figure (``axes``: two
     given axes, else two subplots). ``legend="outside"``: one legend right of the second
-    panel and its count axis (beyond the figure's edge: save with bbox_inches="tight"),
-    else inside the first panel (the leaderboard's chart)."""
+    panel and its count axis (beyond the figure's edge: save with bbox_inches="tight", or
+    draw on a constrained-layout figure, as the leaderboard's chart does), else inside
+    the first panel."""
     from u6d_bench.evaluation.figures import (
         COINCIDE_DASH,
         LEGEND_PT,
@@ -298,8 +299,9 @@ def draw_accuracy_vs_visibility(fig, an: dict, axes=None, legend: str = "inside"
                     color="k" if recall else None,
                     ls=COINCIDE_DASH if j in same else ("--" if recall else "-"),
                     zorder=2.1 if j in same else 2)
+        # slanted: the distance bins' labels ("0.34-0.79") would run into each other
         ax.set_xticks(x, [f"{b['range'][0]:g}-{b['range'][1]:g}" for b in bins],
-                      fontsize="small")
+                      fontsize="small", rotation=25, ha="right", rotation_mode="anchor")
         ax.set_xlabel(xlabel)
         ax.set_ylabel("accuracy (%)")
         ax.set_ylim(0, 105)

@@ -158,9 +158,15 @@ def coinciding(curves, atol: float = 0.0) -> dict[int, tuple[int, float]]:
     return out
 
 
+#: Gaps (points) up to this are floating-point rounding (two kernels summing in another
+#: order), not a difference: such curves are labelled identical.
+ROUNDING_GAP = 1e-9
+
+
 def coincide_label(label: str, other: str, gap: float = 0.0) -> str:
-    """``label = other (coincide)``, or ``≈ other (coincide within GAP)`` when not exact."""
-    if gap == 0.0:
+    """``label = other (coincide)`` (identical up to :data:`ROUNDING_GAP`), or ``≈ other
+    (coincide within GAP)``."""
+    if gap <= ROUNDING_GAP:
         return f"{label} = {other} (coincide)"
     return f"{label} ≈ {other} (coincide within {gap:.2g})"
 

@@ -1,7 +1,9 @@
 """Accuracy-curve and per-object charts as SVG (or PNG), drawn with matplotlib.
 
 The object-oriented API (``Figure`` + the Agg/SVG canvas) is used instead of pyplot: it
-keeps no global state, so web-server threads can draw at the same time.
+keeps no global state, so web-server threads can draw at the same time. Legends sit
+right of their panels, outside the data (constrained layout makes the room), as in the
+evaluator's report figures: a legend never covers a curve or a bar.
 """
 
 from __future__ import annotations
@@ -12,6 +14,12 @@ import re
 from u6d_bench.leaderboard import scoring
 
 _COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
+
+
+def _legend_right(ax, **kw) -> None:
+    """The panel's legend right of it, top-aligned (outside the axes)."""
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0,
+              fontsize=7, **kw)
 
 
 def _text(s: str, n: int = 40) -> str:
@@ -44,6 +52,12 @@ def _render(fig, fmt: str) -> bytes:
 
 def curves_chart(series: list[tuple[str, dict, dict | None]], metrics: list[str] | None = None,
                  fmt: str = "svg") -> bytes:
+    """:func:`curves_figure` rendered (``fmt`` "svg" or "png")."""
+    return _render(curves_figure(series, metrics), fmt)
+
+
+def curves_figure(series: list[tuple[str, dict, dict | None]],
+                  metrics: list[str] | None = None):
     """Accuracy vs threshold, one panel per metric, one line per submission.
 
     Parameters
@@ -52,13 +66,12 @@ def curves_chart(series: list[tuple[str, dict, dict | None]], metrics: list[str]
         The submissions to draw (one for a submission page, two for a comparison).
     metrics : list of str, optional
         Metric keys (default: the headline metrics present in the first scores).
-    fmt : "svg" or "png"
     """
     if metrics is None:
         metrics = [k for k in scoring.HEADLINE if series and
                    scoring.curve(series[0][2], k) is not None]
     metrics = metrics or ["iadd"]
-    fig = _figure(3.2 * len(metrics), 3.0)
+    fig = _figure(4.4 * len(metrics), 3.0)
     axes = fig.subplots(1, len(metrics), squeeze=False)[0]
     for ax, key in zip(axes, metrics):
         drew = False
@@ -79,15 +92,20 @@ def curves_chart(series: list[tuple[str, dict, dict | None]], metrics: list[str]
         ax.set_xlim(left=0)
         ax.grid(alpha=0.3)
         if drew:
-            ax.legend(fontsize=7, loc="lower right")
+            _legend_right(ax)
         else:
             ax.text(0.5, 0.5, "no curve", ha="center", va="center", transform=ax.transAxes)
     axes[0].set_ylabel("accuracy (%)")
-    return _render(fig, fmt)
+    return fig
 
 
 def per_object_chart(series: list[tuple[str, dict]], key: str = "iadd",
                      fmt: str = "svg") -> bytes:
+    """:func:`per_object_figure` rendered (``fmt`` "svg" or "png")."""
+    return _render(per_object_figure(series, key), fmt)
+
+
+def per_object_figure(series: list[tuple[str, dict]], key: str = "iadd"):
     """Horizontal bars: AUC per object of one metric, one bar group per submission."""
     rows = [scoring.per_object(scores, key) for _, scores in series]
     ids = sorted({r["obj_id"] for rs in rows for r in rs})
@@ -95,7 +113,8 @@ def per_object_chart(series: list[tuple[str, dict]], key: str = "iadd",
     for rs in rows:
         for r in rs:
             names.setdefault(r["obj_id"], r["name"])
-    fig = _figure(6.0, max(1.5, 0.28 * len(ids) * max(1, len(series)) + 1.0))
+    fig = _figure(6.0 + (1.6 if len(series) > 1 else 0.0),
+                  max(1.5, 0.28 * len(ids) * max(1, len(series)) + 1.0))
     ax = fig.subplots()
     h = 0.8 / max(1, len(series))
     for j, ((label, _), rs) in enumerate(zip(series, rows)):
@@ -110,20 +129,25 @@ def per_object_chart(series: list[tuple[str, dict]], key: str = "iadd",
     ax.set_xlabel(f"{scoring.metric_label(key)} AUC (%)")
     ax.grid(axis="x", alpha=0.3)
     if len(series) > 1:
-        ax.legend(fontsize=7)
-    return _render(fig, fmt)
+        _legend_right(ax)
+    return fig
 
 
 def visibility_chart(scores: dict, fmt: str = "svg") -> bytes:
+    """:func:`visibility_figure` rendered (``fmt`` "svg" or "png")."""
+    return _render(visibility_figure(scores), fmt)
+
+
+def visibility_figure(scores: dict):
     """Accuracy against visible fraction and against distance (the evaluator's error
     analysis, ``scores["analysis"]``); a note where the scores predate it."""
     from u6d_bench.evaluation.analysis import draw_accuracy_vs_visibility
 
     an = scores.get("analysis") if isinstance(scores, dict) else None
-    fig = _figure(9.0, 3.4)
+    fig = _figure(11.0, 3.4)
     if an:
-        draw_accuracy_vs_visibility(fig, an)
+        draw_accuracy_vs_visibility(fig, an, axes=fig.subplots(1, 2), legend="outside")
     else:
         fig.text(0.5, 0.5, "no error analysis in these scores (scored by an older version)",
                  ha="center", va="center")
-    return _render(fig, fmt)
+    return fig
