@@ -167,6 +167,13 @@ def test_ci_intervals_are_reproducible_and_paired(files, lmo_bundle):
     assert add["low"] < add["estimate"] < add["high"]
     assert add["estimate"] == pytest.approx(doc["cosypose~wrefine"]["metrics"]["ADD"]["auc_pooled"])
     assert "AR_MSSD" in ci["intervals"]["bop19"]
+    # per object too (the per-object table's cells), ADD(-S) included
+    scores = doc["cosypose~wrefine"]
+    adds = ci["per_object"]["ADD(-S)"]["recall_0.1d"]
+    assert set(adds) == set(scores["add_or_add_s"]["per_object"])
+    for o, v in scores["add_or_add_s"]["per_object"].items():
+        if v is not None:
+            assert adds[o]["estimate"] == pytest.approx(v, abs=1e-9)
     test = doc["paired_tests"]["dbscan-icp - cosypose~wrefine"]["differences"]["ADD"]["auc_pooled"]
     assert test["difference"] < 0 and test["significant"]
     assert "Paired differences" in r.output and "significant" in r.output

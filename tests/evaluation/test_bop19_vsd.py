@@ -66,3 +66,27 @@ def test_report_plots_bop19_recalls_and_no_vsd_skips(bundle, tmp_path):
     skipped = evaluate(bundle, _results(bundle), bop19=True, vsd=False, metrics=["ADD"])
     b19 = skipped.scores["bop19"]
     assert "bop19_average_recall_vsd" not in b19 and b19["bop19_average_recall"] is None
+
+
+@pytest.mark.parametrize("unit", ["image", "sn"])
+def test_the_overall_ar_gets_an_interval(bundle, unit):
+    """BOP19's AR (the mean of AR_VSD, AR_MSSD, AR_MSPD) is resampled as the mean of the
+    three over the same resamples, and has an interval in the headline table."""
+    from u6d_bench.evaluation.bootstrap import attach_intervals, resolve_block_lengths
+    from u6d_bench.evaluation.resampling import resample_images
+    from u6d_bench.evaluation.tables import headline_rows
+
+    ev = evaluate(bundle, _results(bundle, 0.004), bop19=True, vsd=True, metrics=["ADD"])
+    gt = bundle.gt
+    kind = "sn" if unit == "sn" else "image"
+    res = resolve_block_lengths(resample_images(gt.scene_id, gt.im_id, 60, 1, unit=kind), ev)
+    reps = attach_intervals(ev, res)
+    ar = ev.scores["confidence_intervals"]["intervals"]["bop19"]["AR"]
+    assert ar["estimate"] == pytest.approx(100 * ev.scores["bop19"]["bop19_average_recall"])
+    three = [reps.reps[("bop19", f"AR_{e}")] for e in ("VSD", "MSSD", "MSPD")]
+    np.testing.assert_allclose(reps.reps[("bop19", "AR")], np.mean(three, axis=0),
+                               rtol=1e-5)  # the resamples' float32 products
+    assert ar["low"] <= ar["estimate"] <= ar["high"]
+    _, rows = headline_rows({"x": ev.scores})
+    cell = dict(rows)["AR (BOP19)"][0]
+    assert (cell.low, cell.high) == (ar["low"], ar["high"])

@@ -110,6 +110,38 @@ def test_per_object_table_has_every_object_and_bop_ar_in_percent(scored):
     assert max(len(line) for line in text.splitlines()) <= 100
 
 
+def test_per_object_cells_carry_their_intervals(scored, lmo_bundle):
+    """Each object's AUC and recall, resampled as the ratio over that object's instances:
+    the estimates are the per-object scores, the cells show the intervals; the BOP19 ARs
+    per object have none (said in per_object_rows)."""
+    s = scored["ours"]
+    per = s["confidence_intervals"]["per_object"]
+    for m in ("ADD", "IADD"):
+        for o, entry in s["metrics"][m]["per_object"].items():
+            iv = per[m]["auc"][o]
+            assert iv["estimate"] == pytest.approx(entry["auc"], abs=1e-9)
+            assert iv["low"] <= iv["estimate"] <= iv["high"]
+            assert per[m]["recall_0.1d"][o]["estimate"] == pytest.approx(
+                entry["recall_0.1d"], abs=1e-9)
+    cols, rows = per_object_rows(s)
+    ape = dict(zip(cols, _cells(rows)["1 ape"]))
+    assert (ape["ADD AUC"].low, ape["ADD AUC"].high) == (per["ADD"]["auc"]["1"]["low"],
+                                                         per["ADD"]["auc"]["1"]["high"])
+    assert ape["AR_MSSD (BOP19)"].low is None
+    assert "[" in per_object_table(s, "ours", "latex")
+    # per-object intervals are not tested in pairs: the Holm family stays the scores'
+    from u6d_bench.evaluation.bootstrap import attach_intervals, paired_test
+    from u6d_bench.evaluation.resampling import resampling_for
+
+    kw = dict(metrics=["ADD"], bop19=False)
+    a = evaluate(lmo_bundle, _noisy(lmo_bundle, 0.008, 0), **kw)
+    b = evaluate(lmo_bundle, _noisy(lmo_bundle, 0.012, 1), **kw)
+    res = resampling_for(lmo_bundle, 30, 0, "image")
+    test = paired_test(attach_intervals(b, res), attach_intervals(a, res), res)
+    assert set(test["differences"]["ADD"]) == {"auc_pooled", "auc_mean_per_object",
+                                               "recall_0.1d"}
+
+
 def test_cli_writes_the_tables_and_prints_the_per_object_table(lmo_bundle, tmp_path):
     a, b = tmp_path / "ours.csv", tmp_path / "theirs.csv"
     write_results(a, _noisy(lmo_bundle, 0.008, 0))

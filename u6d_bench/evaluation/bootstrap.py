@@ -250,6 +250,27 @@ def score_statistics(ev) -> dict:
     return out
 
 
+#: The per-object scores of the per-object table: the pooled score's field -> its key
+#: in a per-object entry of scores.json.
+PER_OBJECT_FIELDS = {"auc_pooled": "auc", "recall_0.1d": "recall_0.1d"}
+
+
+def per_object_statistics(stats: dict, obj: np.ndarray) -> dict:
+    """Each pooled score restricted to each object: ``(group, field, obj_id)`` ->
+    Statistic (``field`` as in a per-object entry: ``auc``, ``recall_0.1d``), the
+    per-object table's cells. ``obj`` is each GT instance's object id."""
+    out = {}
+    ids = np.unique(obj)
+    for (group, field), st in stats.items():
+        if st.obj is not None or field not in PER_OBJECT_FIELDS:
+            continue
+        for o in ids:
+            m = (obj == o).astype(np.float64)
+            out[(group, PER_OBJECT_FIELDS[field], int(o))] = Statistic(
+                st.value * m, st.counted * m, end=None if st.end is None else st.end * m)
+    return out
+
+
 def bop_statistics(ev) -> tuple[dict, np.ndarray, np.ndarray]:
     """BOP19's ARs as statistics over its valid GT rows (the BOP tables', not the bundle's
     GT table): ``{("bop19", "AR_MSSD"): Statistic, ...}``, and the rows' scene and image ids.
@@ -261,6 +282,12 @@ def bop_statistics(ev) -> tuple[dict, np.ndarray, np.ndarray]:
     for error, hits in bop["hits"].items():
         h = np.asarray(hits, np.float64)
         stats[("bop19", f"AR_{error.upper()}")] = Statistic(h, np.ones(len(h)))
+    if {"vsd", "mssd", "mspd"} <= set(bop["hits"]):
+        # BOP19's AR, the mean of the three ARs over the same GT rows: the ratio of the
+        # rows' mean hits
+        h = np.mean([np.asarray(bop["hits"][e], np.float64) for e in ("vsd", "mssd", "mspd")],
+                    axis=0)
+        stats[("bop19", "AR")] = Statistic(h, np.ones(len(h)))
     return stats, np.asarray(bop["scene_id"], np.int64), np.asarray(bop["im_id"], np.int64)
 
 
@@ -278,7 +305,8 @@ def _bop_images(ev, resampling, scene_id, im_id) -> np.ndarray | None:
 
 
 def replicates(ev, resampling: Resampling) -> tuple[dict, dict]:
-    """Point estimates and (B,) resampled values of every score of ``ev``."""
+    """Point estimates and (B,) resampled values of every score of ``ev`` (the per-object
+    ones only through :func:`attach_intervals`)."""
     point, reps = _replicates(ev, resampling)[:2]
     return point, reps
 
@@ -295,10 +323,12 @@ class Replicates(NamedTuple):
     prefixes: np.ndarray | None = None
 
 
-def _replicates(ev, resampling: Resampling) -> Replicates:
+def _replicates(ev, resampling: Resampling, per_object: bool = False) -> Replicates:
     from u6d_bench.evaluation import self_normalized as sn
 
     stats = score_statistics(ev)
+    if per_object:
+        stats.update(per_object_statistics(stats, ev.errors["obj_id"].to_numpy()))
     if len(ev.errors) != len(resampling.image):
         raise U6DError("the resamples were drawn for another split",
                        hint="draw them from this evaluation's GT (resample_images).")
@@ -413,7 +443,7 @@ def method_info(resampling: Resampling, level: float = LEVEL) -> dict:
 def attach_intervals(ev, resampling: Resampling, level: float = LEVEL) -> Replicates:
     """Set ``ev.scores["confidence_intervals"]`` and return the replicates (for paired
     tests): what ``u6d-eval --ci`` and ``u6d_bench.evaluate(..., ci=True)`` both do."""
-    reps = _replicates(ev, resampling)
+    reps = _replicates(ev, resampling, per_object=True)
     ev.scores["confidence_intervals"] = confidence_intervals(ev, resampling, level, reps=reps)
     return reps
 
@@ -431,7 +461,9 @@ def confidence_intervals(ev, resampling: Resampling, level: float = LEVEL,
     -------
     dict
         The method (resamples, seed, level, images) and ``intervals``: group -> field ->
-        {"estimate", "low", "high"} (percent).
+        {"estimate", "low", "high"} (percent); with :func:`attach_intervals`' replicates
+        also ``per_object``: group -> field (``auc``, ``recall_0.1d``) -> object id ->
+        the same (the per-object table's cells).
     """
     from u6d_bench.evaluation import self_normalized as sn
 
@@ -449,7 +481,14 @@ def confidence_intervals(ev, resampling: Resampling, level: float = LEVEL,
             continue
         lo, hi = _interval(v, level)
         flat[k] = {"estimate": point[k], "low": lo, "high": hi}
-    return {**method_info(resampling, level), "intervals": _nest(flat)}
+    per_object = {k: flat.pop(k) for k in [k for k in flat if len(k) == 3]}
+    out = {**method_info(resampling, level), "intervals": _nest(flat)}
+    if per_object:
+        nested: dict = {}
+        for (group, field, o), v in per_object.items():
+            nested.setdefault(group, {}).setdefault(field, {})[str(o)] = v
+        out["per_object"] = nested
+    return out
 
 
 def paired_test(reps_a: tuple, reps_b: tuple, resampling: Resampling,
@@ -487,7 +526,7 @@ def paired_test(reps_a: tuple, reps_b: tuple, resampling: Resampling,
     n = resampling.n_images
     flat = {}
     for k in ra:
-        if k not in rb:
+        if k not in rb or len(k) == 3:  # per-object scores: intervals only, not tested
             continue
         d = ra[k] - rb[k]
         fin = d[np.isfinite(d)]

@@ -48,10 +48,18 @@ def _interval(scores: dict, group: str, field: str) -> tuple[float | None, float
     return iv.get("low"), iv.get("high")
 
 
+def _per_object_interval(scores: dict, group: str, field: str, obj) -> dict:
+    """The interval of a per-object cell (``confidence_intervals["per_object"]``), {}."""
+    per = (scores.get("confidence_intervals") or {}).get("per_object") or {}
+    return ((per.get(group) or {}).get(field) or {}).get(str(obj)) or {}
+
+
 def _bop_interval_key(entry: str, key: str) -> tuple[str, str]:
     """The bootstrap's (group, field) of a BOP figure."""
     if entry == "bop19" and key.startswith("bop19_average_recall_"):
         return "bop19", "AR_" + key.rsplit("_", 1)[1].upper()
+    if entry == "bop19" and key == "bop19_average_recall":
+        return "bop19", "AR"
     return entry, key
 
 
@@ -86,7 +94,9 @@ def headline_rows(all_scores: Mapping[str, dict]) -> tuple[list[str], list[tuple
 
 def per_object_rows(scores: dict) -> tuple[list[str], list[tuple[str, list]]]:
     """(column names, [(object "id name", [Cell or str per column])]): GT count, each
-    metric's AUC and recall at 0.1 d, ADD(-S) and each BOP19 error's AR, per object."""
+    metric's AUC and recall at 0.1 d, ADD(-S) and each BOP19 error's AR, per object;
+    with ``--ci`` the AUCs and recalls carry their intervals (the BOP19 ARs per object
+    do not: their GT rows are the BOP tables', kept without object ids)."""
     metrics = scores["metrics"]
     # (column name, (what, which) or None for the GT count)
     cols: list[tuple[str, tuple[str, str] | None]] = [("GT", None)]
@@ -110,14 +120,17 @@ def per_object_rows(scores: dict) -> tuple[list[str], list[tuple[str, list]]]:
                 cells.append(str(info.get("gt", "")))
                 continue
             kind, name = what
+            iv: dict = {}
             if kind == "adds":
                 v = scores["add_or_add_s"]["per_object"].get(o)
+                iv = _per_object_interval(scores, "ADD(-S)", "recall_0.1d", o)
             elif kind == "bop19":
                 f = per_error[name]["per_object"].get(o)
                 v = None if f is None else 100.0 * f
             else:
                 v = (metrics[name].get("per_object") or {}).get(o, {}).get(kind)
-            cells.append(Cell(v))
+                iv = _per_object_interval(scores, name, kind, o)
+            cells.append(Cell(v, iv.get("low"), iv.get("high")))
         rows.append((f"{o} {info.get('name', '')}".strip(), cells))
     return [c for c, _ in cols], rows
 
