@@ -217,11 +217,12 @@ class Proc:
         return self.log.read_text(errors="replace")
 
 
-def start_server(data: Path, db: str | None, log: Path) -> tuple[Proc, str]:
+def start_server(data: Path, db: str | None, log: Path,
+                 extra: tuple[str, ...] = ()) -> tuple[Proc, str]:
     import httpx
 
     port = free_port()
-    args = cli("serve", "--data", str(data), "--port", str(port))
+    args = cli("serve", "--data", str(data), "--port", str(port), *extra)
     if db:
         args += ["--db", db]
     proc = Proc(args, log)

@@ -128,7 +128,9 @@ def own_server(tmp_path, bundle_path, db_url):
         repo.add_split(s, st.bundle_dir, bundle_path).quota_per_day = 10**6
         _, token = repo.create_team(s, "t")
         s.commit()
-    proc, url = lb_helpers.start_server(st.data_dir, db_url, tmp_path / "server.log")
+    # a 2 s graceful limit (the default is 10 s): the test waits it out
+    proc, url = lb_helpers.start_server(st.data_dir, db_url, tmp_path / "server.log",
+                                        ("--graceful-shutdown-s", "2"))
     try:
         yield {"proc": proc, "url": url, "port": int(url.rsplit(":", 1)[1]), "token": token}
     finally:
@@ -147,7 +149,7 @@ def test_1_sigterm_stops_server_during_a_request(own_server):
         time.sleep(1.0)  # the request is being handled
         p = own_server["proc"].p
         os.kill(p.pid, signal.SIGTERM)
-        p.wait(timeout=40)  # the graceful limit is 10 s
+        p.wait(timeout=40)  # the graceful limit is 2 s here
         assert p.returncode is not None
     finally:
         s.close()
@@ -250,7 +252,8 @@ def test_3_trailing_garbage_refused(client, make_team, bundle, tmp_path, tail):
 def test_4_delete_racing_upload_keeps_acknowledged_files(stack, settings, tmp_path):
     """Team A deletes its submission while team B uploads the same bytes: before, the
     delete counted B's row before B committed and removed the file B was acknowledged for
-    (1 of 60 lost on SQLite, 12 of 60 on PostgreSQL)."""
+    (1 of 60 lost on SQLite, 12 of 60 on PostgreSQL). 300 races: the old code would pass
+    them all with probability (59/60)^300 < 1 % on SQLite, far less on PostgreSQL."""
     from u6d_bench.leaderboard import service
     from u6d_bench.leaderboard.storage import BlobStore
     from u6d_bench.leaderboard.storage import repository as repo
@@ -266,7 +269,7 @@ def test_4_delete_racing_upload_keeps_acknowledged_files(stack, settings, tmp_pa
         a_id, b_id = a.id, b.id
     spool = tmp_path / "spool"
     spool.mkdir()
-    n_races = 1000
+    n_races = 300
     lost, acknowledged = [], 0
     deadline = time.monotonic() + 600  # bounded whatever the machine
 

@@ -40,7 +40,7 @@ def test_every_chart_keeps_its_legends_off_the_data(two):
                             and f.__module__ == charts.__name__}
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    for name, figs in figures.items():
+    for figs in figures.values():
         for fig in figs:
             FigureCanvasAgg(fig)  # as _render draws it
             _check_legends_clear_of_data(fig)

@@ -78,6 +78,10 @@ def main():
     """The u6d-bench leaderboard: web server, scoring workers, administration."""
 
 
+#: seconds uvicorn waits for requests in flight after SIGTERM before cancelling them
+GRACEFUL_S = 10
+
+
 @main.command()
 @common
 @click.option("--host", default="127.0.0.1", show_default=True)
@@ -101,9 +105,14 @@ def main():
               help="A split whose images are public, with the dataset folder its bundle was "
                    "built from: its submission pages show worst-case overlays (estimates "
                    "only; not on hidden-GT splits). Repeatable; adds to $U6D_LB_IMAGES.")
+@click.option("--graceful-shutdown-s", "graceful_s", default=GRACEFUL_S, show_default=True,
+              type=click.FloatRange(min=0.0),
+              help="Seconds requests in flight may finish after SIGTERM before they are "
+                   "cancelled (keep it under your orchestrator's stop timeout).")
 @friendly_errors
 def serve(data_dir, db_url, host, port, max_upload_mb, rate_per_minute, quota_per_day,
-          public_url, secure_cookies, web_workers, proxy_headers, forwarded_allow_ips, images):
+          public_url, secure_cookies, web_workers, proxy_headers, forwarded_allow_ips, images,
+          graceful_s):
     """Run the web server (HTML pages and the JSON API; OpenAPI at /openapi.json)."""
     _need_stack()
     import uvicorn
@@ -136,17 +145,13 @@ def serve(data_dir, db_url, host, port, max_upload_mb, rate_per_minute, quota_pe
         uvicorn.run("u6d_bench.leaderboard.app:app_from_env", factory=True, host=host,
                     port=port, workers=web_workers, proxy_headers=proxy_headers,
                     forwarded_allow_ips=forwarded_allow_ips, log_level="info",
-                    timeout_graceful_shutdown=GRACEFUL_S)
+                    timeout_graceful_shutdown=graceful_s)
         return
     app = app_module.create_app(settings, engine=engine, migrate_db=False)
     uvicorn.run(app, host=host, port=port, proxy_headers=proxy_headers,
                 forwarded_allow_ips=forwarded_allow_ips, log_level="info",
-                timeout_graceful_shutdown=GRACEFUL_S)
+                timeout_graceful_shutdown=graceful_s)
     _exit_now()
-
-
-#: seconds uvicorn waits for requests in flight after SIGTERM before cancelling them
-GRACEFUL_S = 10
 
 
 def _exit_now() -> None:
