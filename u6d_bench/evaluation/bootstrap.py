@@ -100,7 +100,10 @@ def resolve_block_lengths(resampling: Resampling, ev) -> Resampling:
             for s in score_statistics(ev).values() if s.obj is None]
     series = np.stack(cols, 1) if cols else np.zeros((n, 1))
     lengths = scene_block_lengths(series, resampling._scene_images())
-    return with_block_lengths(resampling, lengths, auto_lengths_why(lengths))
+    why = auto_lengths_why(lengths)
+    if resampling.unit == "sn":  # its blocks only count the paired tests' zero shares
+        why = f"the paired tests' share of identical resamples from blocks: {why}"
+    return with_block_lengths(resampling, lengths, why)
 
 
 def _per_image(x: np.ndarray, image: np.ndarray, n: int, obj_idx=None, n_obj: int = 1):
