@@ -126,8 +126,10 @@ def _screen(V_cam, F, K, window, pixel_offset, near_m):
 
 
 def _faces_in_front(u, v, z, F, near_m):
-    keep = (z >= near_m)[F].all(axis=1)
-    return u, v, z, F[keep]
+    front = z >= near_m
+    if front.all():  # the usual case, the whole object in front: no per-face gather
+        return u, v, z, F
+    return u, v, z, F[front[F].all(axis=1)]
 
 
 def _raster_numpy(u, v, z, F, w, h, far_m):
