@@ -195,3 +195,17 @@ def test_lmo_paired_tests(three):
         2 * sn.half_width(norm, res.n_images, 0.95))
     m = tests["far - base"]["differences"]["bop24"]["bop24_mAP_mssd"]
     assert m["interval"] == "self-normalized" and m["p_value"] is not None
+
+
+def test_an_undefined_score_gets_no_interval():
+    """A score with nothing counted (NaN) gets no interval, as the percentile path."""
+    from u6d_bench.evaluation.bootstrap import Replicates, confidence_intervals
+    from u6d_bench.evaluation.resampling import resample_images, with_block_lengths
+
+    res = with_block_lengths(resample_images(np.zeros(6, int), np.arange(6), 20, 0,
+                                             unit="sn"), [1], "fixed for the test")
+    t = sn.prefix_lengths(6)
+    k = ("ACPD", "auc_pooled")
+    reps = Replicates({k: math.nan}, {k: np.full(20, np.nan)}, {k: np.full(6, np.nan)}, t)
+    iv = confidence_intervals(None, res, reps=reps)["intervals"]["ACPD"]["auc_pooled"]
+    assert iv["low"] is None and iv["high"] is None

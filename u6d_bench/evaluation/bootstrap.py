@@ -478,6 +478,10 @@ def confidence_intervals(ev, resampling: Resampling, level: float = LEVEL,
     flat = {}
     for k, v in rep.items():
         if k in recursive:
+            if not np.isfinite(point[k]):  # undefined score (nothing counted): no interval
+                flat[k] = {"estimate": point[k], "low": None, "high": None,
+                           "interval": "self-normalized"}
+                continue
             h = sn.half_width(sn.normaliser(recursive[k], reps[3], n, point[k]), n, level)
             flat[k] = {"estimate": point[k], "low": max(0.0, point[k] - h),
                        "high": min(100.0, point[k] + h), "interval": "self-normalized"}
@@ -538,7 +542,7 @@ def paired_test(reps_a: tuple, reps_b: tuple, resampling: Resampling,
         lo: float | None
         hi: float | None
         p: float | None
-        if k in sa and k in sb and len(sa[k]) == len(sb[k]):
+        if k in sa and k in sb and len(sa[k]) == len(sb[k]) and np.isfinite(pa[k] - pb[k]):
             diff = pa[k] - pb[k]
             norm = sn.normaliser(sa[k] - sb[k], reps_a[3], n, diff)
             h = sn.half_width(norm, n, level)
