@@ -125,22 +125,27 @@ def bench_e2e(args, tmp: Path) -> None:
         print(f"  {name:6s} AUC pooled {e['auc_pooled']:.2f}")
     if args.ci:
         from u6d_bench.evaluation.bootstrap import (
-            confidence_intervals,
+            attach_intervals,
             paired_test,
-            replicates,
             resample_images,
+            resolve_block_lengths,
         )
 
         cpu_run = time.process_time() - c0
         t5, c5 = time.perf_counter(), time.process_time()
-        res = resample_images(bundle.gt.scene_id, bundle.gt.im_id, args.ci, seed=0)
-        reps = replicates(ev, res)
-        ci = confidence_intervals(ev, res, reps=reps)
+        # as u6d-eval --ci: every interval, per object too
+        res = resample_images(bundle.gt.scene_id, bundle.gt.im_id, args.ci, seed=0,
+                              unit=args.ci_unit)
+        res = resolve_block_lengths(res, ev)
+        reps = attach_intervals(ev, res)
+        ci = ev.scores["confidence_intervals"]
         t6, c6 = time.perf_counter(), time.process_time()
-        paired_test(reps, replicates(ev, res), res)
+        paired_test(reps, reps, res)
         t7 = time.perf_counter()
         add = ci["intervals"]["ADD"]["auc_pooled"]
-        print(f"  --ci ({args.ci} resamples of {res.n_images} images) {t6 - t5:7.2f} s wall "
+        print(f"  --ci {args.ci_unit} ({args.ci} resamples of {res.n_images} images, "
+              f"{sum(len(v) for g in ci.get('per_object', {}).values() for v in g.values())} "
+              f"per-object intervals) {t6 - t5:7.2f} s wall "
               f"= {100 * (t6 - t5) / (t4 - t0):.1f} % of the run's wall time, {c6 - c5:.2f} s "
               f"CPU = {100 * (c6 - c5) / cpu_run:.1f} % of its CPU time (target < 20 %)")
         print(f"  ADD AUC pooled 95 % interval [{add['low']:.2f}, {add['high']:.2f}]")
@@ -175,6 +180,8 @@ def main() -> None:
     ap.add_argument("--points", type=int, default=2000)
     ap.add_argument("--ci", type=int, default=0, metavar="B",
                     help="also time u6d-eval --ci with B resamples (e.g. 1000)")
+    ap.add_argument("--ci-unit", default="image",
+                    help="the --ci unit to time (image, scene, block:N, block:auto, sn)")
     ap.add_argument("--per-gt", type=int, default=1, metavar="K",
                     help="estimates per GT instance (default 1)")
     ap.add_argument("--skip-e2e", action="store_true")
