@@ -11,15 +11,10 @@ from __future__ import annotations
 import io
 import re
 
+from u6d_bench.evaluation.figures import legend_outside
 from u6d_bench.leaderboard import scoring
 
 _COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
-
-
-def _legend_right(ax, **kw) -> None:
-    """The panel's legend right of it, top-aligned (outside the axes)."""
-    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0,
-              fontsize=7, **kw)
 
 
 def _text(s: str, n: int = 40) -> str:
@@ -92,7 +87,7 @@ def curves_figure(series: list[tuple[str, dict, dict | None]],
         ax.set_xlim(left=0)
         ax.grid(alpha=0.3)
         if drew:
-            _legend_right(ax)
+            legend_outside(ax, fontsize=7)
         else:
             ax.text(0.5, 0.5, "no curve", ha="center", va="center", transform=ax.transAxes)
     axes[0].set_ylabel("accuracy (%)")
@@ -129,7 +124,7 @@ def per_object_figure(series: list[tuple[str, dict]], key: str = "iadd"):
     ax.set_xlabel(f"{scoring.metric_label(key)} AUC (%)")
     ax.grid(axis="x", alpha=0.3)
     if len(series) > 1:
-        _legend_right(ax)
+        legend_outside(ax, fontsize=7)
     return fig
 
 
