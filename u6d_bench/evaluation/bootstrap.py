@@ -310,7 +310,7 @@ def _bop_images(ev, resampling, scene_id, im_id) -> np.ndarray | None:
 def replicates(ev, resampling: Resampling) -> tuple[dict, dict]:
     """Point estimates and (B,) resampled values of every score of ``ev`` (the per-object
     ones only through :func:`attach_intervals`)."""
-    point, reps = _replicates(ev, resampling)[:2]
+    point, reps = _replicates(ev, resampling, recursive=False)[:2]
     return point, reps
 
 
@@ -326,7 +326,8 @@ class Replicates(NamedTuple):
     prefixes: np.ndarray | None = None
 
 
-def _replicates(ev, resampling: Resampling, per_object: bool = False) -> Replicates:
+def _replicates(ev, resampling: Resampling, per_object: bool = False,
+                recursive: bool = True) -> Replicates:
     from u6d_bench.evaluation import self_normalized as sn
 
     stats = score_statistics(ev)
@@ -342,8 +343,8 @@ def _replicates(ev, resampling: Resampling, per_object: bool = False) -> Replica
         if image is not None:  # else a BOP target image has no bundle GT: no BOP intervals
             groups.append((bop, image))
     n = resampling.n_images
-    prefixes = sn.prefix_lengths(n) if resampling.unit == "sn" else None
-    point, reps, recursive = {}, {}, {}
+    prefixes = sn.prefix_lengths(n) if recursive and resampling.unit == "sn" else None
+    point, reps, rec = {}, {}, {}
     for group, image in groups:
         prep = prepare_statistics(group, image, n)
         point.update({k: float(v[0]) for k, v in apply_weights(
@@ -352,7 +353,7 @@ def _replicates(ev, resampling: Resampling, per_object: bool = False) -> Replica
         reps.update({k: np.concatenate([p[k] for p in parts]) for k in group})
         if prefixes is not None:
             parts = [apply_weights(prep, W, exact=True) for W in sn.prefix_weights(n, prefixes)]
-            recursive.update({k: np.concatenate([p[k] for p in parts]) for k in group})
+            rec.update({k: np.concatenate([p[k] for p in parts]) for k in group})
     det = (getattr(ev, "per_gt", {}) or {}).get("bop24")
     if det:
         from u6d_bench.evaluation.bootstrap_ap import resampled_maps
@@ -372,8 +373,8 @@ def _replicates(ev, resampling: Resampling, per_object: bool = False) -> Replica
                 parts = [resampled_maps(det, det_image, gt_image, W)
                          for W in sn.prefix_weights(n, prefixes)]
                 for k in parts[0] if parts else {}:
-                    recursive[("bop24", k)] = np.concatenate([p[k] for p in parts])
-    return Replicates(point, reps, recursive, prefixes)
+                    rec[("bop24", k)] = np.concatenate([p[k] for p in parts])
+    return Replicates(point, reps, rec, prefixes)
 
 
 def _interval(x: np.ndarray, level: float) -> tuple[float | None, float | None]:
