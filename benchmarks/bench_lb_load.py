@@ -52,10 +52,7 @@ import lb_helpers  # noqa: E402  (the tests' bundle, PostgreSQL cluster and proc
 def _setup(tmp: Path, db: str, n_teams: int):
     """Data dir and database with split ``tiny`` (no quota) and ``n_teams`` tokens."""
     from u6d_bench.datasets.bundle import load_bundle
-    from u6d_bench.leaderboard import migrate
     from u6d_bench.leaderboard.config import make_settings
-    from u6d_bench.leaderboard.storage import make_engine, make_sessionmaker
-    from u6d_bench.leaderboard.storage import repository as repo
 
     cluster, url = None, None
     if db == "postgresql":
@@ -63,13 +60,8 @@ def _setup(tmp: Path, db: str, n_teams: int):
         url = cluster.create_database("load")
     bundle_path = lb_helpers.make_bundle(tmp / "tiny.u6d")
     st = make_settings(tmp / "data", url)
-    engine = make_engine(st.database_url)
-    migrate.upgrade(engine, lock_dir=st.data_dir)
-    sm = make_sessionmaker(engine)
-    with sm() as s:
-        repo.add_split(s, st.bundle_dir, bundle_path).quota_per_day = 10**6
-        tokens = [repo.create_team(s, f"load-{i:03d}")[1] for i in range(n_teams)]
-        s.commit()
+    engine, _, tokens = lb_helpers.open_store(st, bundle_path,
+                                              [f"load-{i:03d}" for i in range(n_teams)])
     return cluster, url, st, engine, load_bundle(bundle_path), tokens
 
 

@@ -116,9 +116,7 @@ def run_worker(stack, settings):
 @pytest.fixture(scope="module", params=["sqlite", "postgresql"])
 def live(request, tmp_path_factory, bundle_path):
     """A running `u6d-leaderboard serve` on a fresh data dir + database with split `tiny`."""
-    from u6d_bench.leaderboard import migrate
     from u6d_bench.leaderboard.config import make_settings
-    from u6d_bench.leaderboard.storage import make_engine, make_sessionmaker
     from u6d_bench.leaderboard.storage import repository as repo
 
     tmp = tmp_path_factory.mktemp(f"live-{request.param}")
@@ -126,12 +124,7 @@ def live(request, tmp_path_factory, bundle_path):
     if request.param == "postgresql":
         db_url = request.getfixturevalue("pg_cluster").create_database(f"live_{tmp.name}"[:60])
     st = make_settings(tmp / "data", db_url)
-    engine = make_engine(st.database_url)
-    migrate.upgrade(engine, lock_dir=st.data_dir)
-    sm = make_sessionmaker(engine)
-    with sm() as s:
-        repo.add_split(s, st.bundle_dir, bundle_path).quota_per_day = 10**6
-        s.commit()
+    engine, sm, _ = lb_helpers.open_store(st, bundle_path)
 
     def team(name):
         with sm() as s:

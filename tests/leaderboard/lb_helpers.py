@@ -21,6 +21,29 @@ REPO = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent
 
 
+# ------------------------------------------------------------------ a store
+def open_store(st, bundle_path: Path, teams=(), **engine_kw):
+    """The database of settings ``st``, migrated, with ``bundle_path``'s split (no daily
+    quota to speak of: 10^6) and one team per name in ``teams``.
+
+    Returns
+    -------
+    (engine, sessionmaker, tokens)  (one token per team, in order)
+    """
+    from u6d_bench.leaderboard import migrate
+    from u6d_bench.leaderboard.storage import make_engine, make_sessionmaker
+    from u6d_bench.leaderboard.storage import repository as repo
+
+    engine = make_engine(st.database_url, **engine_kw)
+    migrate.upgrade(engine, lock_dir=st.data_dir)
+    sm = make_sessionmaker(engine)
+    with sm() as s:
+        repo.add_split(s, st.bundle_dir, bundle_path).quota_per_day = 10**6
+        tokens = [repo.create_team(s, name)[1] for name in teams]
+        s.commit()
+    return engine, sm, tokens
+
+
 # ------------------------------------------------------------------ tiny bundle
 def make_bundle(path: Path, split: str = "tiny", seed: int = 0,
                 absent: tuple = ()) -> Path:

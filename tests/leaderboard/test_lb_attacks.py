@@ -115,19 +115,10 @@ def _read_status(s: socket.socket, timeout: float) -> int | None:
 @pytest.fixture
 def own_server(tmp_path, bundle_path, db_url):
     """A `u6d-leaderboard serve` of this test's own (it may be stopped by the test)."""
-    from u6d_bench.leaderboard import migrate
     from u6d_bench.leaderboard.config import make_settings
-    from u6d_bench.leaderboard.storage import make_engine, make_sessionmaker
-    from u6d_bench.leaderboard.storage import repository as repo
 
     st = make_settings(tmp_path / "data", db_url)
-    engine = make_engine(st.database_url)
-    migrate.upgrade(engine, lock_dir=st.data_dir)
-    sm = make_sessionmaker(engine)
-    with sm() as s:
-        repo.add_split(s, st.bundle_dir, bundle_path).quota_per_day = 10**6
-        _, token = repo.create_team(s, "t")
-        s.commit()
+    engine, _, (token,) = lb_helpers.open_store(st, bundle_path, ["t"])
     # a 2 s graceful limit (the default is 10 s): the test waits it out
     proc, url = lb_helpers.start_server(st.data_dir, db_url, tmp_path / "server.log",
                                         ("--graceful-shutdown-s", "2"))

@@ -39,18 +39,10 @@ def _status_kb(pid: int, key: str) -> int:
 def capped_server(tmp_path, bundle_path):
     """A `serve` process on loopback with split `tiny`, a team, and its address space
     capped at what it uses when idle plus 1.5 GB."""
-    from u6d_bench.leaderboard import migrate
     from u6d_bench.leaderboard.config import make_settings
-    from u6d_bench.leaderboard.storage import make_engine, make_sessionmaker
-    from u6d_bench.leaderboard.storage import repository as repo
 
     st = make_settings(tmp_path / "data", None)
-    engine = make_engine(st.database_url)
-    migrate.upgrade(engine, lock_dir=st.data_dir)
-    with make_sessionmaker(engine)() as s:
-        repo.add_split(s, st.bundle_dir, bundle_path).quota_per_day = 10**6
-        _, token = repo.create_team(s, "h4")
-        s.commit()
+    engine, _, (token,) = lb_helpers.open_store(st, bundle_path, ["h4"])
     engine.dispose()
     server, url = lb_helpers.start_server(st.data_dir, None, tmp_path / "server.log")
     try:

@@ -92,21 +92,15 @@ def gated(tmp_path, bundle_path, bundle, db_url):
     from fastapi.testclient import TestClient
 
     from u6d_bench.leaderboard import app as app_module
-    from u6d_bench.leaderboard import migrate, security
+    from u6d_bench.leaderboard import security
     from u6d_bench.leaderboard.config import make_settings
-    from u6d_bench.leaderboard.storage import make_engine, make_sessionmaker
     from u6d_bench.leaderboard.storage import repository as repo
 
     st = make_settings(tmp_path / "data", db_url, secret=b"gate", max_upload_bytes=1 << 20,
                        max_csv_bytes=5 << 20, rate_burst=10**6, rate_per_minute=10**6,
                        anon_burst=10**6, anon_rate_per_minute=10**6)
-    engine = make_engine(st.database_url)
-    migrate.upgrade(engine, lock_dir=st.data_dir)
-    sm = make_sessionmaker(engine)
+    engine, sm, (token,) = lb_helpers.open_store(st, bundle_path, ["gate"])
     with sm() as s:
-        repo.add_split(s, st.bundle_dir, bundle_path).quota_per_day = 10**6
-        _, token = repo.create_team(s, "gate")
-        s.commit()
         rec = repo.authenticate(s, token)
         sid = repo.create_web_session(s, rec.id)
         s.commit()

@@ -258,19 +258,12 @@ def test_locked_sqlite_answers_503_not_500(tmp_path, bundle_path, bundle):
     back (503, Retry-After), nothing half-stored."""
     from fastapi.testclient import TestClient
 
-    from u6d_bench.leaderboard import migrate
     from u6d_bench.leaderboard.config import make_settings
-    from u6d_bench.leaderboard.storage import make_engine, make_sessionmaker
-    from u6d_bench.leaderboard.storage import repository as repo
     from u6d_bench.leaderboard.web import app as web_app
 
     st = make_settings(tmp_path / "data", None, secret=b"s")
-    engine = make_engine(st.database_url, busy_timeout_s=0.2)
-    migrate.upgrade(engine, lock_dir=st.data_dir)
-    with make_sessionmaker(engine)() as s:
-        repo.add_split(s, st.bundle_dir, bundle_path).quota_per_day = 10**6
-        _, token = repo.create_team(s, "locked")
-        s.commit()
+    engine, _, (token,) = lb_helpers.open_store(st, bundle_path, ["locked"],
+                                                busy_timeout_s=0.2)
     app = web_app.create_app(st, engine=engine, migrate_db=False)
     lock = sqlite3.connect(st.data_dir / "leaderboard.sqlite", isolation_level=None)
     lock.execute("BEGIN EXCLUSIVE")
@@ -323,23 +316,14 @@ def test_worker_survives_a_postgresql_restart(tmp_path, bundle_path, bundle, cap
     from fastapi.testclient import TestClient
     from lb_scorer import scorer as real_scorer
 
-    from u6d_bench.leaderboard import migrate
     from u6d_bench.leaderboard.config import make_settings
-    from u6d_bench.leaderboard.storage import make_engine, make_sessionmaker
-    from u6d_bench.leaderboard.storage import repository as repo
     from u6d_bench.leaderboard.web import app as web_app
 
     cluster = lb_helpers.PostgresCluster().start()  # its own: the shared one stays up
     try:
         url = cluster.create_database("restart")
         st = make_settings(tmp_path / "data", url, secret=b"s", lease_s=30.0)
-        engine = make_engine(url)
-        migrate.upgrade(engine, lock_dir=st.data_dir)
-        sm = make_sessionmaker(engine)
-        with sm() as s:
-            repo.add_split(s, st.bundle_dir, bundle_path).quota_per_day = 10**6
-            _, token = repo.create_team(s, "restart")
-            s.commit()
+        engine, sm, (token,) = lb_helpers.open_store(st, bundle_path, ["restart"])
         h = {"Authorization": f"Bearer {token}"}
         client = TestClient(web_app.create_app(st, engine=engine, migrate_db=False))
         r = _upload(client, h, lb_helpers.results_csv(bundle, tmp_path / "a.csv", noise_mm=1))
@@ -420,20 +404,11 @@ def test_full_disk_on_sqlite_worker_waits_and_uploads_get_507(small_disk, bundle
     from fastapi.testclient import TestClient
     from lb_scorer import scorer as real_scorer
 
-    from u6d_bench.leaderboard import migrate
     from u6d_bench.leaderboard.config import make_settings
-    from u6d_bench.leaderboard.storage import make_engine, make_sessionmaker
-    from u6d_bench.leaderboard.storage import repository as repo
     from u6d_bench.leaderboard.web import app as web_app
 
     st = make_settings(small_disk / "data", None, secret=b"s", lease_s=30.0)
-    engine = make_engine(st.database_url)
-    migrate.upgrade(engine, lock_dir=st.data_dir)
-    sm = make_sessionmaker(engine)
-    with sm() as s:
-        repo.add_split(s, st.bundle_dir, bundle_path).quota_per_day = 10**6
-        _, token = repo.create_team(s, "disk")
-        s.commit()
+    engine, sm, (token,) = lb_helpers.open_store(st, bundle_path, ["disk"])
     h = {"Authorization": f"Bearer {token}"}
     client = TestClient(web_app.create_app(st, engine=engine, migrate_db=False),
                         raise_server_exceptions=False)
